@@ -1,0 +1,28 @@
+# Two entry points: `make demo` and `make test`. Each creates .venv on first use.
+VENV := .venv
+PY := $(VENV)/bin/python
+export MUJOCO_GL ?= egl
+
+$(VENV)/.installed: pyproject.toml scripts/setup.sh
+	./scripts/setup.sh
+
+.PHONY: setup demo test test-slow lint bench
+setup: $(VENV)/.installed
+
+demo: $(VENV)/.installed
+	$(VENV)/bin/clutternav demo
+
+test: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+	$(PY) -m pytest -q
+
+test-slow: $(VENV)/.installed
+	$(PY) -m pytest -q -m slow
+
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+
+bench: $(VENV)/.installed
+	$(VENV)/bin/clutternav bench scene

@@ -1,0 +1,1 @@
+"""Learned critics, the ClutterNav planner and baselines; builds on `twin`."""

@@ -1,0 +1,235 @@
+"""The sim/real action interface: what the removal skill may ask of an arm and a gripper.
+
+Everything here is free of MuJoCo types so that the hardware bridge (ur_rtde, Modbus) and the
+twin (`SimArm`, `SimGripper`) implement the same two small protocols.
+
+Arm conventions (Universal Robots'):
+    * joint vector ``q``: 6 floats in rad, order shoulder_pan, shoulder_lift, elbow, wrist_1,
+      wrist_2, wrist_3;
+    * pose ``[x, y, z, rx, ry, rz]``: the TCP in the robot *base* frame, metres, and an axis-angle
+      rotation vector (rad) — what the controller's ``get_actual_tcp_pose()`` reports;
+    * ``move_l``: straight TCP line with a trapezoidal speed profile, defaults 0.25 m/s, 1.2 m/s²;
+    * ``move_j``: joint-space interpolation, defaults 1.05 rad/s, 1.4 rad/s².
+
+Gripper conventions (Robotiq 3-Finger, Modbus register semantics):
+    * ``position``, ``speed``, ``force``: integers 0–255 (0 = open, 255 = closed; speed 0–255 ≈
+      22–110 mm/s; force 0–255 ≈ 15–60 N);
+    * ``status()`` returns what the input (status) registers report, decoded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum, IntEnum
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+# UR defaults and limits (UR5e manual / ur_rtde defaults; see ../shared/FACTS.md).
+DEFAULT_JOINT_SPEED = 1.05  # rad/s
+DEFAULT_JOINT_ACCEL = 1.4  # rad/s^2
+DEFAULT_TOOL_SPEED = 0.25  # m/s
+DEFAULT_TOOL_ACCEL = 1.2  # m/s^2
+MAX_JOINT_SPEED = 3.14  # rad/s (pi on every UR5e joint)
+MAX_JOINT_ACCEL = 40.0  # rad/s^2 (ur_rtde's accepted maximum; UR publishes none)
+MAX_TOOL_SPEED = 3.0  # m/s (ur_rtde's accepted maximum for moveL)
+MAX_TOOL_ACCEL = 80.0  # m/s^2 (ur_rtde's accepted maximum for moveL)
+
+JOINT_NAMES: tuple[str, ...] = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+
+
+class MotionFailure(str, Enum):
+    """Why a motion was not (fully) executed. Values are stable strings for JSON."""
+
+    UNREACHABLE = "unreachable"  # IK cannot reach the target (workspace, singularity)
+    JOINT_LIMIT = "joint_limit"  # the path needs a joint beyond its limit
+    COLLISION = "collision"  # the path would collide, or a collision occurred while moving
+    INVALID_ARGUMENT = "invalid_argument"  # speed/accel/pose outside what the controller accepts
+    PROTECTIVE_STOP = "protective_stop"  # the controller stopped the arm
+    CONNECTION = "connection"  # the link to the controller was lost or timed out
+    STOPPED = "stopped"  # stop() was called during the motion
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    """Outcome of one `move_j` / `move_l`. ``ok`` is True iff the target was reached.
+
+    ``duration_s`` is the motion's duration in robot time (simulated or real), ``message`` says
+    what happened in words when it failed.
+    """
+
+    ok: bool
+    failure: MotionFailure | None = None
+    duration_s: float = 0.0
+    message: str = ""
+
+    @staticmethod
+    def success(duration_s: float) -> MotionResult:
+        return MotionResult(True, None, duration_s, "")
+
+    @staticmethod
+    def failed(failure: MotionFailure, message: str, duration_s: float = 0.0) -> MotionResult:
+        return MotionResult(False, failure, duration_s, message)
+
+
+class MotionRejected(ValueError):
+    """A command was refused before anything moved (bad argument, outside the envelope)."""
+
+
+@runtime_checkable
+class Arm(Protocol):
+    """A UR-style arm. Blocking motions; they return a typed `MotionResult` instead of raising
+    when the motion cannot be executed, and raise `MotionRejected` for invalid arguments."""
+
+    def move_j(
+        self,
+        q: FloatArray | list[float],
+        speed: float = DEFAULT_JOINT_SPEED,
+        accel: float = DEFAULT_JOINT_ACCEL,
+    ) -> MotionResult: ...
+
+    def move_l(
+        self,
+        pose: FloatArray | list[float],
+        speed: float = DEFAULT_TOOL_SPEED,
+        accel: float = DEFAULT_TOOL_ACCEL,
+    ) -> MotionResult: ...
+
+    def stop(self) -> None: ...
+
+    def actual_q(self) -> FloatArray: ...
+
+    def actual_tcp_pose(self) -> FloatArray: ...
+
+
+class GripperMode(IntEnum):
+    """Robotiq 3F operation modes (rMOD / gMOD)."""
+
+    BASIC = 0
+    PINCH = 1
+    WIDE = 2
+    SCISSOR = 3
+
+
+class ObjectDetection(IntEnum):
+    """Per-finger gDTx values of the Robotiq 3F status registers."""
+
+    MOVING = 0  # finger in motion towards the requested position (no object detected)
+    CONTACT_OPENING = 1  # stopped by contact while opening
+    CONTACT_CLOSING = 2  # stopped by contact while closing (an object is held)
+    AT_REQUEST = 3  # reached the requested position (no object)
+
+
+class MotionStatus(IntEnum):
+    """gSTA of the Robotiq 3F."""
+
+    MOVING = 0
+    SOME_STOPPED_EARLY = 1  # one or two fingers stopped before the requested position
+    ALL_STOPPED_EARLY = 2  # all fingers stopped before the requested position
+    AT_REQUEST = 3  # all fingers reached the requested position
+
+
+@dataclass(frozen=True)
+class GripperStatus:
+    """The Robotiq 3F status registers, decoded. Per-finger tuples are ordered (A, B, C, S),
+    S being the scissor axis."""
+
+    activated: bool  # gACT
+    mode: GripperMode  # gMOD
+    go_to: bool  # gGTO
+    init_status: int  # gIMC: 0 reset, 1 activating, 2 mode change, 3 ready
+    motion: MotionStatus  # gSTA
+    detection: tuple[int, int, int, int]  # gDTA, gDTB, gDTC, gDTS (ObjectDetection values)
+    fault: int = 0  # gFLT
+    position_request: tuple[int, int, int, int] = (0, 0, 0, 0)  # echo of the request, 0-255
+    position: tuple[int, int, int, int] = (0, 0, 0, 0)  # actual finger positions, 0-255
+    current: tuple[int, int, int, int] = (0, 0, 0, 0)  # finger currents, 0-255
+
+    @property
+    def ready(self) -> bool:
+        return self.activated and self.init_status == 3
+
+    @property
+    def object_held(self) -> bool:
+        """True when at least two fingers (pinch: A against B/C) stopped on contact while
+        closing — the gripper's own object detection."""
+        closing = [d == ObjectDetection.CONTACT_CLOSING for d in self.detection[:3]]
+        return sum(closing) >= 2
+
+
+@dataclass(frozen=True)
+class GripperCommand:
+    """One request (rPRA / rSPA / rFRA), all on Robotiq's 0–255 scales."""
+
+    position: int
+    speed: int = 255
+    force: int = 150
+
+    def __post_init__(self) -> None:
+        for name in ("position", "speed", "force"):
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or not 0 <= int(value) <= 255:
+                raise MotionRejected(f"gripper {name} must be an integer in 0..255, got {value!r}")
+
+
+@runtime_checkable
+class Gripper(Protocol):
+    """A Robotiq-3F-style gripper. `move` blocks until the fingers stop (or ``timeout_s``)
+    when ``wait`` is True and returns the status then."""
+
+    def activate(self, timeout_s: float = 5.0) -> GripperStatus: ...
+
+    def set_mode(self, mode: GripperMode | str, timeout_s: float = 5.0) -> GripperStatus: ...
+
+    def move(
+        self,
+        position: int,
+        speed: int = 255,
+        force: int = 150,
+        wait: bool = True,
+        timeout_s: float = 5.0,
+    ) -> GripperStatus: ...
+
+    def status(self) -> GripperStatus: ...
+
+
+@dataclass
+class Box:
+    """An object's estimated box, as the removal skill and the features consume it.
+
+    ``pos``: centre in the base frame (m); ``size``: full extents along the box axes (m);
+    ``quat``: orientation (w, x, y, z) of the box axes in the base frame. ``name`` identifies the
+    object when known (ground truth); perception uses ``det_k``.
+    """
+
+    name: str
+    pos: FloatArray
+    size: FloatArray
+    quat: FloatArray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+
+    @property
+    def yaw(self) -> float:
+        """Rotation about base z of the box's x axis (rad), from ``quat``."""
+        w, x, y, z = self.quat
+        return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def parse_mode(mode: GripperMode | str) -> GripperMode:
+    """Accept a `GripperMode` or its name (``"pinch"``) and return the enum."""
+    if isinstance(mode, GripperMode):
+        return mode
+    try:
+        return GripperMode[str(mode).upper()]
+    except KeyError:
+        allowed = ", ".join(m.name.lower() for m in GripperMode)
+        raise MotionRejected(f"unknown gripper mode {mode!r}; allowed: {allowed}") from None
