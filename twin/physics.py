@@ -12,6 +12,11 @@ IMPRATIO = 10.0
 CONE = "elliptic"
 INTEGRATOR = "implicitfast"
 GRAVITY = (0.0, 0.0, -9.81)  # m/s^2
-TABLE_TOP_Z = 0.0  # m, in the UR base frame (= MuJoCo world)
+TABLE_TOP_Z = -0.30  # m, in the UR base frame (= MuJoCo world); the arm stands on a 0.30 m pedestal
 PILE_CENTER = (0.50, 0.0)  # m, x/y in the base frame
 OBJECT_DENSITY = 140.0  # kg/m^3, the paper's cuboids
+SLEEP_TOLERANCE = 1e-2  # MuJoCo 4 sleeping: a settled pile sleeps at 1e-2 (FACTS.md)
+
+# "At rest" for settling (the scenario contract): every object slower than these.
+REST_LINEAR = 0.005  # m/s
+REST_ANGULAR = 0.1  # rad/s

@@ -1,0 +1,73 @@
+"""`clutternav` command line: wires the packages together; the logic lives in the modules.
+
+Each sub-command is registered in `COMMANDS` as ``name -> "module:function"``; the module is
+imported only when that command runs (so `clutternav scene` never imports torch). A command
+function takes the parsed `argparse.Namespace` and returns a JSON-able dict (printed with
+``--json``) or None. `UsageError` and `OSError` on output paths become one line on stderr and
+exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from twin.errors import UsageError
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    # name: (module:function that adds arguments, module:function that runs)
+    "scene": ("twin.commands.scene:add_args", "twin.commands.scene:run"),
+    "bench": ("twin.commands.bench:add_args", "twin.commands.bench:run"),
+}
+
+
+def _resolve(ref: str) -> Callable[..., Any]:
+    module, func = ref.split(":")
+    return getattr(importlib.import_module(module), func)  # type: ignore[no-any-return]
+
+
+def build_parser(names: list[str] | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="clutternav", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in names or list(COMMANDS):
+        add_args_ref, run_ref = COMMANDS[name]
+        try:
+            add_args = _resolve(add_args_ref)
+        except ImportError:
+            continue  # a command whose optional dependencies are missing is simply not offered
+        p = sub.add_parser(name, help=(add_args.__doc__ or "").strip().splitlines()[0])
+        add_args(p)
+        p.set_defaults(_run=run_ref)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    # Build only the requested sub-command's parser when it is known (fast start-up).
+    names = [argv[0]] if argv and argv[0] in COMMANDS else None
+    parser = build_parser(names)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse exits 2 on bad usage already
+        return int(exc.code or 0)
+    try:
+        result = _resolve(args._run)(args)
+    except UsageError as exc:
+        print(f"clutternav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"clutternav {args.command}: interrupted", file=sys.stderr)
+        return 130
+    if getattr(args, "json", False) and result is not None:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""One module per `clutternav` sub-command: argument definitions and a thin `run`."""

@@ -1,0 +1,61 @@
+"""`clutternav scene`: build a scenario, settle it, print it (and record it in Rerun)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from twin.scenarios import SCENARIOS, Scenario, make_scenario
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """Build, settle and print a scenario."""
+    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--objects", type=int, default=None, help="object count (scenario default)")
+    p.add_argument("--target", default=None, help="target object name (default: seeded choice)")
+    p.add_argument("--no-robot", action="store_true", help="the pile alone, without arm and gripper")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--rrd", default=None, help="write a Rerun recording of the settled scene")
+
+
+def scene_record(sc: Scenario) -> dict[str, Any]:
+    scene = sc.scene
+    return {
+        "scenario": sc.name,
+        "seed": sc.seed,
+        "target": sc.target,
+        "settled": sc.settled,
+        "settle_time_s": round(sc.settle_time_s, 4),
+        "table_height": scene.table_height(),
+        "objects": [
+            {"name": b.name, "size": [round(float(v), 5) for v in b.size],
+             "pos": [round(float(v), 5) for v in b.pos], "quat": [round(float(v), 6) for v in b.quat]}
+            for b in scene.true_boxes()
+        ],
+    }
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from twin.io import check_writable
+
+    rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
+    t0 = time.perf_counter()
+    sc = make_scenario(args.scenario, args.seed, args.objects, args.target, with_robot=not args.no_robot)
+    out = scene_record(sc)
+    out["wall_time_s"] = round(time.perf_counter() - t0, 3)
+    if rrd is not None:
+        from twin.recording import record_scene
+
+        record_scene(sc.scene, rrd, target=sc.target)
+    if not args.json:
+        state = "settled" if sc.settled else "NOT settled"
+        print(f"{sc.name} seed {sc.seed}: {len(out['objects'])} objects, target {sc.target}, "
+              f"{state} after {sc.settle_time_s:.2f} s simulated ({out['wall_time_s']:.2f} s wall)")
+        for o in out["objects"]:
+            mark = "  <- target" if o["name"] == sc.target else ""
+            print(f"  {o['name']}  size {o['size']}  pos {o['pos']}{mark}")
+        if rrd is not None:
+            print(f"recording: {rrd}")
+    return out

@@ -1,0 +1,122 @@
+"""Differential IK with mink on a kinematic copy of the arm: reach poses, plan straight lines.
+
+The IK model is the scene composed with ``obstacles_only``: the arm's six joints are its only
+degrees of freedom, the gripper is rigid and open (its collision envelope), the objects are fixed
+mocap boxes moved to the scene's current poses before each plan. Each tick solves
+
+    min_v  ‖J_tcp v − e_tcp/dt‖²_W + ‖v − (q_home − q)/dt‖²_w_posture
+    s.t.   joint position limits, |v_i| ≤ v_max_i, distance(tool/forearm, obstacles) ≥ d_min
+
+(mink's `FrameTask`, `PostureTask`, `ConfigurationLimit`, `VelocityLimit`,
+`CollisionAvoidanceLimit`, solved with daqp) and integrates ``q += v dt``. Frames: the target is
+``T_base_tcp`` (4×4, base = world), the TCP is the gripper's ``tcp`` site.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mink
+import numpy as np
+
+from twin.compose import ARM_PREFIX, GRIPPER_PREFIX, ObjectSpec, compile_model, compose
+from twin.interface import JOINT_NAMES
+from twin.transforms import orientation_error
+from twin.ur_kinematics import JOINT_VEL_LIMIT
+
+STATIC_OBSTACLES = ("table_top", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin_wall_py", "bin_wall_ny")
+MOVING_LINKS = ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+
+
+@dataclass(frozen=True)
+class IKResult:
+    q: np.ndarray
+    ok: bool
+    pos_err: float  # m
+    rot_err: float  # rad
+    iters: int
+
+
+class ArmIK:
+    """mink IK for the UR5e + rigid 3F; obstacles are the scene's objects as mocap boxes."""
+
+    def __init__(self, objects: list[ObjectSpec], home_q: np.ndarray, min_distance: float = 0.004,
+                 detection_distance: float = 0.04, posture_cost: float = 1e-3) -> None:
+        self.model = compile_model(compose(objects, with_robot=True, obstacles_only=True))
+        self.cfg = mink.Configuration(self.model)
+        self.home_q = np.asarray(home_q, float)
+        self.frame = mink.FrameTask(GRIPPER_PREFIX + "tcp", "site", position_cost=1.0,
+                                    orientation_cost=0.5, lm_damping=1e-3)
+        self.posture = mink.PostureTask(self.model, cost=posture_cost)
+        self.posture.set_target(self.home_q)
+        self.velocity = mink.VelocityLimit(
+            self.model,
+            {ARM_PREFIX + j: float(v) for j, v in zip(JOINT_NAMES, np.broadcast_to(JOINT_VEL_LIMIT, 6), strict=True)},
+        )
+        self.joint_limits = mink.ConfigurationLimit(self.model)
+        m = self.model
+        self._mocap = {o.name: int(m.body_mocapid[m.body(o.name).id]) for o in objects}
+        self._object_geoms = {o.name: [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body(o.name).id]
+                              for o in objects}
+        robot_bodies = {m.body(ARM_PREFIX + b).id for b in MOVING_LINKS}
+        grip_root = m.site(GRIPPER_PREFIX + "tcp").bodyid
+        for b in range(m.nbody):  # the gripper's bodies: everything below its attachment
+            if m.body(b).name.startswith(GRIPPER_PREFIX) or b == grip_root:
+                robot_bodies.add(b)
+        self.robot_geoms = [g for g in range(m.ngeom)
+                            if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] != 0]
+        self.static_geoms = [m.geom(n).id for n in STATIC_OBSTACLES]
+        self.min_distance, self.detection_distance = min_distance, detection_distance
+        self._ignore: frozenset[str] = frozenset()
+        self._present: list[str] = [o.name for o in objects]
+        self._limits = self._make_limits()
+
+    def _make_limits(self) -> list[mink.Limit]:
+        obstacles = list(self.static_geoms)
+        for name in self._present:
+            if name not in self._ignore:
+                obstacles += self._object_geoms[name]
+        collision = mink.CollisionAvoidanceLimit(
+            self.model, [(self.robot_geoms, obstacles)],
+            minimum_distance_from_collisions=self.min_distance,
+            collision_detection_distance=self.detection_distance)
+        return [self.joint_limits, self.velocity, collision]
+
+    def set_obstacles(self, poses: dict[str, tuple[np.ndarray, np.ndarray]], ignore: set[str]) -> None:
+        """Move the mocap obstacles to ``poses`` (name -> (pos, quat)); objects not in ``poses``
+        or in ``ignore`` are not obstacles."""
+        for name, mid in self._mocap.items():
+            pos, quat = poses.get(name, (np.array([10.0, 0.0, -5.0]), np.array([1.0, 0, 0, 0])))
+            self.cfg.data.mocap_pos[mid] = pos
+            self.cfg.data.mocap_quat[mid] = quat
+        self._present = [n for n in poses if n in self._mocap]
+        self._ignore = frozenset(ignore)
+        self._limits = self._make_limits()
+
+    def tcp(self, q: np.ndarray) -> np.ndarray:
+        """T_base_tcp at joint angles ``q``."""
+        self.cfg.update(q)
+        return self.cfg.get_transform_frame_to_world(GRIPPER_PREFIX + "tcp", "site").as_matrix()
+
+    def step(self, q: np.ndarray, T_target: np.ndarray, dt: float, collisions: bool = True) -> np.ndarray:
+        """One differential-IK tick from ``q`` towards ``T_target``; returns the next q."""
+        self.cfg.update(q)
+        self.frame.set_target(mink.SE3.from_matrix(T_target))
+        limits = self._limits if collisions else self._limits[:2]
+        v = mink.solve_ik(self.cfg, [self.frame, self.posture], dt, "daqp", damping=1e-6, limits=limits)
+        self.cfg.integrate_inplace(v, dt)
+        return self.cfg.q.copy()
+
+    def solve(self, T_target: np.ndarray, q0: np.ndarray, iters: int = 400, dt: float = 0.02,
+              pos_tol: float = 5e-4, rot_tol: float = 0.004, collisions: bool = True) -> IKResult:
+        """Iterate `step` to convergence: the reachability check behind move_l / move_j."""
+        q = np.asarray(q0, float).copy()
+        pe = re = np.inf
+        for k in range(iters):
+            q = self.step(q, T_target, dt, collisions)
+            T = self.tcp(q)
+            pe = float(np.linalg.norm(T[:3, 3] - T_target[:3, 3]))
+            re = orientation_error(T[:3, :3], T_target[:3, :3])
+            if pe < pos_tol and re < rot_tol:
+                return IKResult(q, True, pe, re, k + 1)
+        return IKResult(q, False, pe, re, iters)

@@ -1,0 +1,215 @@
+"""Seeded scenario generators: the paper's four cuboid arrangements.
+
+Each generator returns the initial object specs and a target name; `make_scenario` builds the
+scene and lets it settle until every object is at rest (linear < 5 mm/s, angular < 0.1 rad/s) or
+the time limit. Cuboid sides are drawn from U(70, 90) mm, density 140 kg/m³ (paper, Sec. II.B).
+
+* ``clutter`` — layered random drop of N cuboids (default 30) over a disc around the pile centre;
+* ``pyramid`` — 4×4 + 3×3 + 2×2 + 1 = 30 cuboids, each upper box over four below;
+* ``stack`` — a single column (default 10);
+* ``wall`` — 5 wide × 2 deep × 3 high = 30, target embedded (not on top, not at the ends).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from twin import physics
+from twin.compose import ObjectSpec
+from twin.errors import UsageError
+from twin.scene import Scene
+
+SIDE_RANGE = (0.070, 0.090)  # m
+GAP = 0.001  # m, initial clearance between stacked boxes
+TARGET_RGBA = (0.10, 0.10, 0.12, 1.0)  # the paper's black target cuboid
+
+
+@dataclass(frozen=True)
+class Layout:
+    objects: list[ObjectSpec]
+    target: str
+
+
+@dataclass(frozen=True)
+class ScenarioInfo:
+    generator: Callable[[np.random.Generator, int], tuple[list[ObjectSpec], list[int]]]
+    default_n: int
+    allowed_n: tuple[int, int]  # inclusive range of object counts
+
+
+def _yaw_quat(yaw: float, tilt: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float, float]:
+    """Quaternion (w,x,y,z) of R = Rz(yaw) · Rx(tilt0) · Ry(tilt1)."""
+    def q(axis: int, a: float) -> np.ndarray:
+        v = np.zeros(4)
+        v[0] = np.cos(a / 2)
+        v[1 + axis] = np.sin(a / 2)
+        return v
+
+    def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        w1, x1, y1, z1 = a
+        w2, x2, y2, z2 = b
+        return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+    r = mul(mul(q(2, yaw), q(0, tilt[0])), q(1, tilt[1]))
+    return (float(r[0]), float(r[1]), float(r[2]), float(r[3]))
+
+
+def _sides(rng: np.random.Generator) -> tuple[float, float, float]:
+    s = rng.uniform(*SIDE_RANGE, size=3)
+    return (float(s[0]), float(s[1]), float(s[2]))
+
+
+def _spec(i: int, size: tuple[float, float, float], pos: tuple[float, float, float],
+          quat: tuple[float, float, float, float], rng: np.random.Generator) -> ObjectSpec:
+    shade = float(rng.uniform(0.70, 0.95))
+    return ObjectSpec(f"box_{i:02d}", size, pos, quat, rgba=(shade, shade * 0.97, shade * 0.9, 1.0))
+
+
+def clutter(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
+    """Layered drop: layers of up to 8 boxes at rejection-sampled positions in a disc of radius
+    0.15 m, random yaw and up to 17° tilt, each layer dropped from 6 cm above the settled pile
+    below it (physics settles every layer, boxes alone, before the next is spawned)."""
+    cx, cy = physics.PILE_CENTER
+    specs: list[ObjectSpec] = []
+    layer_size, radius, min_sep = 8, 0.15, 0.128
+    top = physics.TABLE_TOP_Z
+    while len(specs) < n:
+        placed: list[np.ndarray] = []
+        layer: list[ObjectSpec] = []
+        for _ in range(min(layer_size, n - len(specs))):
+            for _ in range(500):
+                r, a = radius * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+                p = np.array([cx + r * np.cos(a), cy + r * np.sin(a)])
+                if all(np.linalg.norm(p - o) >= min_sep for o in placed):
+                    break
+            else:
+                break  # the layer is full: the rest go into the next layer
+            placed.append(p)
+            tilt = (float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3)))
+            quat = _yaw_quat(float(rng.uniform(0, 2 * np.pi)), tilt)
+            z = top + 0.04 + 0.065
+            layer.append(_spec(len(specs) + len(layer), _sides(rng), (float(p[0]), float(p[1]), z), quat, rng))
+        scene = Scene.build(specs + layer, with_robot=False)
+        scene.settle(max_time=3.0)
+        specs = [ObjectSpec(o.name, o.size, tuple(map(float, scene.pos(o.name))),
+                            tuple(map(float, scene.quat(o.name))), rgba=o.rgba) for o in specs + layer]
+        top = max(float(scene.positions()[:, 2].max()) + 0.045, physics.TABLE_TOP_Z)
+    return specs, list(range(n))
+
+
+def _grid_layer(rng: np.random.Generator, k: int, pitch: float, z_floor: np.ndarray | None,
+                start: int, centre: tuple[float, float]) -> tuple[list[ObjectSpec], np.ndarray]:
+    """A k×k layer of boxes on a grid of ``pitch`` around ``centre``; ``z_floor`` (k×k) is the
+    height each box rests on. Returns specs and the tops (k×k)."""
+    specs, tops = [], np.zeros((k, k))
+    offs = (np.arange(k) - (k - 1) / 2) * pitch
+    for a in range(k):
+        for b in range(k):
+            size = _sides(rng)
+            base = physics.TABLE_TOP_Z if z_floor is None else z_floor[a, b]
+            z = base + GAP + size[2] / 2
+            jitter = rng.uniform(-0.002, 0.002, size=2)
+            pos = (centre[0] + offs[a] + jitter[0], centre[1] + offs[b] + jitter[1], float(z))
+            quat = _yaw_quat(float(rng.uniform(-0.05, 0.05)))
+            specs.append(_spec(start + len(specs), size, pos, quat, rng))
+            tops[a, b] = z + size[2] / 2
+    return specs, tops
+
+
+def pyramid(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
+    pitch, specs, tops = 0.094, [], None
+    for k in (4, 3, 2, 1):
+        floor = None if tops is None else np.maximum.reduce(
+            [tops[:-1, :-1], tops[1:, :-1], tops[:-1, 1:], tops[1:, 1:]])
+        layer, tops = _grid_layer(rng, k, pitch, floor, len(specs), physics.PILE_CENTER)
+        specs += layer
+    return specs, list(range(len(specs)))
+
+
+def stack(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
+    specs: list[ObjectSpec] = []
+    z = physics.TABLE_TOP_Z
+    cx, cy = physics.PILE_CENTER[0] - 0.08, physics.PILE_CENTER[1]
+    for i in range(n):
+        size = _sides(rng)
+        z += GAP + size[2] / 2
+        pos = (cx + float(rng.uniform(-0.002, 0.002)), cy + float(rng.uniform(-0.002, 0.002)), z)
+        specs.append(_spec(i, size, pos, _yaw_quat(float(rng.uniform(-0.1, 0.1))), rng))
+        z += size[2] / 2
+    return specs, list(range(n))
+
+
+def wall(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
+    """5 (along y) × 2 (along x) columns, 3 high; candidates for the target: not in the top
+    layer and not at the wall's ends (embedded)."""
+    pitch_y, pitch_x, rows = 0.092, 0.092, 3
+    specs: list[ObjectSpec] = []
+    embedded = []
+    cx, cy = physics.PILE_CENTER
+    for ix in range(2):
+        for iy in range(5):
+            z = physics.TABLE_TOP_Z
+            for layer in range(rows):
+                size = _sides(rng)
+                z += GAP + size[2] / 2
+                pos = (cx + (ix - 0.5) * pitch_x + float(rng.uniform(-0.002, 0.002)),
+                       cy + (iy - 2) * pitch_y + float(rng.uniform(-0.002, 0.002)), z)
+                if layer < rows - 1 and 0 < iy < 4:
+                    embedded.append(len(specs))
+                specs.append(_spec(len(specs), size, pos, _yaw_quat(float(rng.uniform(-0.04, 0.04))), rng))
+                z += size[2] / 2
+    return specs, embedded
+
+
+SCENARIOS: dict[str, ScenarioInfo] = {
+    "clutter": ScenarioInfo(clutter, 30, (1, 40)),
+    "pyramid": ScenarioInfo(pyramid, 30, (30, 30)),
+    "stack": ScenarioInfo(stack, 10, (1, 12)),
+    "wall": ScenarioInfo(wall, 30, (30, 30)),
+}
+
+
+def layout(name: str, seed: int, n: int | None = None, target: str | None = None) -> Layout:
+    """The initial (unsettled) layout of a scenario; validates the name, count and target."""
+    if name not in SCENARIOS:
+        raise UsageError(f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}")
+    info = SCENARIOS[name]
+    n = info.default_n if n is None else n
+    lo, hi = info.allowed_n
+    if not lo <= n <= hi:
+        raise UsageError(f"scenario {name!r} supports {lo}..{hi} objects, got {n}")
+    rng = np.random.default_rng(seed)
+    specs, candidates = info.generator(rng, n)
+    names = [s.name for s in specs]
+    if target is None:
+        target = names[int(candidates[int(rng.integers(len(candidates)))])]
+    elif target not in names:
+        raise UsageError(f"unknown target {target!r}; objects are {names[0]} .. {names[-1]}")
+    specs = [s if s.name != target else ObjectSpec(s.name, s.size, s.pos, s.quat, rgba=TARGET_RGBA)
+             for s in specs]
+    return Layout(specs, target)
+
+
+@dataclass
+class Scenario:
+    """A built and settled scenario."""
+
+    name: str
+    seed: int
+    scene: Scene
+    target: str
+    settled: bool
+    settle_time_s: float
+
+
+def make_scenario(name: str, seed: int, n: int | None = None, target: str | None = None,
+                  with_robot: bool = True, sleep: bool = False, max_settle_s: float = 6.0) -> Scenario:
+    """Build and settle a scenario."""
+    lay = layout(name, seed, n, target)
+    scene = Scene.build(lay.objects, with_robot=with_robot, sleep=sleep)
+    settled, t = scene.settle(max_time=max_settle_s)
+    return Scenario(name, seed, scene, lay.target, settled, t)

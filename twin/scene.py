@@ -1,0 +1,208 @@
+"""The twin at run time: a compiled scene with named objects, stepping, snapshots and settling.
+
+`Scene` owns one `mujoco.MjModel` / `mujoco.MjData`. Objects are free bodies; their poses are
+read from ``data.xpos`` / ``data.xquat`` (world = UR base frame, m, quaternion w-x-y-z).
+Controllers (the sim gripper, the arm servo interpolator) register an ``update(t)`` callable that
+runs before every physics step, so commands progress whoever steps the physics.
+
+Deleting an object (the paper's removal) parks it far from the cell with collisions and gravity
+off, so the model keeps its size and snapshots stay valid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from twin import physics
+from twin.compose import (
+    ARM_PREFIX,
+    GRIPPER_PREFIX,
+    ObjectSpec,
+    arm_home_qpos,
+    compile_model,
+    compose,
+)
+from twin.errors import UsageError
+from twin.interface import JOINT_NAMES, Box
+
+PARK_Z = -5.0  # m, where deleted objects are parked (below the floor, out of everything)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Full physics state (mjSTATE_INTEGRATION) plus which objects are removed."""
+
+    state: np.ndarray
+    removed: frozenset[str]
+
+
+class Scene:
+    """A compiled twin scene. Build with `Scene.build(objects)`."""
+
+    def __init__(self, model: mujoco.MjModel, objects: list[ObjectSpec], with_robot: bool) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.specs = {o.name: o for o in objects}
+        self.object_names: list[str] = [o.name for o in objects]
+        self.with_robot = with_robot
+        self._body = {n: model.body(n).id for n in self.object_names}
+        self._qadr = {n: int(model.jnt_qposadr[model.body_jntadr[b]]) for n, b in self._body.items()}
+        self._vadr = {n: int(model.jnt_dofadr[model.body_jntadr[b]]) for n, b in self._body.items()}
+        self._geoms = {
+            n: [g for g in range(model.ngeom) if model.geom_bodyid[g] == b] for n, b in self._body.items()
+        }
+        self._contype = model.geom_contype.copy()
+        self._conaff = model.geom_conaffinity.copy()
+        self.removed: set[str] = set()
+        self.controllers: list[Callable[[float], None]] = []
+        self._state_size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION)
+        if with_robot:
+            self.arm_qadr = np.array([model.jnt_qposadr[model.joint(ARM_PREFIX + j).id] for j in JOINT_NAMES])
+            self.arm_dofadr = np.array([model.jnt_dofadr[model.joint(ARM_PREFIX + j).id] for j in JOINT_NAMES])
+            self.arm_actuators = np.array([model.actuator(ARM_PREFIX + j).id for j in JOINT_NAMES])
+            home = arm_home_qpos()
+            self.data.qpos[self.arm_qadr] = home
+            self.data.ctrl[self.arm_actuators] = home
+        mujoco.mj_forward(model, self.data)
+
+    @classmethod
+    def build(cls, objects: list[ObjectSpec], with_robot: bool = True, sleep: bool = False) -> Scene:
+        names = [o.name for o in objects]
+        if len(set(names)) != len(names):
+            raise UsageError("object names must be unique")
+        return cls(compile_model(compose(objects, with_robot=with_robot, sleep=sleep)), objects, with_robot)
+
+    # ---- stepping -------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def step(self, n: int = 1) -> None:
+        """Advance physics ``n`` steps, running every controller's ``update(t)`` before each."""
+        m, d = self.model, self.data
+        if not self.controllers:
+            mujoco.mj_step(m, d, n)
+            return
+        for _ in range(n):
+            for update in self.controllers:
+                update(d.time)
+            mujoco.mj_step(m, d)
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised so far, by name (empty when clean)."""
+        out = {}
+        for i in range(mujoco.mjtWarning.mjNWARNING):
+            count = int(self.data.warning[i].number)
+            if count:
+                out[mujoco.mjtWarning(i).name] = count
+        return out
+
+    # ---- objects --------------------------------------------------------------------------
+    @property
+    def present(self) -> list[str]:
+        """Objects still in the cell, in scene order."""
+        return [n for n in self.object_names if n not in self.removed]
+
+    def check_object(self, name: str) -> None:
+        if name not in self._body:
+            raise UsageError(f"unknown object {name!r}; objects are {self.object_names[0]} .. {self.object_names[-1]}")
+        if name in self.removed:
+            raise UsageError(f"object {name!r} was already removed")
+
+    def body_id(self, name: str) -> int:
+        return self._body[name]
+
+    def geom_ids(self, name: str) -> list[int]:
+        return self._geoms[name]
+
+    def pos(self, name: str) -> np.ndarray:
+        return self.data.xpos[self._body[name]].copy()
+
+    def quat(self, name: str) -> np.ndarray:
+        return self.data.xquat[self._body[name]].copy()
+
+    def positions(self, names: Iterable[str] | None = None) -> np.ndarray:
+        names = self.present if names is None else list(names)
+        return np.array([self.data.xpos[self._body[n]] for n in names]).reshape(-1, 3)
+
+    def true_boxes(self, names: Iterable[str] | None = None) -> list[Box]:
+        """Ground-truth boxes of the given (default: present) objects."""
+        names = self.present if names is None else list(names)
+        return [Box(n, self.pos(n), np.array(self.specs[n].size), self.quat(n)) for n in names]
+
+    def velocities(self, names: Iterable[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Linear (m/s) and angular (rad/s) speed of each object."""
+        names = self.present if names is None else list(names)
+        q = self.data.qvel
+        lin = np.array([np.linalg.norm(q[self._vadr[n]: self._vadr[n] + 3]) for n in names])
+        ang = np.array([np.linalg.norm(q[self._vadr[n] + 3: self._vadr[n] + 6]) for n in names])
+        return lin, ang
+
+    def at_rest(self, lin_tol: float = physics.REST_LINEAR, ang_tol: float = physics.REST_ANGULAR) -> bool:
+        if not self.present:
+            return True
+        lin, ang = self.velocities()
+        return bool(np.all(lin < lin_tol) and np.all(ang < ang_tol))
+
+    def settle(self, max_time: float = 6.0, min_time: float = 0.3, check_every: int = 25) -> tuple[bool, float]:
+        """Step until every present object is at rest (checked every ``check_every`` steps after
+        ``min_time``) or ``max_time`` of simulated time; returns (settled, seconds simulated)."""
+        t0 = self.time
+        while True:
+            self.step(check_every)
+            elapsed = self.time - t0
+            if elapsed >= min_time and self.at_rest():
+                return True, elapsed
+            if elapsed >= max_time:
+                return False, elapsed
+
+    def delete(self, name: str) -> None:
+        """Take an object out of the cell (the paper's removal): park it, no contacts, no gravity."""
+        self.check_object(name)
+        self.removed.add(name)
+        self._apply_removed()
+
+    def _apply_removed(self) -> None:
+        m, d = self.model, self.data
+        m.geom_contype[:] = self._contype
+        m.geom_conaffinity[:] = self._conaff
+        m.body_gravcomp[list(self._body.values())] = 0.0
+        for k, name in enumerate(sorted(self.removed)):
+            g = self._geoms[name]
+            m.geom_contype[g] = 0
+            m.geom_conaffinity[g] = 0
+            m.body_gravcomp[self._body[name]] = 1.0
+            q = self._qadr[name]
+            if d.qpos[q + 2] > PARK_Z + 1.0:
+                d.qpos[q: q + 7] = [10.0 + 0.2 * k, 0.0, PARK_Z, 1.0, 0.0, 0.0, 0.0]
+                d.qvel[self._vadr[name]: self._vadr[name] + 6] = 0.0
+        mujoco.mj_forward(m, d)
+
+    # ---- snapshots ------------------------------------------------------------------------
+    def snapshot(self) -> Snapshot:
+        state = np.empty(self._state_size)
+        mujoco.mj_getState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        return Snapshot(state, frozenset(self.removed))
+
+    def restore(self, snap: Snapshot) -> None:
+        mujoco.mj_setState(self.model, self.data, snap.state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.removed = set(snap.removed)
+        self._apply_removed()
+        mujoco.mj_setState(self.model, self.data, snap.state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+
+    # ---- robot ----------------------------------------------------------------------------
+    @property
+    def gripper_prefix(self) -> str:
+        return GRIPPER_PREFIX
+
+    @property
+    def arm_prefix(self) -> str:
+        return ARM_PREFIX
+
+    def table_height(self) -> float:
+        return physics.TABLE_TOP_Z

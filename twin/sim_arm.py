@@ -1,0 +1,216 @@
+"""`SimArm`: the UR5e of the twin behind the `twin.interface.Arm` protocol.
+
+A motion is planned first, then executed. Planning is kinematic (`twin.ik.ArmIK`): ``move_j``
+interpolates in joint space on UR's trapezoid; ``move_l`` walks the straight TCP line
+``p(s) = p0 + s (p1 − p0)``, ``R(s) = R0 exp(s log(R0ᵀ R1))`` with ``s`` on a trapezoid over the
+path length, one differential-IK tick per ``control_dt`` with joint, velocity and collision
+limits. A plan that strays from the line by more than ``line_tol`` or ends away from the goal is
+refused with a typed failure before anything moves. Execution plays the joint plan to the
+position servos (linear between ticks, every physics step) while the physics runs, then waits
+for the servos to converge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin import interface as itf
+from twin.ik import ArmIK
+from twin.interface import MotionFailure, MotionRejected, MotionResult
+from twin.profiles import joint_trajectory, trapezoid
+from twin.scene import Scene
+from twin.transforms import (
+    T_to_pose,
+    matrix_to_rotvec,
+    orientation_error,
+    pose_to_T,
+    rotvec_to_matrix,
+)
+from twin.ur_kinematics import JOINT_LOWER, JOINT_UPPER
+
+ROT_LEVER = 0.15  # m; a rotation of θ counts as θ·ROT_LEVER of path length for the profile
+
+
+@dataclass
+class Plan:
+    """Joint targets ``q[k]`` at times ``k·dt`` (s) and the TCP path they realise."""
+
+    dt: float
+    q: np.ndarray  # (K, 6)
+    tcp_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (K, 3)
+
+    @property
+    def duration(self) -> float:
+        return (len(self.q) - 1) * self.dt
+
+    def at(self, t: float) -> np.ndarray:
+        x = min(max(t / self.dt, 0.0), len(self.q) - 1.0)
+        k = min(int(x), len(self.q) - 2) if len(self.q) > 1 else 0
+        if len(self.q) == 1:
+            return self.q[0]
+        a = x - k
+        return (1 - a) * self.q[k] + a * self.q[k + 1]
+
+
+def _check_speed(speed: float, accel: float, vmax: float, amax: float, unit: str) -> None:
+    if not (np.isfinite(speed) and 0 < speed <= vmax):
+        raise MotionRejected(f"speed {speed} {unit}/s outside (0, {vmax}]")
+    if not (np.isfinite(accel) and 0 < accel <= amax):
+        raise MotionRejected(f"acceleration {accel} {unit}/s² outside (0, {amax}]")
+
+
+class SimArm:
+    """Implements `twin.interface.Arm` on a `Scene` (which must contain the robot)."""
+
+    def __init__(self, scene: Scene, control_dt: float = 0.01, line_tol: float = 0.002,
+                 goal_tol: float = 0.001, settle_tol: float = 0.0005, settle_max_s: float = 0.5) -> None:
+        if not scene.with_robot:
+            raise ValueError("SimArm needs a scene with the robot")
+        self.scene = scene
+        self.ik = ArmIK(list(scene.specs.values()), scene.data.qpos[scene.arm_qadr].copy())
+        self.control_dt, self.line_tol, self.goal_tol = control_dt, line_tol, goal_tol
+        self.settle_tol, self.settle_max_s = settle_tol, settle_max_s
+        self._site = scene.model.site(scene.gripper_prefix + "tcp").id
+        self.q_cmd = scene.data.qpos[scene.arm_qadr].copy()
+        self._plan: Plan | None = None
+        self._t0 = 0.0
+        self.ignore: set[str] = set()  # objects that are not obstacles (the one being grasped)
+        self.last_plan: Plan | None = None
+        self.ik_time_s = 0.0  # wall time spent planning (for benchmarks)
+        scene.controllers.append(self.update)
+
+    # ---- state ----------------------------------------------------------------------------
+    def actual_q(self) -> np.ndarray:
+        return self.scene.data.qpos[self.scene.arm_qadr].copy()
+
+    def T_base_tcp(self) -> np.ndarray:
+        d = self.scene.data
+        T = np.eye(4)
+        T[:3, :3] = d.site_xmat[self._site].reshape(3, 3)
+        T[:3, 3] = d.site_xpos[self._site]
+        return T
+
+    def actual_tcp_pose(self) -> np.ndarray:
+        return T_to_pose(self.T_base_tcp())
+
+    def update(self, t: float) -> None:
+        """Scene controller: feed the servo targets of the running plan (or hold q_cmd)."""
+        if self._plan is not None:
+            self.q_cmd = self._plan.at(t - self._t0)
+        self.scene.data.ctrl[self.scene.arm_actuators] = self.q_cmd
+
+    def stop(self) -> None:
+        """Hold the current commanded position (a plan in progress is dropped)."""
+        self._plan = None
+
+    # ---- motions --------------------------------------------------------------------------
+    def move_j(self, q: np.ndarray | list[float], speed: float = itf.DEFAULT_JOINT_SPEED,
+               accel: float = itf.DEFAULT_JOINT_ACCEL) -> MotionResult:
+        q = np.asarray(q, float)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise MotionRejected(f"move_j needs 6 finite joint angles, got {q.tolist()}")
+        _check_speed(speed, accel, itf.MAX_JOINT_SPEED, itf.MAX_JOINT_ACCEL, "rad")
+        if np.any(q < JOINT_LOWER) or np.any(q > JOINT_UPPER):
+            msg = f"target {np.round(q, 3).tolist()} beyond joint limits"
+            return MotionResult.failed(MotionFailure.JOINT_LIMIT, msg)
+        duration, q_at = joint_trajectory(self.q_cmd, q, speed, accel)
+        n = max(int(np.ceil(duration / self.control_dt)), 1)
+        qs = np.array([q_at(k * duration / n) for k in range(n + 1)])
+        plan = Plan(duration / n if duration > 0 else self.control_dt, qs)
+        plan.tcp_path = np.array([self.ik.tcp(x)[:3, 3] for x in qs[:: max(1, n // 50)]])
+        return self._execute(plan, self.ik.tcp(q))
+
+    def move_l(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_TOOL_SPEED,
+               accel: float = itf.DEFAULT_TOOL_ACCEL) -> MotionResult:
+        pose = np.asarray(pose, float)
+        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            raise MotionRejected(f"move_l needs a pose [x, y, z, rx, ry, rz], got {pose.tolist()}")
+        _check_speed(speed, accel, itf.MAX_TOOL_SPEED, itf.MAX_TOOL_ACCEL, "m")
+        plan_or_fail = self.plan_line(pose_to_T(pose), speed, accel)
+        if isinstance(plan_or_fail, MotionResult):
+            return plan_or_fail
+        return self._execute(plan_or_fail, pose_to_T(pose))
+
+    def plan_line(self, T_goal: np.ndarray, speed: float, accel: float) -> Plan | MotionResult:
+        """Kinematic plan of a straight TCP line from the commanded pose to ``T_goal``."""
+        import time
+
+        t_wall = time.perf_counter()
+        try:
+            ik = self.ik
+            poses = {n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}
+            ik.set_obstacles(poses, self.ignore)
+            T0 = ik.tcp(self.q_cmd)
+            p0, p1 = T0[:3, 3], T_goal[:3, 3]
+            w = matrix_to_rotvec(T0[:3, :3].T @ T_goal[:3, :3])
+            length = max(float(np.linalg.norm(p1 - p0)), float(np.linalg.norm(w)) * ROT_LEVER)
+            prof = trapezoid(length, speed, accel)
+            n = max(int(np.ceil(prof.duration / self.control_dt)), 1)
+            dt = prof.duration / n if prof.duration > 0 else self.control_dt
+            q = self.q_cmd.copy()
+            qs, path = [q.copy()], [p0.copy()]
+            for k in range(1, n + 1):
+                s = prof.s(k * dt) / length if length > 0 else 1.0
+                Tk = np.eye(4)
+                Tk[:3, :3] = T0[:3, :3] @ rotvec_to_matrix(s * w)
+                Tk[:3, 3] = p0 + s * (p1 - p0)
+                q = ik.step(q, Tk, dt)
+                T = ik.tcp(q)
+                dev = float(np.linalg.norm(T[:3, 3] - Tk[:3, 3]))
+                if dev > self.line_tol:
+                    free = ik.step(qs[-1], Tk, dt, collisions=False)
+                    blocked = float(np.linalg.norm(ik.tcp(free)[:3, 3] - Tk[:3, 3])) < dev * 0.5
+                    why = MotionFailure.COLLISION if blocked else MotionFailure.UNREACHABLE
+                    return MotionResult.failed(why, f"line leaves the path by {dev * 1000:.1f} mm at s={s:.2f}")
+                qs.append(q.copy())
+                path.append(T[:3, 3].copy())
+            res = ik.solve(T_goal, q, iters=60, dt=dt if dt > 0 else self.control_dt)
+            if not res.ok and (res.pos_err > self.goal_tol or res.rot_err > np.radians(0.5)):
+                msg = f"goal missed by {res.pos_err * 1000:.1f} mm / {np.degrees(res.rot_err):.2f}°"
+                return MotionResult.failed(MotionFailure.UNREACHABLE, msg)
+            qs[-1] = res.q
+            if np.any(res.q < JOINT_LOWER) or np.any(res.q > JOINT_UPPER):
+                return MotionResult.failed(MotionFailure.JOINT_LIMIT, "the line needs a joint beyond its limit")
+            return Plan(dt if dt > 0 else self.control_dt, np.array(qs), np.array(path))
+        finally:
+            self.ik_time_s += time.perf_counter() - t_wall
+
+    def _execute(self, plan: Plan, T_goal: np.ndarray) -> MotionResult:
+        sc = self.scene
+        self.last_plan = plan
+        t_start = sc.time
+        self._plan, self._t0 = plan, sc.time
+        steps = int(np.ceil(plan.duration / sc.model.opt.timestep))
+        sc.step(steps)
+        self._plan = None
+        self.q_cmd = plan.q[-1].copy()
+        # Wait for the servos to converge on the goal (bounded).
+        t_end = sc.time + self.settle_max_s
+        while sc.time < t_end:
+            err = np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3])
+            if err < self.settle_tol and np.max(np.abs(sc.data.qvel[sc.arm_dofadr])) < 0.01:
+                break
+            sc.step(5)
+        err = float(np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3]))
+        rot = orientation_error(self.T_base_tcp()[:3, :3], T_goal[:3, :3])
+        duration = sc.time - t_start
+        if err > 0.005 or rot > np.radians(2.0):
+            msg = f"TCP blocked {err * 1000:.1f} mm / {np.degrees(rot):.1f}° from the goal"
+            return MotionResult.failed(MotionFailure.COLLISION, msg, duration)
+        return MotionResult.success(duration)
+
+    def contacts_with(self, geoms: set[int]) -> int:
+        """Number of active contacts between the robot and the given geoms."""
+        d, m = self.scene.data, self.scene.model
+        count = 0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 in geoms or c.geom2 in geoms:
+                b1 = m.body(m.geom_bodyid[c.geom1]).name
+                b2 = m.body(m.geom_bodyid[c.geom2]).name
+                if b1.startswith(self.scene.arm_prefix) or b2.startswith(self.scene.arm_prefix):
+                    count += 1
+        return count
+
