@@ -155,10 +155,10 @@ class Scene:
         while True:
             self.step(check_every)
             elapsed = self.time - t0
-            if elapsed >= min_time and self.at_rest():
-                return True, elapsed
-            if elapsed >= max_time:
-                return False, elapsed
+            done = elapsed >= min_time and self.at_rest()
+            if done or elapsed >= max_time:
+                mujoco.mj_forward(self.model, self.data)  # poses of the current qpos
+                return done, elapsed
 
     def delete(self, name: str) -> None:
         """Take an object out of the cell (the paper's removal): park it, no contacts, no gravity."""

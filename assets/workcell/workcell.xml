@@ -34,7 +34,7 @@
       <geom name="leg_4" type="box" size="0.03 0.03 0.355" pos="0.95 0.75 -0.695" material="metal"/>
       <geom name="pedestal" type="cylinder" size="0.09 0.15" pos="0 0 -0.15" material="metal"/>
     </body>
-    <body name="bin" pos="0.10 -0.50 -0.30" childclass="workcell">
+    <body name="bin" pos="0.08 -0.60 -0.30" childclass="workcell">
       <geom name="bin_floor" type="box" size="0.16 0.16 0.005" pos="0 0 0.005" material="bin"/>
       <geom name="bin_wall_px" type="box" size="0.005 0.16 0.075" pos="0.155 0 0.075" material="bin"/>
       <geom name="bin_wall_nx" type="box" size="0.005 0.16 0.075" pos="-0.155 0 0.075" material="bin"/>

@@ -1,0 +1,27 @@
+"""Shared fixtures: offscreen rendering and settled scenarios cached per test session."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest  # noqa: E402
+
+from twin.scenarios import Scenario, make_scenario  # noqa: E402
+
+_CACHE: dict[tuple, Scenario] = {}
+
+
+@pytest.fixture(scope="session")
+def scenario_factory():
+    """Return settled scenarios (cached): call as ``factory(name, seed, with_robot=False)``.
+    Tests must not mutate a cached scene unless they snapshot/restore it."""
+
+    def get(name: str, seed: int = 0, with_robot: bool = False, **kw) -> Scenario:
+        key = (name, seed, with_robot, tuple(sorted(kw.items())))
+        if key not in _CACHE:
+            _CACHE[key] = make_scenario(name, seed, with_robot=with_robot, **kw)
+        return _CACHE[key]
+
+    return get

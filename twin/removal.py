@@ -1,0 +1,103 @@
+"""Remove one object from a twin scene and measure what the rest of the pile did.
+
+Two modes share one outcome record:
+
+* ``physical`` — the UR5e and 3F run the removal skill (`twin.skill.remove_object`); once the
+  object lies in the bin it is taken out of the cell (so the bin never overflows);
+* ``delete`` — the paper's mode: the object is deleted from the scene.
+
+Then the remaining objects settle again and the disturbance is measured on ground truth:
+``D_total = Σ_i ‖c_i^post − c_i^pre‖`` over the other objects (m) and ``O_d`` = the number of them
+displaced by more than ``moved_threshold`` (default 1 cm). The reward of the critic is
+``-O_d - 0.1·D_total`` (paper, Sec. II.D).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin.interface import Box
+from twin.scene import Scene
+from twin.skill import SkillParams, SkillResult, remove_object
+
+MODES = ("physical", "delete")
+REWARD_DISTURBANCE_WEIGHT = 0.1
+
+
+@dataclass
+class RemovalOutcome:
+    object: str
+    mode: str
+    success: bool
+    outcome: str  # "success" or the failure reason
+    disturbance_m: float
+    moved: int
+    moved_names: list[str] = field(default_factory=list)
+    settled: bool = True
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    message: str = ""
+    measured: str = "ground-truth centroids of the other objects before the removal and after they settle again"
+
+    @property
+    def reward(self) -> float:
+        return -float(self.moved) - REWARD_DISTURBANCE_WEIGHT * self.disturbance_m
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["reward"] = self.reward
+        return out
+
+
+def measure(scene: Scene, before: dict[str, np.ndarray], threshold: float) -> tuple[float, list[str]]:
+    """Sum of centroid displacements of the objects in ``before`` (still present) and the names
+    of those displaced by more than ``threshold``."""
+    total, moved = 0.0, []
+    for name, p0 in before.items():
+        if name in scene.removed:
+            continue
+        d = float(np.linalg.norm(scene.pos(name) - p0))
+        total += d
+        if d > threshold:
+            moved.append(name)
+    return total, moved
+
+
+def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle_s: float = 3.0) -> RemovalOutcome:
+    scene.check_object(name)
+    t_wall, t_sim = time.perf_counter(), scene.time
+    before = {n: scene.pos(n) for n in scene.present if n != name}
+    scene.delete(name)
+    settled, _ = scene.settle(max_time=settle_s)
+    total, moved = measure(scene, before, moved_threshold)
+    return RemovalOutcome(name, "delete", True, "success", total, len(moved), moved, settled,
+                          scene.time - t_sim, time.perf_counter() - t_wall)
+
+
+def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | None = None,
+                    others: list[Box] | None = None, params: SkillParams | None = None,
+                    moved_threshold: float = 0.01, settle_s: float = 3.0) -> tuple[RemovalOutcome, SkillResult]:
+    """Run the removal skill on the twin. ``box``/``others`` are the estimates the skill plans
+    with (ground truth when omitted)."""
+    scene.check_object(name)
+    t_wall, t_sim = time.perf_counter(), scene.time
+    box = box if box is not None else scene.true_boxes([name])[0]
+    others = others if others is not None else scene.true_boxes([n for n in scene.present if n != name])
+    before = {n: scene.pos(n) for n in scene.present if n != name}
+    arm.ignore = {name}
+    try:
+        res = remove_object(arm, gripper, box, others, params, track=lambda: scene.pos(name))
+    finally:
+        arm.ignore = set()
+    if res.success:
+        scene.delete(name)
+    settled, _ = scene.settle(max_time=settle_s)
+    total, moved = measure(scene, before, moved_threshold)
+    outcome = RemovalOutcome(name, "physical", res.success, "success" if res.success else res.reason, total,
+                             len(moved), moved, settled, scene.time - t_sim, time.perf_counter() - t_wall,
+                             res.message)
+    return outcome, res
