@@ -22,6 +22,7 @@ from twin.errors import UsageError
 COMMANDS: dict[str, tuple[str, str]] = {
     # name: (module:function that adds arguments, module:function that runs)
     "scene": ("twin.commands.scene:add_args", "twin.commands.scene:run"),
+    "remove": ("twin.commands.remove:add_args", "twin.commands.remove:run"),
     "bench": ("twin.commands.bench:add_args", "twin.commands.bench:run"),
 }
 

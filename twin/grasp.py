@@ -125,7 +125,8 @@ def finger_volumes(T_base_tcp: np.ndarray, gap: float, top: float, params: Grasp
     for side, width in ((+1.0, params.finger_width_a), (-1.0, params.finger_width_bc)):
         c = p + side * off * R[:, 0]
         c[2] = zc
-        half = np.array([0.5 * params.finger_thickness + params.clearance, 0.5 * width + params.clearance, 0.5 * height])
+        c_ = params.clearance
+        half = np.array([0.5 * params.finger_thickness + c_, 0.5 * width + c_, 0.5 * height])
         vols.append(OBB(c, R, half))
     return tuple(vols)
 

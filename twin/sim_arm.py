@@ -78,6 +78,7 @@ class SimArm:
         self._t0 = 0.0
         self.ignore: set[str] = set()  # objects that are not obstacles (the one being grasped)
         self.last_plan: Plan | None = None
+        self.executed: list[tuple[float, Plan]] = []  # (start sim time, plan) of every motion run
         self.ik_time_s = 0.0  # wall time spent planning (for benchmarks)
         scene.controllers.append(self.update)
 
@@ -181,6 +182,7 @@ class SimArm:
         sc = self.scene
         self.last_plan = plan
         t_start = sc.time
+        self.executed.append((t_start, plan))
         self._plan, self._t0 = plan, sc.time
         steps = int(np.ceil(plan.duration / sc.model.opt.timestep))
         sc.step(steps)

@@ -1,0 +1,61 @@
+"""`Rig`: a settled scenario with the sim arm and gripper wired to its scene — the twin as one
+object that commands, the gym environment and the emulators build on."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from twin.errors import UsageError
+from twin.grasp import top_z
+from twin.interface import Box, GripperMode
+from twin.removal import MODES, RemovalOutcome, remove_delete, remove_physical
+from twin.scenarios import Scenario, make_scenario
+from twin.scene import Scene
+from twin.sim_arm import SimArm
+from twin.sim_gripper import SimGripper
+from twin.skill import SkillParams, SkillResult
+
+
+@dataclass
+class Rig:
+    scenario: Scenario
+    arm: SimArm
+    gripper: SimGripper
+    last_skill: SkillResult | None = None
+
+    @property
+    def scene(self) -> Scene:
+        return self.scenario.scene
+
+    @classmethod
+    def from_scenario(cls, sc: Scenario, activate: bool = True) -> Rig:
+        scene = sc.scene
+        arm = SimArm(scene)
+        gripper = SimGripper(scene.model, scene.data, scene.gripper_prefix, scene.step)
+        scene.controllers.append(gripper.update)
+        if activate:
+            gripper.activate()
+            gripper.set_mode(GripperMode.PINCH)
+        return cls(sc, arm, gripper)
+
+    @classmethod
+    def build(cls, scenario: str, seed: int, n: int | None = None, target: str | None = None) -> Rig:
+        return cls.from_scenario(make_scenario(scenario, seed, n, target, with_robot=True))
+
+    def top_object(self) -> str:
+        """The present object whose highest point is highest."""
+        boxes = self.scene.true_boxes()
+        if not boxes:
+            raise UsageError("the scene holds no objects")
+        return max(boxes, key=top_z).name
+
+    def remove(self, name: str, mode: str = "physical", box: Box | None = None, others: list[Box] | None = None,
+               params: SkillParams | None = None, moved_threshold: float = 0.01) -> RemovalOutcome:
+        """Remove ``name`` in ``mode`` (``physical`` or ``delete``) and report the outcome."""
+        if mode not in MODES:
+            raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
+        if mode == "delete":
+            return remove_delete(self.scene, name, moved_threshold)
+        outcome, self.last_skill = remove_physical(self.scene, self.arm, self.gripper, name, box, others, params,
+                                                   moved_threshold)
+        return outcome
