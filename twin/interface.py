@@ -20,7 +20,7 @@ Gripper conventions (Robotiq 3-Finger, Modbus register semantics):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum, IntEnum
+from enum import IntEnum, StrEnum
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -48,7 +48,7 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 
 
-class MotionFailure(str, Enum):
+class MotionFailure(StrEnum):
     """Why a motion was not (fully) executed. Values are stable strings for JSON."""
 
     UNREACHABLE = "unreachable"  # IK cannot reach the target (workspace, singularity)

@@ -26,6 +26,7 @@ from twin.skill import SkillParams, SkillResult, remove_object
 
 MODES = ("physical", "delete")
 REWARD_DISTURBANCE_WEIGHT = 0.1
+KEEP_AWAKE_S = 0.5  # s after a removal during which sleeping objects are re-woken (see Scene.settle)
 
 
 @dataclass
@@ -72,7 +73,7 @@ def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle
     t_wall, t_sim = time.perf_counter(), scene.time
     before = {n: scene.pos(n) for n in scene.present if n != name}
     scene.delete(name)
-    settled, _ = scene.settle(max_time=settle_s)
+    settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
     total, moved = measure(scene, before, moved_threshold)
     return RemovalOutcome(name, "delete", True, "success", total, len(moved), moved, settled,
                           scene.time - t_sim, time.perf_counter() - t_wall)
@@ -95,7 +96,7 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | 
         arm.ignore = set()
     if res.success:
         scene.delete(name)
-    settled, _ = scene.settle(max_time=settle_s)
+    settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
     total, moved = measure(scene, before, moved_threshold)
     outcome = RemovalOutcome(name, "physical", res.success, "success" if res.success else res.reason, total,
                              len(moved), moved, settled, scene.time - t_sim, time.perf_counter() - t_wall,

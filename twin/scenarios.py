@@ -207,7 +207,7 @@ class Scenario:
 
 
 def make_scenario(name: str, seed: int, n: int | None = None, target: str | None = None,
-                  with_robot: bool = True, sleep: bool = False, max_settle_s: float = 6.0) -> Scenario:
+                  with_robot: bool = True, sleep: bool = True, max_settle_s: float = 6.0) -> Scenario:
     """Build and settle a scenario."""
     lay = layout(name, seed, n, target)
     scene = Scene.build(lay.objects, with_robot=with_robot, sleep=sleep)

@@ -57,6 +57,10 @@ class Scene:
         }
         self._contype = model.geom_contype.copy()
         self._conaff = model.geom_conaffinity.copy()
+        self._obj_tree = np.array([model.body_treeid[b] for b in self._body.values()], dtype=int)
+        self._obj_dofs = np.array([[self._vadr[n] + k for k in range(6)] for n in self.object_names], dtype=int)
+        self._obj_dofs = self._obj_dofs.reshape(-1, 6)
+        self._present_mask = np.ones(len(self.object_names), bool)
         self.removed: set[str] = set()
         self.controllers: list[Callable[[float], None]] = []
         self._state_size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION)
@@ -148,10 +152,18 @@ class Scene:
         lin, ang = self.velocities()
         return bool(np.all(lin < lin_tol) and np.all(ang < ang_tol))
 
-    def settle(self, max_time: float = 6.0, min_time: float = 0.3, check_every: int = 25) -> tuple[bool, float]:
+    def settle(self, max_time: float = 6.0, min_time: float = 0.3, check_every: int = 25,
+               keep_awake_s: float = 0.0) -> tuple[bool, float]:
         """Step until every present object is at rest (checked every ``check_every`` steps after
-        ``min_time``) or ``max_time`` of simulated time; returns (settled, seconds simulated)."""
+        ``min_time``) or ``max_time`` of simulated time; returns (settled, seconds simulated).
+
+        With sleeping enabled, ``keep_awake_s`` re-wakes any object that falls asleep during the
+        first seconds: a box that starts to tip from rest accelerates so slowly that MuJoCo would
+        put it back to sleep before it moves (measured: a leaning box slept again after 9 steps)."""
         t0 = self.time
+        while self.time - t0 < keep_awake_s:
+            self.wake(only_asleep=True)
+            self.step(1)
         while True:
             self.step(check_every)
             elapsed = self.time - t0
@@ -161,16 +173,35 @@ class Scene:
                 return done, elapsed
 
     def delete(self, name: str) -> None:
-        """Take an object out of the cell (the paper's removal): park it, no contacts, no gravity."""
+        """Take an object out of the cell (the paper's removal): park it, no contacts, no gravity;
+        then wake every object so the pile responds to the lost support (see `wake`)."""
         self.check_object(name)
         self.removed.add(name)
         self._apply_removed()
+        self.wake()
+
+    def wake(self, only_asleep: bool = False) -> None:
+        """Wake sleeping objects (MuJoCo wakes a tree whose qvel is written non-zero bytewise;
+        -0.0 wakes it without changing the physics)."""
+        if not self.sleep_enabled:
+            return
+        trees = self._obj_tree
+        mask = self.data.tree_asleep[trees] >= 0 if only_asleep else np.ones(len(trees), bool)
+        mask &= self._present_mask
+        if mask.any():
+            dofs = self._obj_dofs[mask].ravel()
+            self.data.qvel[dofs] = np.where(self.data.qvel[dofs] == 0.0, -0.0, self.data.qvel[dofs])
+
+    @property
+    def sleep_enabled(self) -> bool:
+        return bool(self.model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP)
 
     def _apply_removed(self) -> None:
         m, d = self.model, self.data
         m.geom_contype[:] = self._contype
         m.geom_conaffinity[:] = self._conaff
         m.body_gravcomp[list(self._body.values())] = 0.0
+        self._present_mask = np.array([n not in self.removed for n in self.object_names], bool)
         for k, name in enumerate(sorted(self.removed)):
             g = self._geoms[name]
             m.geom_contype[g] = 0

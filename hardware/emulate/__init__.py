@@ -1,0 +1,1 @@
+"""Protocol emulators that serve the twin as hardware (Modbus gripper, UR controller)."""

@@ -1,0 +1,145 @@
+"""Critic weights on disk: a small ``.pt`` file plus a human-readable ``.json`` beside it.
+
+The ``.pt`` is self-contained: ``torch.save({"format", "metadata", "state_dict"})``, loaded with
+``weights_only=True`` (no pickled code). The ``.json`` sidecar repeats the metadata for people
+and READMEs; loading reads the ``.pt`` only. Both are written to a temp file and renamed.
+
+Metadata: ``n_max``, ``n_features`` (F, without the mask column), ``feature_names``,
+``hidden``, ``activation``, ``command`` (the training command), ``seed``, ``removal_mode``
+(``delete`` or ``physical``), ``gamma``, ``steps`` and free-form ``extra``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from policies.critic import Critic
+from twin.errors import UsageError
+
+FORMAT = "clutternav-critic/1"
+SHIPPED_DIR = Path(__file__).resolve().parent / "weights"
+
+
+@dataclass(frozen=True)
+class CriticMeta:
+    """What a critic was trained on and how; stored with its weights."""
+
+    n_max: int
+    n_features: int
+    hidden: tuple[int, int] = (256, 256)
+    activation: str = "relu"
+    feature_names: tuple[str, ...] = ()
+    command: str = ""
+    seed: int | None = None
+    removal_mode: str = "unknown"
+    gamma: float = 0.0
+    steps: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["hidden"] = list(self.hidden)
+        data["feature_names"] = list(self.feature_names)
+        return data
+
+    @staticmethod
+    def from_json(data: dict[str, Any], source: str) -> CriticMeta:
+        try:
+            return CriticMeta(
+                n_max=int(data["n_max"]),
+                n_features=int(data["n_features"]),
+                hidden=(int(data["hidden"][0]), int(data["hidden"][1])),
+                activation=str(data.get("activation", "relu")),
+                feature_names=tuple(str(n) for n in data.get("feature_names", ())),
+                command=str(data.get("command", "")),
+                seed=None if data.get("seed") is None else int(data["seed"]),
+                removal_mode=str(data.get("removal_mode", "unknown")),
+                gamma=float(data.get("gamma", 0.0)),
+                steps=int(data.get("steps", 0)),
+                extra=dict(data.get("extra", {})),
+            )
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise UsageError(f"critic weights {source}: metadata is incomplete ({exc!r})") from None
+
+
+def _atomic_write(path: Path, write: Any) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def save_critic(path: str | Path, critic: Critic, meta: CriticMeta) -> Path:
+    """Write ``path`` (.pt) and ``path.with_suffix('.json')``; returns the .pt path."""
+    path = Path(path)
+    if path.suffix != ".pt":
+        raise UsageError(f"critic weights file must end in .pt, got {path}")
+    ours = (critic.n_max, critic.n_features, critic.hidden)
+    if (meta.n_max, meta.n_features, meta.hidden) != ours:
+        raise UsageError(
+            f"metadata (n_max {meta.n_max}, n_features {meta.n_features}, hidden {meta.hidden}) "
+            f"does not match the critic ({critic.n_max}, {critic.n_features}, {critic.hidden})"
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().float().clone() for k, v in critic.state_dict().items()}
+    blob = {"format": FORMAT, "metadata": meta.to_json(), "state_dict": state}
+    _atomic_write(path, lambda tmp: torch.save(blob, tmp))
+    text = json.dumps({"format": FORMAT, **meta.to_json()}, indent=2) + "\n"
+    _atomic_write(path.with_suffix(".json"), lambda tmp: Path(tmp).write_text(text))
+    return path
+
+
+def load_critic(
+    path: str | Path,
+    n_max: int | None = None,
+    n_features: int | None = None,
+    device: str = "cpu",
+) -> tuple[Critic, CriticMeta]:
+    """Load and validate a critic. ``n_max`` / ``n_features`` (F) are what the caller's
+    observations have; a mismatch raises `UsageError` naming the file and both values."""
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"critic weights {path}: file not found (train one or pass another file)")
+    try:
+        blob = torch.load(path, map_location=device, weights_only=True)
+    except Exception as exc:  # truncated / not a torch file
+        why = type(exc).__name__
+        raise UsageError(f"critic weights {path}: unreadable or truncated ({why})") from None
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise UsageError(f"critic weights {path}: not a {FORMAT} file")
+    meta = CriticMeta.from_json(blob.get("metadata", {}), str(path))
+    if n_max is not None and meta.n_max != n_max:
+        raise UsageError(
+            f"critic weights {path}: trained for n_max={meta.n_max}, observations have {n_max}"
+        )
+    if n_features is not None and meta.n_features != n_features:
+        raise UsageError(
+            f"critic weights {path}: trained for {meta.n_features} features per object, "
+            f"observations have {n_features}"
+        )
+    critic = Critic(meta.n_max, meta.n_features, meta.hidden, meta.activation)
+    try:
+        critic.load_state_dict(blob["state_dict"])
+    except (KeyError, RuntimeError) as exc:
+        raise UsageError(
+            f"critic weights {path}: tensors do not match the metadata ({exc})"
+        ) from None
+    return critic.to(device).eval(), meta
+
+
+def shipped_weights(mode: str) -> Path:
+    """Path of the shipped critic for a removal mode (``delete`` or ``physical``)."""
+    if mode not in ("delete", "physical"):
+        raise UsageError(f"removal mode must be 'delete' or 'physical', got {mode!r}")
+    return SHIPPED_DIR / f"critic_{mode}.pt"
