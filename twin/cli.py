@@ -20,9 +20,18 @@ from typing import Any
 from twin.errors import UsageError
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    # name: (module:function that adds arguments, module:function that runs)
+    # name: (module:function that adds arguments, module:function that runs). A command whose
+    # module is missing (optional extras not installed) is simply not offered.
     "scene": ("twin.commands.scene:add_args", "twin.commands.scene:run"),
     "remove": ("twin.commands.remove:add_args", "twin.commands.remove:run"),
+    "perceive": ("twin.commands.perceive:add_args", "twin.commands.perceive:run"),
+    "train": ("policies.commands.train:add_args", "policies.commands.train:run"),
+    "critic-eval": ("policies.commands.critic_eval:add_args", "policies.commands.critic_eval:run"),
+    "score": ("policies.commands.score:add_args", "policies.commands.score:run"),
+    "eval": ("policies.commands.evaluate:add_args", "policies.commands.evaluate:run"),
+    "demo": ("policies.commands.demo:add_args", "policies.commands.demo:run"),
+    "emulate": ("hardware.commands.emulate:add_args", "hardware.commands.emulate:run"),
+    "run": ("hardware.commands.run:add_args", "hardware.commands.run:run"),
     "bench": ("twin.commands.bench:add_args", "twin.commands.bench:run"),
 }
 
@@ -39,8 +48,10 @@ def build_parser(names: list[str] | None = None) -> argparse.ArgumentParser:
         add_args_ref, run_ref = COMMANDS[name]
         try:
             add_args = _resolve(add_args_ref)
-        except ImportError:
-            continue  # a command whose optional dependencies are missing is simply not offered
+        except ModuleNotFoundError as exc:
+            if exc.name and add_args_ref.startswith(exc.name):
+                continue  # the command's module is not there (yet)
+            raise  # a command whose optional dependencies are missing is simply not offered
         p = sub.add_parser(name, help=(add_args.__doc__ or "").strip().splitlines()[0])
         add_args(p)
         p.set_defaults(_run=run_ref)

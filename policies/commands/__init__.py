@@ -1,0 +1,1 @@
+"""`clutternav` sub-commands that need torch (training, scoring, evaluation, demo)."""

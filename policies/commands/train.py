@@ -1,0 +1,59 @@
+"""`clutternav train`: SAC on `ClutterNav/Removal-v0`, exporting the removability critic."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """Train the removability critic with SAC (stable-baselines3)."""
+    p.add_argument("--mode", choices=("delete", "physical"), default="delete")
+    p.add_argument("--source", choices=("truth", "perception"), default="truth")
+    p.add_argument("--steps", type=int, required=True, help="environment steps in total")
+    p.add_argument("--envs", type=int, default=1, help="parallel environments (processes)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="critic weights file (.pt)")
+    p.add_argument("--log-dir", default=None, help="checkpoints and progress.csv (default: runs/train_<mode>)")
+    p.add_argument("--checkpoint-every", type=int, default=500)
+    p.add_argument("--resume", default=None, help="checkpoint .zip to resume from")
+    p.add_argument("--learning-starts", type=int, default=100)
+    p.add_argument("--max-episode-steps", type=int, default=40)
+    p.add_argument("--plot", default=None, help="write the training curve as PNG")
+    p.add_argument("--json", action="store_true")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from policies.sac import train
+    from twin.env import RemovalEnv
+    from twin.errors import UsageError
+    from twin.io import check_writable
+
+    out = check_writable(args.out, ".pt")
+    if args.steps < 1:
+        raise UsageError(f"--steps must be >= 1, got {args.steps}")
+    cores = os.cpu_count() or 1
+    if not 1 <= args.envs <= cores:
+        raise UsageError(f"--envs must be within 1..{cores} (the cores of this machine), got {args.envs}")
+    if args.resume and not Path(args.resume).is_file():
+        raise UsageError(f"checkpoint {args.resume} does not exist")
+    log_dir = Path(args.log_dir or f"runs/train_{args.mode}")
+    env_fn = functools.partial(RemovalEnv, mode=args.mode, source=args.source, max_steps=args.max_episode_steps)
+    command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "clutternav train"
+    path = train(env_fn, args.steps, n_envs=args.envs, seed=args.seed, out=out, checkpoint_every=args.checkpoint_every,
+                 resume_from=args.resume, log_dir=log_dir, progress=not args.json, removal_mode=args.mode,
+                 command=command, learning_starts=args.learning_starts)
+    result: dict[str, Any] = {"weights": str(path), "log_dir": str(log_dir), "mode": args.mode, "steps": args.steps,
+                              "seed": args.seed}
+    if args.plot:
+        from policies.plots import plot_training
+
+        result["plot"] = str(plot_training(log_dir, check_writable(args.plot, ".png"), title=f"SAC critic, {args.mode} removals"))
+    if not args.json:
+        print(f"critic written to {path} (logs in {log_dir})")
+    return result

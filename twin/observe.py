@@ -1,0 +1,116 @@
+"""What the critic sees: per-slot boxes from ground truth or from the depth camera.
+
+``source="truth"`` (the paper's setting): slot i is the scene's i-th object for the whole
+episode; removed objects are empty slots.
+
+``source="perception"``: the overhead camera is rendered, `twin.perception.perceive` returns the
+visible objects' boxes, slots are the detections in the pipeline's order (re-assigned at every
+observation: detections carry no identity). Only what the camera sees exists. Each detection is
+linked to the nearest present true object (within ``match_gate``) — used only to tell the twin
+which object a removal took, and to measure. The target's position is known to the operator:
+when the camera does not see it, its true box is appended as an extra row (documented choice,
+so a buried target still attracts the planner).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin import physics
+from twin.errors import UsageError
+from twin.features import N_MAX, build_state, observation
+from twin.interface import Box
+from twin.scene import Scene
+
+SOURCES = ("truth", "perception")
+
+
+@dataclass
+class Observation:
+    obs: np.ndarray  # (n_max, F+1) float32, last column the mask
+    boxes: list[Box | None]  # per slot, base frame
+    names: list[str | None]  # per slot: the true object behind it (None: none / unmatched)
+    target_slot: int | None
+    extras: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.obs[:, -1] > 0.5
+
+    def slot_of(self, name: str) -> int | None:
+        return self.names.index(name) if name in self.names else None
+
+
+class Observer:
+    """Builds `Observation`s of a scene. The renderer is created on first use (perception)."""
+
+    def __init__(self, scene: Scene, source: str = "truth", n_max: int = N_MAX, noise: bool = False,
+                 seed: int = 0, match_gate: float = 0.05, stride: int = 2) -> None:
+        if source not in SOURCES:
+            raise UsageError(f"unknown observation source {source!r}; allowed: {', '.join(SOURCES)}")
+        if len(scene.object_names) > n_max:
+            raise UsageError(f"the scene has {len(scene.object_names)} objects, more than N_max = {n_max}")
+        self.scene, self.source, self.n_max = scene, source, n_max
+        self.noise, self.match_gate, self.stride = noise, match_gate, stride
+        self.rng = np.random.default_rng(seed)
+        self._renderer = None
+        self.last_perception: object | None = None
+        self.last_frame: object | None = None
+
+    def observe(self, target: str | None) -> Observation:
+        if self.source == "truth":
+            return self._truth(target)
+        return self._perceive(target)
+
+    def _truth(self, target: str | None) -> Observation:
+        sc = self.scene
+        names: list[str | None] = [n if n not in sc.removed else None for n in sc.object_names]
+        boxes: list[Box | None] = [sc.true_boxes([n])[0] if n else None for n in names]
+        slots = [i for i, n in enumerate(names) if n is not None]
+        feats, mask = build_state([boxes[i] for i in slots], physics.TABLE_TOP_Z, slots, self.n_max)  # type: ignore[misc]
+        names += [None] * (self.n_max - len(names))
+        boxes += [None] * (self.n_max - len(boxes))
+        t = names.index(target) if target in names else None
+        return Observation(observation(feats, mask), boxes, names, t)
+
+    def _perceive(self, target: str | None) -> Observation:
+        import mujoco
+
+        from twin.camera import CameraModel, DepthNoise, render
+        from twin.perception import PerceptionParams, perceive
+
+        sc = self.scene
+        cam = CameraModel.from_mujoco(sc.model, sc.data, "overhead")
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(sc.model, cam.height, cam.width)
+        frame = render(self._renderer, sc.data, cam, noise=DepthNoise() if self.noise else None, rng=self.rng)
+        params = PerceptionParams.for_noisy_depth() if self.noise else PerceptionParams(stride=self.stride)
+        result = perceive(frame.depth, cam, params)
+        self.last_perception, self.last_frame = result, frame
+        dets = list(result.boxes)[: self.n_max]
+        present = sc.present
+        P = sc.positions(present)
+        names: list[str | None] = []
+        taken: set[str] = set()
+        for d in dets:
+            dist = np.linalg.norm(P - d.pos, axis=1) if len(present) else np.array([])
+            k = int(np.argmin(dist)) if dist.size else -1
+            ok = k >= 0 and dist[k] < self.match_gate and present[k] not in taken
+            names.append(present[k] if ok else None)
+            if ok:
+                taken.add(present[k])
+        if target is not None and target in present and target not in names and len(dets) < self.n_max:
+            dets.append(sc.true_boxes([target])[0])
+            names.append(target)
+        feats, mask = build_state(dets, physics.TABLE_TOP_Z, None, self.n_max)
+        boxes: list[Box | None] = list(dets) + [None] * (self.n_max - len(dets))
+        names += [None] * (self.n_max - len(names))
+        t = names.index(target) if target in names else None
+        return Observation(observation(feats, mask), boxes, names, t)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
