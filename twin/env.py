@@ -128,6 +128,19 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         others: list[Box] = [b for i, b in enumerate(self.last.boxes) if b is not None and i != slot]
         return self.rig.remove(name, "physical", box=box, others=others, moved_threshold=self.moved_threshold)
 
+    def snapshot(self) -> Any:
+        """Physics and controller state, for lookahead (`restore` puts it back)."""
+        assert self.scenario is not None
+        rig_state = self.rig.snapshot() if self.rig is not None else None
+        return self.scenario.scene.snapshot(), rig_state
+
+    def restore(self, snap: Any) -> None:
+        assert self.scenario is not None
+        scene_snap, rig_state = snap
+        self.scenario.scene.restore(scene_snap)
+        if self.rig is not None:
+            self.rig.restore(rig_state)
+
     def close(self) -> None:
         if self.observer is not None:
             self.observer.close()

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from twin.errors import UsageError
 from twin.grasp import top_z
-from twin.interface import Box, GripperMode
+from twin.interface import Box, GripperCommand, GripperMode
 from twin.removal import MODES, RemovalOutcome, remove_delete, remove_physical
 from twin.scenarios import Scenario, make_scenario
 from twin.scene import Scene
@@ -41,6 +43,20 @@ class Rig:
     @classmethod
     def build(cls, scenario: str, seed: int, n: int | None = None, target: str | None = None) -> Rig:
         return cls.from_scenario(make_scenario(scenario, seed, n, target, with_robot=True))
+
+    def snapshot(self) -> dict[str, object]:
+        """Controller state that the physics snapshot does not hold (commanded joints, the
+        gripper's request ramp and phase): plain values copied from the two drivers."""
+        keep = (int, float, bool, str, tuple, type(None), np.ndarray, GripperMode, GripperCommand)
+        grip = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(self.gripper).items()
+                if isinstance(v, keep) and k not in ("model", "data")}
+        return {"q_cmd": self.arm.q_cmd.copy(), "gripper": grip}
+
+    def restore(self, state: dict[str, object]) -> None:
+        self.arm.q_cmd = np.array(state["q_cmd"])
+        self.arm.stop()
+        for k, v in state["gripper"].items():  # type: ignore[attr-defined]
+            setattr(self.gripper, k, v.copy() if isinstance(v, np.ndarray) else v)
 
     def top_object(self) -> str:
         """The present object whose highest point is highest."""

@@ -1,0 +1,226 @@
+"""A kinematic UR5e, advancing in real time: the emulator's stand-in for the physical arm.
+
+Implements `twin.interface.Arm` without dynamics — what a UR controller's trajectory generator
+does when nothing gets in the way:
+
+* ``move_j``: joint-space trapezoid. The joint with the largest displacement ``D`` sets the
+  duration (``T = D/v + v/a`` when ``D > v²/a``, else the triangle ``T = 2 sqrt(D/a)``); all
+  joints follow the same normalised profile ``s(t)`` in ``[0, 1]``, so they start and stop
+  together (``q(t) = q0 + s(t) (q1 - q0)``).
+* ``move_l``: the TCP moves on the straight line ``p0 -> p1`` (base frame, m) with the same
+  trapezoid on the path length (speed ``v`` m/s, accel ``a`` m/s²); the orientation is slerped
+  along ``s``. A pure rotation uses the angle as path length (rad, rad/s). Joint angles come
+  from damped least squares on the DH Jacobian, ``dq = J^T (J J^T + λ² I)^-1 e``, seeded with
+  the previous tick's solution, so the elbow/wrist branch never flips mid-line.
+* ``stop``: decelerates along the current path at ``stop_decel`` (path units/s²) and returns
+  `MotionFailure.STOPPED` from the interrupted motion.
+
+Time runs at ``time_scale`` × wall clock (1.0: real time). State reads are lock-free (each
+tick swaps in a new array); pass the controller's ``lock`` to serialise writes with its reads.
+The TCP is the flange composed with ``tcp_offset`` (UR pose, flange frame).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from twin.errors import UsageError
+from twin.interface import (
+    DEFAULT_JOINT_ACCEL,
+    DEFAULT_JOINT_SPEED,
+    DEFAULT_TOOL_ACCEL,
+    DEFAULT_TOOL_SPEED,
+    FloatArray,
+    MotionFailure,
+    MotionResult,
+)
+from twin.transforms import T_to_pose, matrix_to_rotvec, pose_to_T, rotvec_to_matrix
+from twin.ur_kinematics import JOINT_LOWER, JOINT_UPPER, fk_dh_frames
+
+HOME_Q: FloatArray = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+IK_POS_TOL = 1e-6  # m
+IK_ROT_TOL = 1e-5  # rad
+
+
+def trapezoid(distance: float, v: float, a: float) -> tuple[float, Callable[[float], float]]:
+    """Duration (s) and position ``x(t)`` of a rest-to-rest trapezoid over ``distance``."""
+    if distance <= 0.0:
+        return 0.0, lambda t: 0.0
+    if distance <= v * v / a:  # triangle: never reaches v
+        t_acc = float(np.sqrt(distance / a))
+        v, t_flat = a * t_acc, 0.0
+    else:
+        t_acc, t_flat = v / a, distance / v - v / a
+    total = 2.0 * t_acc + t_flat
+
+    def x(t: float) -> float:
+        t = min(max(t, 0.0), total)
+        if t < t_acc:
+            return 0.5 * a * t * t
+        if t < t_acc + t_flat:
+            return 0.5 * a * t_acc**2 + v * (t - t_acc)
+        rest = total - t
+        return distance - 0.5 * a * rest * rest
+
+    return total, x
+
+
+def jacobian(q: FloatArray, T_flange_tcp: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``T_base_tcp`` and the 6×6 geometric Jacobian ``[v; ω]`` of the TCP in the base frame."""
+    frames = fk_dh_frames(q)
+    T = frames[6] @ T_flange_tcp
+    p = T[:3, 3]
+    J = np.empty((6, 6))
+    for i in range(6):
+        z, o = frames[i][:3, 2], frames[i][:3, 3]
+        J[:3, i] = np.cross(z, p - o)
+        J[3:, i] = z
+    return T, J
+
+
+def ik_dls(T_target: FloatArray, q_seed: FloatArray, T_flange_tcp: FloatArray | None = None,
+           iters: int = 60, damping: float = 1e-3) -> FloatArray | None:
+    """Damped least squares from ``q_seed`` to the TCP pose ``T_target`` (base frame); None if
+    it does not converge to ``IK_POS_TOL`` / ``IK_ROT_TOL`` or ends outside the joint limits."""
+    T_tcp = np.eye(4) if T_flange_tcp is None else T_flange_tcp
+    q = np.array(q_seed, dtype=np.float64)
+    for _ in range(iters):
+        T, J = jacobian(q, T_tcp)
+        e_p = T_target[:3, 3] - T[:3, 3]
+        e_r = T[:3, :3] @ matrix_to_rotvec(T[:3, :3].T @ T_target[:3, :3])
+        if np.linalg.norm(e_p) < IK_POS_TOL and np.linalg.norm(e_r) < IK_ROT_TOL:
+            inside = np.all(q >= JOINT_LOWER) and np.all(q <= JOINT_UPPER)
+            return q if inside else None
+        e = np.concatenate([e_p, e_r])
+        q = q + J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
+    return None
+
+
+class KinematicArmEmulator:
+    """A UR5e without dynamics, named an emulator: it moves exactly as commanded."""
+
+    def __init__(
+        self,
+        q0: FloatArray | list[float] | None = None,
+        lock: threading.RLock | None = None,
+        tick_s: float = 0.002,
+        time_scale: float = 1.0,
+        stop_decel: float = 4.0,
+    ) -> None:
+        if tick_s <= 0.0 or time_scale <= 0.0 or stop_decel <= 0.0:
+            raise UsageError("tick_s, time_scale and stop_decel must be positive")
+        self._q = np.array(HOME_Q if q0 is None else q0, dtype=np.float64)
+        if self._q.shape != (6,):
+            raise UsageError(f"q0 must be 6 joint angles (rad), got shape {self._q.shape}")
+        self._qd = np.zeros(6)
+        self._lock = lock or threading.RLock()
+        self.tick_s, self.time_scale, self.stop_decel = tick_s, time_scale, stop_decel
+        self.T_flange_tcp = np.eye(4)
+        self._stop = threading.Event()
+
+    # state ------------------------------------------------------------------------------
+    def actual_q(self) -> FloatArray:
+        return self._q.copy()
+
+    def actual_qd(self) -> FloatArray:
+        return self._qd.copy()
+
+    def actual_tcp_pose(self) -> FloatArray:
+        return T_to_pose(fk_dh_frames(self._q)[6] @ self.T_flange_tcp)
+
+    def set_tcp(self, tcp_offset: FloatArray | list[float]) -> None:
+        """TCP pose in the flange frame (UR pose), as ``set_tcp`` on the controller."""
+        self.T_flange_tcp = pose_to_T(tcp_offset)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    # motions ----------------------------------------------------------------------------
+    def move_j(
+        self,
+        q: FloatArray | list[float],
+        speed: float = DEFAULT_JOINT_SPEED,
+        accel: float = DEFAULT_JOINT_ACCEL,
+    ) -> MotionResult:
+        q1 = np.asarray(q, dtype=np.float64)
+        if q1.shape != (6,) or not np.all(np.isfinite(q1)):
+            raise UsageError(f"move_j target must be 6 finite joint angles (rad), got {q!r}")
+        if np.any(q1 < JOINT_LOWER) or np.any(q1 > JOINT_UPPER):
+            return MotionResult.failed(MotionFailure.JOINT_LIMIT, f"target {q1} beyond limits")
+        q0 = self._q.copy()
+        delta = q1 - q0
+        span = float(np.max(np.abs(delta)))
+        total, x = trapezoid(span, speed, accel)
+        return self._run(total, x, span, lambda s: q0 + (s / span) * delta if span else q0)
+
+    def move_l(
+        self,
+        pose: FloatArray | list[float],
+        speed: float = DEFAULT_TOOL_SPEED,
+        accel: float = DEFAULT_TOOL_ACCEL,
+    ) -> MotionResult:
+        T1 = pose_to_T(pose)
+        T0 = fk_dh_frames(self._q)[6] @ self.T_flange_tcp
+        dp = T1[:3, 3] - T0[:3, 3]
+        r01 = matrix_to_rotvec(T0[:3, :3].T @ T1[:3, :3])
+        length = float(np.linalg.norm(dp)) or float(np.linalg.norm(r01))
+        total, x = trapezoid(length, speed, accel)
+        seed = [self._q.copy()]
+
+        def at(s: float) -> FloatArray | None:
+            f = s / length if length else 1.0
+            target = np.eye(4)
+            target[:3, :3] = T0[:3, :3] @ rotvec_to_matrix(f * r01)
+            target[:3, 3] = T0[:3, 3] + f * dp
+            q = self.solve_ik(target, seed[0])
+            if q is not None:
+                seed[0] = q
+            return q
+
+        if self.solve_ik(T1, self._q) is None:
+            return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK solution for {pose}")
+        return self._run(total, x, length, at)
+
+    def solve_ik(self, T_target: FloatArray, q_seed: FloatArray) -> FloatArray | None:
+        """Joint angles reaching ``T_base_tcp = T_target`` near ``q_seed`` (see `ik_dls`)."""
+        return ik_dls(T_target, q_seed, self.T_flange_tcp)
+
+    def _run(self, total: float, x: Callable[[float], float], length: float,
+             q_of_s: Callable[[float], FloatArray | None]) -> MotionResult:
+        """Follow ``s = x(t)`` in real time; on stop, decelerate along the path."""
+        self._stop.clear()
+        t0 = time.perf_counter()
+        t, s, sd = 0.0, 0.0, 0.0
+        stopping = False
+        while True:
+            time.sleep(self.tick_s / self.time_scale)
+            t_now = (time.perf_counter() - t0) * self.time_scale
+            dt, t = t_now - t, t_now
+            if self._stop.is_set() and not stopping:
+                stopping = True
+            if stopping:
+                sd = max(sd - self.stop_decel * dt, 0.0)
+                s_new = min(s + sd * dt, length)
+            else:
+                s_new = x(t)
+                sd = (s_new - s) / dt if dt > 0 else 0.0
+            q = q_of_s(s_new)
+            if q is None:
+                self._set(self._q, np.zeros(6))
+                return MotionResult.failed(MotionFailure.UNREACHABLE, "IK lost the path", t)
+            self._set(q, (q - self._q) / dt if dt > 0 else np.zeros(6))
+            s = s_new
+            if stopping and sd <= 0.0:
+                self._set(self._q, np.zeros(6))
+                return MotionResult.failed(MotionFailure.STOPPED, "stopped", t)
+            if not stopping and t >= total:
+                self._set(self._q, np.zeros(6))
+                return MotionResult.success(t)
+
+    def _set(self, q: FloatArray, qd: FloatArray) -> None:
+        with self._lock:
+            self._q, self._qd = np.array(q), np.array(qd)

@@ -1,0 +1,456 @@
+"""A UR e-Series controller emulator: robot state, registers, and the three network servers.
+
+`URControllerEmulator` owns what the real controller owns — robot mode, safety mode, the
+program's runtime state, the RTDE input/output registers, the TCP offset — and executes
+motions through a `twin.interface.Arm` backend (`SimArm`, or `KinematicArmEmulator` in tests).
+It serves
+
+* RTDE on ``rtde_port`` (30004): `hardware.emulate.rtde_server.RTDEServer`,
+* the dashboard server on ``dashboard_port`` (29999): `hardware.emulate.dashboard`,
+* the script port ``script_port`` (30003): `hardware.emulate.script_server`, which runs
+  ur_rtde's uploaded control script as `ControlScript`.
+
+A sampler thread reads the backend at ``state_rate_hz`` (the controller's 500 Hz cycle)
+under ``lock`` and publishes one consistent snapshot; RTDE streams read that snapshot, so they
+never wait for the backend. Velocities: the backend's ``actual_qd()`` when it has one, else
+the finite difference of ``q`` over the sampler period; the TCP speed is the finite
+difference of the TCP pose (linear m/s, angular rad/s as a rotation-vector rate in base).
+
+Fault injection: `protective_stop`, `drop_connection`. `EmulatorProcess` runs the emulator in
+a child process, which is required when the ur_rtde client runs in the same Python program.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from hardware.emulate.dashboard import DashboardServer
+from hardware.emulate.rtde_server import RTDEServer, output_type
+from hardware.emulate.script_server import ControlScript, ScriptServer
+from twin.interface import Arm, FloatArray, MotionFailure, MotionResult
+from twin.transforms import T_to_pose, pose_to_T
+
+log = logging.getLogger(__name__)
+
+
+class RobotMode(IntEnum):
+    NO_CONTROLLER = -1
+    DISCONNECTED = 0
+    CONFIRM_SAFETY = 1
+    BOOTING = 2
+    POWER_OFF = 3
+    POWER_ON = 4
+    IDLE = 5
+    BACKDRIVE = 6
+    RUNNING = 7
+
+
+class SafetyMode(IntEnum):
+    NORMAL = 1
+    REDUCED = 2
+    PROTECTIVE_STOP = 3
+    RECOVERY = 4
+    SAFEGUARD_STOP = 5
+    SYSTEM_EMERGENCY_STOP = 6
+    ROBOT_EMERGENCY_STOP = 7
+    VIOLATION = 8
+    FAULT = 9
+
+
+class RuntimeState(IntEnum):
+    STOPPING = 0
+    STOPPED = 1
+    PLAYING = 2
+    PAUSING = 3
+    PAUSED = 4
+    RESUMING = 5
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    host: str = "127.0.0.1"
+    rtde_port: int = 30004
+    dashboard_port: int = 29999
+    script_port: int = 30003
+    version: tuple[int, int, int, int] = (5, 11, 1, 108318)  # PolyScope 5.11.1
+    serial_number: str = "20205500000"
+    model: str = "UR5"
+    state_rate_hz: float = 500.0
+    powered: bool = True  # start in RUNNING (powered, brakes released) rather than POWER_OFF
+    unlock_delay_s: float = 0.0  # the real controller refuses unlocking for 5 s
+
+
+class URControllerEmulator:
+    """The emulated controller; use as a context manager or call `start` / `close`."""
+
+    def __init__(self, arm: Arm, lock: threading.RLock | None = None,
+                 config: ControllerConfig | None = None) -> None:
+        self.arm, self.lock = arm, lock or threading.RLock()
+        self.config = cfg = config or ControllerConfig()
+        self.controller_version = cfg.version
+        self.robot_mode = RobotMode.RUNNING if cfg.powered else RobotMode.POWER_OFF
+        self.safety_mode = SafetyMode.NORMAL
+        self.runtime_state = RuntimeState.STOPPED
+        self.protective_stop_time = 0.0
+        self.payload = 0.0
+        self.T_flange_tcp = np.eye(4)
+        self.messages: list[str] = []  # textmsg() and runtime errors, in order
+        self._regs: dict[str, Any] = {}  # input registers, written by RTDE clients
+        self._outputs: dict[str, Any] = {}  # output registers, written by the program
+        self._snapshot: dict[str, Any] = {}
+        self._t0 = time.perf_counter()
+        self._stop = threading.Event()
+        self.program: ControlScript | None = None
+        self.rtde = RTDEServer(self, cfg.host, cfg.rtde_port)
+        self.dashboard = DashboardServer(self, cfg.host, cfg.dashboard_port)
+        self.script = ScriptServer(self, cfg.host, cfg.script_port)
+        self._sampler = threading.Thread(target=self._sample_loop, name="ur-state", daemon=True)
+
+    def start(self) -> URControllerEmulator:
+        self._sample()
+        self._sampler.start()
+        for server in (self.rtde, self.dashboard, self.script):
+            server.start()
+        return self
+
+    def close(self) -> None:
+        self.stop_program()
+        self._stop.set()
+        for server in (self.script, self.dashboard, self.rtde):
+            server.close()
+        self._sampler.join(timeout=2.0)
+
+    def __enter__(self) -> URControllerEmulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # RegisterBus (RTDE) -----------------------------------------------------------------
+    def read(self, names: Sequence[str]) -> list[Any]:
+        snap, regs = self._snapshot, self._regs
+        return [snap[n] if n in snap else regs.get(n, _zero(n)) for n in names]
+
+    def write(self, values: dict[str, Any]) -> None:
+        """Input registers from an RTDE client."""
+        self._regs.update(values)
+
+    def register(self, name: str) -> Any:
+        """An input register as the program reads it."""
+        return self._regs.get(name, _zero(name))
+
+    def write_outputs(self, values: dict[str, Any]) -> None:
+        """Output registers written by the program; published with the next state sample,
+        so a client never sees "done" together with a pre-motion pose."""
+        self._outputs.update(values)
+
+    # state ------------------------------------------------------------------------------
+    @property
+    def program_running(self) -> bool:
+        return self.runtime_state == RuntimeState.PLAYING
+
+    @property
+    def protective_stopped(self) -> bool:
+        return self.safety_mode == SafetyMode.PROTECTIVE_STOP
+
+    @property
+    def can_move(self) -> bool:
+        return self.robot_mode == RobotMode.RUNNING and self.safety_mode == SafetyMode.NORMAL
+
+    def state(self, name: str) -> Any:
+        return self._snapshot[name]
+
+    def _sample_loop(self) -> None:
+        period = 1.0 / self.config.state_rate_hz
+        deadline = time.perf_counter()
+        while not self._stop.is_set():
+            deadline += period
+            time.sleep(max(deadline - time.perf_counter(), 0.0))
+            try:
+                self._sample()
+            except Exception:  # a backend glitch must not kill the controller
+                log.exception("state sampling failed")
+
+    def _sample(self) -> None:
+        outputs = dict(self._outputs)  # copied before the arm is read: see `write_outputs`
+        now = time.perf_counter() - self._t0
+        with self.lock:
+            q = np.asarray(self.arm.actual_q(), dtype=np.float64)
+            pose = np.asarray(self.arm.actual_tcp_pose(), dtype=np.float64)
+            qd_fn = getattr(self.arm, "actual_qd", None)
+            qd = np.asarray(qd_fn(), dtype=np.float64) if qd_fn else None
+        prev = self._snapshot
+        dt = now - prev["timestamp"] if prev else 0.0
+        if qd is None:
+            qd = (q - np.asarray(prev["actual_q"])) / dt if dt > 0 else np.zeros(6)
+        tcp_speed = np.zeros(6)
+        if dt > 0:
+            T0, T1 = pose_to_T(prev["actual_TCP_pose"]), pose_to_T(pose)
+            tcp_speed[:3] = (T1[:3, 3] - T0[:3, 3]) / dt
+            tcp_speed[3:] = T_to_pose(np.linalg.inv(T0) @ T1)[3:] @ T0[:3, :3].T / dt
+        robot_bits = int(self.robot_mode >= RobotMode.POWER_ON) | (int(self.program_running) << 1)
+        safety_bits = 1 << (self.safety_mode - 1) if self.safety_mode <= 2 else 0
+        if self.protective_stopped:
+            safety_bits |= 1 << 2 | 1 << 10  # IS_PROTECTIVE_STOPPED, STOPPED_DUE_TO_SAFETY
+        ql, pl, qdl, sl = q.tolist(), pose.tolist(), qd.tolist(), tcp_speed.tolist()
+        self._snapshot = {
+            "timestamp": now, "actual_q": ql, "target_q": ql, "actual_qd": qdl, "target_qd": qdl,
+            "actual_TCP_pose": pl, "target_TCP_pose": pl, "actual_TCP_speed": sl,
+            "target_TCP_speed": sl, "robot_mode": int(self.robot_mode),
+            "safety_mode": int(self.safety_mode), "safety_status": int(self.safety_mode),
+            "runtime_state": int(self.runtime_state), "robot_status_bits": robot_bits,
+            "safety_status_bits": safety_bits, "speed_scaling": 1.0,
+            "target_speed_fraction": 1.0, "joint_mode": [253] * 6, "payload": self.payload,
+            "actual_main_voltage": 48.0, "actual_robot_voltage": 48.0,
+            "joint_temperatures": [30.0] * 6, "tool_output_voltage": 24,
+            "actual_execution_time": 0.1,
+            **outputs,
+        }
+
+    # motions (called by the running program) --------------------------------------------
+    def execute_move(self, kind: str, target: FloatArray, speed: float,
+                     accel: float) -> MotionResult:
+        """Run one blocking motion on the backend; protective stops win over STOPPED."""
+        if not self.can_move:
+            return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "robot cannot move")
+        move = self.arm.move_j if kind == "movej" else self.arm.move_l
+        result = move(target, speed, accel)
+        if not result.ok and self.protective_stopped:
+            return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "protective stop",
+                                       result.duration_s)
+        return result
+
+    def set_tcp(self, pose: FloatArray) -> None:
+        self.T_flange_tcp = pose_to_T(pose)
+        setter = getattr(self.arm, "set_tcp", None)
+        if setter is not None:
+            with self.lock:
+                setter(pose)
+
+    # program lifecycle ------------------------------------------------------------------
+    def run_program(self, program: ControlScript) -> None:
+        """Start ``program`` (stopping any running one), as the secondary client's upload."""
+        self.stop_program()
+        if self.robot_mode != RobotMode.RUNNING or self.protective_stopped:
+            self.messages.append("program not started: robot not running or stopped")
+            return
+        self.program = program
+        self.runtime_state = RuntimeState.PLAYING
+        program.start()
+
+    def stop_program(self) -> None:
+        program = self.program
+        if program is not None:
+            program.request_stop()
+            self.arm.stop()
+            program.join(timeout=2.0)
+        self.program = None
+        self.runtime_state = RuntimeState.STOPPED
+
+    def program_ended(self, program: ControlScript, error: str = "") -> None:
+        if error:
+            self.messages.append(error)
+        if self.program is program:
+            self.runtime_state = RuntimeState.STOPPED
+
+    def play(self) -> bool:
+        if self.program is None or not self.can_move:
+            return False
+        self.runtime_state = RuntimeState.PLAYING
+        return True
+
+    def pause(self) -> bool:
+        if self.program is None:
+            return False
+        self.runtime_state = RuntimeState.PAUSED
+        self.arm.stop()
+        return True
+
+    # safety (dashboard and fault injection) ---------------------------------------------
+    def protective_stop(self) -> None:
+        """Fault injection: the arm stops, safety mode PROTECTIVE_STOP, the program pauses."""
+        self.safety_mode = SafetyMode.PROTECTIVE_STOP
+        self.protective_stop_time = time.perf_counter()
+        if self.program is not None:
+            self.runtime_state = RuntimeState.PAUSED
+        self.arm.stop()
+
+    def unlock_protective_stop(self) -> bool:
+        if not self.protective_stopped:
+            return True
+        if time.perf_counter() - self.protective_stop_time < self.config.unlock_delay_s:
+            return False
+        self.safety_mode = SafetyMode.NORMAL
+        return True
+
+    def drop_connection(self, refuse_s: float = 0.0) -> None:
+        """Fault injection: close every client socket; refuse new ones for ``refuse_s``."""
+        for server in (self.rtde, self.dashboard, self.script):
+            server.drop_clients()
+        if refuse_s > 0.0:
+            self.rtde.refuse_until = self.dashboard.refuse_until = self.script.refuse_until = (
+                time.perf_counter() + refuse_s)
+
+    def set_robot_mode(self, mode: RobotMode) -> None:
+        if mode != RobotMode.RUNNING:
+            self.stop_program()
+        self.robot_mode = mode
+
+
+def _zero(name: str) -> Any:
+    t = output_type(name)
+    if t.startswith("VECTOR6"):
+        return [0] * 6 if "INT" in t else [0.0] * 6
+    if t == "VECTOR3D":
+        return [0.0] * 3
+    if t == "DOUBLE":
+        return 0.0
+    return False if t == "BOOL" else 0
+
+
+# Running the emulator in its own process ------------------------------------------------
+# ur_rtde's Python bindings keep the GIL while they block on the network, so a ur_rtde client
+# and this (pure Python) emulator cannot share a process: the client would wait for replies
+# that the emulator's threads can never send. `EmulatorProcess` runs the emulator in a child
+# process and forwards fault injection and state queries over a pipe.
+
+_REMOTE_CALLS = frozenset({
+    "protective_stop", "drop_connection", "unlock_protective_stop", "play", "pause",
+    "stop_program", "set_robot_mode", "info",
+})
+
+
+def _info(emu: URControllerEmulator) -> dict[str, Any]:
+    program = emu.program
+    return {
+        "robot_mode": int(emu.robot_mode), "safety_mode": int(emu.safety_mode),
+        "runtime_state": int(emu.runtime_state), "messages": list(emu.messages),
+        "commands": list(program.commands) if program else [],
+        "dashboard_requests": list(emu.dashboard.requests),
+        "programs_received": len(emu.script.programs),
+        "actual_q": emu.state("actual_q"), "actual_TCP_pose": emu.state("actual_TCP_pose"),
+        "stream_packages": [s.sent_packages for s in emu.rtde.sessions],
+    }
+
+
+def _child_main(conn: Any, config: ControllerConfig, arm_factory: Callable[[], Arm]) -> None:
+    logging.basicConfig(level=logging.WARNING)
+    emu = URControllerEmulator(arm_factory(), config=config)
+    try:
+        emu.start()
+    except OSError as exc:
+        conn.send(("error", f"cannot bind {config.host}: {exc}"))
+        return
+    conn.send(("ready", None))
+    while True:
+        try:
+            name, args = conn.recv()
+        except EOFError:
+            break
+        if name == "close":
+            break
+        try:
+            if name == "after":  # (delay_s, call, args): fire while the parent is blocked
+                delay, name, args = args
+                threading.Timer(delay, getattr(emu, name), args).start()
+                value = None
+            else:
+                value = _info(emu) if name == "info" else getattr(emu, name)(*args)
+            conn.send(("ok", value))
+        except Exception as exc:
+            conn.send(("error", repr(exc)))
+    emu.close()
+    conn.send(("closed", None))
+
+
+class EmulatorProcess:
+    """`URControllerEmulator` in a child process (spawned), controlled over a pipe.
+
+    ``arm_factory`` must be picklable (a module-level callable); it builds the backend in the
+    child. Every call has a timeout, so a wedged child raises instead of hanging a test.
+    """
+
+    def __init__(self, config: ControllerConfig | None = None,
+                 arm_factory: Callable[[], Arm] | None = None, timeout_s: float = 20.0) -> None:
+        from hardware.emulate.kinematic_arm import KinematicArmEmulator
+
+        self.config = config or ControllerConfig()
+        self.timeout_s = timeout_s
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_child_main, daemon=True,
+                                 args=(child, self.config, arm_factory or KinematicArmEmulator))
+
+    def start(self) -> EmulatorProcess:
+        self._proc.start()
+        status, value = self._receive()
+        if status != "ready":
+            self._proc.join(timeout=2.0)
+            raise RuntimeError(f"UR emulator did not start: {value}")
+        return self
+
+    def _receive(self) -> tuple[str, Any]:
+        try:
+            if not self._conn.poll(self.timeout_s):
+                raise TimeoutError(f"UR emulator process silent for {self.timeout_s} s")
+            reply: tuple[str, Any] = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            raise RuntimeError(f"UR emulator process died: exit code {self._proc.exitcode}") from exc
+        return reply
+
+    def call(self, name: str, *args: Any) -> Any:
+        if name not in _REMOTE_CALLS:
+            raise ValueError(f"unknown emulator call {name!r}; allowed: {sorted(_REMOTE_CALLS)}")
+        self._conn.send((name, args))
+        status, value = self._receive()
+        if status != "ok":
+            raise RuntimeError(f"emulator call {name} failed: {value}")
+        return value
+
+    def info(self) -> dict[str, Any]:
+        result: dict[str, Any] = self.call("info")
+        return result
+
+    def protective_stop(self, delay_s: float = 0.0) -> None:
+        """Raise a protective stop now, or ``delay_s`` later (timed in the child, so it fires
+        while this process is blocked inside a ur_rtde call)."""
+        self._later(delay_s, "protective_stop", ())
+
+    def drop_connection(self, refuse_s: float = 0.0, delay_s: float = 0.0) -> None:
+        self._later(delay_s, "drop_connection", (refuse_s,))
+
+    def _later(self, delay_s: float, name: str, args: tuple[Any, ...]) -> None:
+        if delay_s > 0.0:
+            self._conn.send(("after", (delay_s, name, args)))
+            status, value = self._receive()
+            if status != "ok":
+                raise RuntimeError(f"emulator call {name} failed: {value}")
+        else:
+            self.call(name, *args)
+
+    def close(self) -> None:
+        if self._proc.is_alive():
+            try:
+                self._conn.send(("close", ()))
+                self._receive()
+            except (OSError, TimeoutError, EOFError):
+                pass
+            self._proc.join(timeout=5.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join(timeout=2.0)
+
+    def __enter__(self) -> EmulatorProcess:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

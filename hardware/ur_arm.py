@@ -1,0 +1,313 @@
+"""`URArm`: the UR5e behind `twin.interface.Arm`, over ur_rtde's control and receive clients.
+
+Every command is checked against a `hardware.envelope.SafetyEnvelope` first; a refused command
+raises `EnvelopeViolation` and nothing is sent. Motions are sent *asynchronously*
+(``moveJ/moveL(..., asynchronous=True)``) and then watched from Python, so that every wait
+has a deadline of our own and ``stop()`` from another thread can interrupt them:
+
+* done when the control script's async operation has finished and the arm is at the target
+  (joints within ``joint_tol`` rad, TCP within ``position_tol`` m);
+* `MotionFailure.PROTECTIVE_STOP` when the safety status bits say so;
+* `MotionFailure.CONNECTION` when the clients lose the link, the state stream stops
+  advancing for ``stale_s``, or the motion outlives ``2 T + motion_margin_s`` (``T`` the
+  trapezoid duration of the move); the arm is then sent ``stopL``/``stopJ`` if still reachable;
+* `MotionFailure.STOPPED` after ``stop()``; `MotionFailure.UNREACHABLE` when the controller's
+  program ended (runtime error, e.g. no IK solution) or the arm halted short of the target.
+
+``dry_run=True`` opens no connection: each motion is checked, planned (duration from the UR
+trapezoid, joint angles from DH + damped least squares) and appended to ``planned`` and to
+the log; the virtual state then moves to the target.
+
+Note: ur_rtde's bindings hold the Python GIL while they block, so a `URArm` must not run in
+the same process as a Python emulator of the controller (see
+`hardware.emulate.ur_controller.EmulatorProcess`).
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hardware.emulate.kinematic_arm import HOME_Q, ik_dls, trapezoid
+from hardware.envelope import SafetyEnvelope, tcp_transform
+from twin.interface import (
+    DEFAULT_JOINT_ACCEL,
+    DEFAULT_JOINT_SPEED,
+    DEFAULT_TOOL_ACCEL,
+    DEFAULT_TOOL_SPEED,
+    FloatArray,
+    MotionFailure,
+    MotionResult,
+)
+from twin.transforms import T_to_pose, pose_to_T
+from twin.ur_kinematics import fk_dh
+
+log = logging.getLogger(__name__)
+
+RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT = 30004, 29999, 30003  # fixed in ur_rtde 1.6
+POLL_S = 0.004
+
+
+@dataclass(frozen=True)
+class URArmConfig:
+    host: str = "127.0.0.1"
+    frequency: float = 500.0  # Hz, RTDE state rate asked of the controller
+    tcp_offset: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # flange frame, UR pose
+    payload_kg: float = 0.0
+    connect_timeout_s: float = 3.0
+    stale_s: float = 0.5  # state stream silent this long = connection lost
+    motion_margin_s: float = 5.0
+    stop_decel: float = 4.0  # m/s^2 (stopL) and rad/s^2 (stopJ)
+    joint_tol: float = 1e-3  # rad
+    position_tol: float = 1e-3  # m
+
+
+@dataclass
+class PlannedMotion:
+    kind: str  # "move_j" | "move_l"
+    target: list[float]
+    speed: float
+    accel: float
+    duration_s: float
+    q_end: list[float] = field(default_factory=list)
+
+
+class URArm:
+    """A UR arm over RTDE; implements `twin.interface.Arm`. Use as a context manager."""
+
+    def __init__(self, config: URArmConfig | None = None, envelope: SafetyEnvelope | None = None,
+                 dry_run: bool = False, dry_run_q0: FloatArray | list[float] | None = None):
+        self.config = config or URArmConfig()
+        self.envelope = envelope or SafetyEnvelope()
+        self.dry_run = dry_run
+        self.T_flange_tcp = tcp_transform(self.config.tcp_offset)
+        self.planned: list[PlannedMotion] = []
+        self._q = np.array(HOME_Q if dry_run_q0 is None else dry_run_q0, dtype=np.float64)
+        self._stop = threading.Event()
+        self.link_lost = False  # set by a CONNECTION failure; the clients are not used again
+        self._c: Any = None
+        self._r: Any = None
+
+    # connection -------------------------------------------------------------------------
+    def connect(self) -> URArm:
+        if self.dry_run:
+            log.info("URArm dry run: no connection to %s", self.config.host)
+            return self
+        for port in (DASHBOARD_PORT, RTDE_PORT, SCRIPT_PORT):  # fail fast, bounded
+            try:
+                socket.create_connection((self.config.host, port),
+                                         timeout=self.config.connect_timeout_s).close()
+            except OSError as exc:
+                raise ConnectionError(
+                    f"UR controller {self.config.host}:{port} unreachable: {exc}") from exc
+        import rtde_control
+        import rtde_receive
+
+        self._r = rtde_receive.RTDEReceiveInterface(self.config.host, self.config.frequency)
+        self._c = rtde_control.RTDEControlInterface(self.config.host, self.config.frequency)
+        self._c.setTcp(list(self.config.tcp_offset))
+        self._c.setPayload(self.config.payload_kg, [0.0, 0.0, 0.0])
+        return self
+
+    def recover(self, timeout_s: float = 5.0) -> bool:
+        """After a protective stop: unlock it on the dashboard, re-upload the control script
+        and wait (bounded) for it to run. True when the arm accepts motions again."""
+        if self.dry_run:
+            return True
+        import dashboard_client
+
+        dash = dashboard_client.DashboardClient(self.config.host)
+        dash.connect()
+        try:
+            dash.unlockProtectiveStop()
+            dash.closeSafetyPopup()
+        finally:
+            dash.disconnect()
+        c, r = self._control(), self._receive()
+        deadline = time.perf_counter() + timeout_s
+        while r.isProtectiveStopped() and time.perf_counter() < deadline:
+            time.sleep(0.01)
+        c.reuploadScript()
+        while not c.isProgramRunning() and time.perf_counter() < deadline:
+            time.sleep(0.01)
+        return bool(c.isProgramRunning() and not r.isProtectiveStopped())
+
+    def close(self) -> None:
+        """Stop the control script and disconnect; after a lost link, only disconnect
+        (ur_rtde's own reconnect logic would block on a dead controller)."""
+        for client in (self._c, self._r):
+            if client is None:
+                continue
+            try:
+                if client is self._c and not self.link_lost and client.isConnected():
+                    client.stopScript()
+                client.disconnect()
+            except RuntimeError as exc:
+                log.warning("URArm: disconnect failed: %s", exc)
+        self._c = self._r = None
+
+    def __enter__(self) -> URArm:
+        return self.connect()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # state ------------------------------------------------------------------------------
+    def actual_q(self) -> FloatArray:
+        return self._q.copy() if self.dry_run else np.array(self._receive().getActualQ())
+
+    def actual_tcp_pose(self) -> FloatArray:
+        if self.dry_run:
+            return T_to_pose(fk_dh(self._q) @ self.T_flange_tcp)
+        return np.array(self._receive().getActualTCPPose())
+
+    def robot_mode(self) -> int:
+        return 7 if self.dry_run else int(self._receive().getRobotMode())
+
+    def safety_mode(self) -> int:
+        return 1 if self.dry_run else int(self._receive().getSafetyMode())
+
+    def is_protective_stopped(self) -> bool:
+        return False if self.dry_run else bool(self._receive().isProtectiveStopped())
+
+    def program_running(self) -> bool:
+        return True if self.dry_run else bool(self._control().isProgramRunning())
+
+    def _receive(self) -> Any:
+        if self._r is None:
+            raise ConnectionError("URArm is not connected; call connect() first")
+        return self._r
+
+    def _control(self) -> Any:
+        if self._c is None:
+            raise ConnectionError("URArm is not connected; call connect() first")
+        return self._c
+
+    # motions ----------------------------------------------------------------------------
+    def move_j(self, q: FloatArray | list[float], speed: float = DEFAULT_JOINT_SPEED,
+               accel: float = DEFAULT_JOINT_ACCEL) -> MotionResult:
+        q1 = np.asarray(q, dtype=np.float64)
+        q0 = self._q if self.dry_run else self.actual_q()
+        self.envelope.check_move_j(q1, speed, accel, start_q=q0, T_flange_tcp=self.T_flange_tcp)
+        duration, _ = trapezoid(float(np.max(np.abs(q1 - q0))), speed, accel)
+        if self.dry_run:
+            return self._plan("move_j", q1, speed, accel, duration, q1)
+        return self._execute("move_j", q1, speed, accel, duration)
+
+    def move_l(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
+               accel: float = DEFAULT_TOOL_ACCEL) -> MotionResult:
+        p1 = np.asarray(pose, dtype=np.float64)
+        start = self.actual_tcp_pose()
+        self.envelope.check_move_l(p1, speed, accel, start_pose=start)
+        duration, _ = trapezoid(float(np.linalg.norm(p1[:3] - start[:3])), speed, accel)
+        if self.dry_run:
+            q_end = ik_dls(pose_to_T(p1), self._q, self.T_flange_tcp)
+            if q_end is None:
+                return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK for {p1.tolist()}")
+            return self._plan("move_l", p1, speed, accel, duration, q_end)
+        return self._execute("move_l", p1, speed, accel, duration)
+
+    def stop(self) -> None:
+        """Interrupt the running motion (it returns STOPPED); outside a motion, stopL now."""
+        self._stop.set()
+        if not self.dry_run and self._c is not None and not self._moving:
+            self._c.stopL(self.config.stop_decel)
+
+    _moving = False
+
+    def _plan(self, kind: str, target: FloatArray, speed: float, accel: float,
+              duration: float, q_end: FloatArray) -> MotionResult:
+        motion = PlannedMotion(kind, target.tolist(), speed, accel, duration, q_end.tolist())
+        self.planned.append(motion)
+        log.info("dry run %s -> %s (v=%s, a=%s, %.2f s)", kind, motion.target, speed, accel,
+                 duration)
+        self._q = np.array(q_end)
+        return MotionResult.success(duration)
+
+    def _execute(self, kind: str, target: FloatArray, speed: float, accel: float,
+                 duration: float) -> MotionResult:
+        c, r, cfg = self._control(), self._receive(), self.config
+        if self.link_lost:
+            return MotionResult.failed(MotionFailure.CONNECTION, "link to the controller lost")
+        if r.isProtectiveStopped():
+            return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "arm is protective-stopped")
+        self._stop.clear()
+        self._moving = True
+        t0 = time.perf_counter()
+        try:
+            op_before = c.getAsyncOperationProgressEx().operationId()
+            send = c.moveJ if kind == "move_j" else c.moveL
+            if not send(target.tolist(), speed, accel, True):
+                return self._diagnose(kind, 0.0, "controller refused the command")
+            deadline = t0 + 2.0 * duration + cfg.motion_margin_s
+            last_stamp, last_change = r.getTimestamp(), time.perf_counter()
+            while True:
+                time.sleep(POLL_S)
+                now = time.perf_counter()
+                if r.isProtectiveStopped():
+                    return self._fail(MotionFailure.PROTECTIVE_STOP, "protective stop", now - t0)
+                if not (c.isConnected() and r.isConnected()):
+                    return self._fail(MotionFailure.CONNECTION, "connection lost", now - t0)
+                stamp = r.getTimestamp()
+                if stamp != last_stamp:
+                    last_stamp, last_change = stamp, now
+                elif now - last_change > cfg.stale_s:
+                    return self._fail(MotionFailure.CONNECTION,
+                                      f"no robot state for {cfg.stale_s} s", now - t0)
+                if now > deadline:
+                    return self._fail(MotionFailure.CONNECTION,
+                                      f"motion not finished after {now - t0:.1f} s", now - t0)
+                if self._stop.is_set():
+                    self._halt(kind)
+                    return MotionResult.failed(MotionFailure.STOPPED, "stop() called", now - t0)
+                status = c.getAsyncOperationProgressEx()
+                if not status.isAsyncOperationRunning() and status.operationId() != op_before:
+                    break  # our operation (a new id) has finished
+            return self._check_arrival(kind, target, time.perf_counter() - t0)
+        finally:
+            self._moving = False
+
+    def _check_arrival(self, kind: str, target: FloatArray, elapsed: float) -> MotionResult:
+        cfg, r = self.config, self._receive()
+        for _ in range(5):  # the receive stream may lag the control stream by a cycle
+            if kind == "move_j":
+                err = float(np.max(np.abs(np.array(r.getActualQ()) - target)))
+                ok = err <= cfg.joint_tol
+            else:
+                err = float(np.linalg.norm(np.array(r.getActualTCPPose())[:3] - target[:3]))
+                ok = err <= cfg.position_tol
+            if ok:
+                return MotionResult.success(elapsed)
+            time.sleep(POLL_S)
+        return self._diagnose(kind, elapsed, f"halted {err:.4g} short of the target")
+
+    def _diagnose(self, kind: str, elapsed: float, what: str) -> MotionResult:
+        if self._r is not None and self._r.isProtectiveStopped():
+            return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "protective stop", elapsed)
+        if self._c is not None and not self._c.isProgramRunning():
+            return MotionResult.failed(MotionFailure.UNREACHABLE,
+                                       f"{kind}: controller program ended ({what})", elapsed)
+        return MotionResult.failed(MotionFailure.UNREACHABLE, f"{kind}: {what}", elapsed)
+
+    def _fail(self, failure: MotionFailure, message: str, elapsed: float) -> MotionResult:
+        log.warning("URArm: %s", message)
+        if failure == MotionFailure.CONNECTION:
+            self.link_lost = True
+        elif failure != MotionFailure.PROTECTIVE_STOP:
+            self._halt("move_l")
+        return MotionResult.failed(failure, message, elapsed)
+
+    def _halt(self, kind: str) -> None:
+        c = self._c
+        if c is None or not c.isConnected():
+            return
+        try:
+            (c.stopJ if kind == "move_j" else c.stopL)(self.config.stop_decel)
+        except RuntimeError as exc:
+            log.warning("URArm: stop after fault failed: %s", exc)

@@ -1,0 +1,78 @@
+"""`clutternav eval`: the paper's tables on the twin (removals to the target, disturbance)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """Evaluate policies over scenarios (paper-style tables, plots)."""
+    p.add_argument("--scenarios", default="clutter,pyramid,stack,wall")
+    p.add_argument("--policies", default="clutternav,random,conservative,geometric")
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--mode", choices=("delete", "physical"), default="delete")
+    p.add_argument("--source", choices=("truth", "perception"), default="truth")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--seed", type=int, default=1000, help="scenario seed of trial 0")
+    p.add_argument("--max-steps", type=int, default=40)
+    p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out")
+    p.add_argument("--json", action="store_true")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from policies.evaluation import EvalConfig, aggregate, run_all
+    from policies.registry import POLICIES
+    from policies.report import write_all
+    from twin.errors import UsageError
+    from twin.scenarios import SCENARIOS
+
+    scenarios, policies = _names(args.scenarios), _names(args.policies)
+    for s in scenarios:
+        if s not in SCENARIOS:
+            raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(SCENARIOS)}")
+    for pol in policies:
+        if pol not in POLICIES:
+            raise UsageError(f"unknown policy {pol!r}; allowed: {', '.join(POLICIES)}")
+    if not scenarios or not policies:
+        raise UsageError("give at least one scenario and one policy")
+    if args.trials < 1:
+        raise UsageError(f"--trials must be >= 1, got {args.trials}")
+    cores = os.cpu_count() or 1
+    if not 1 <= args.workers <= cores:
+        raise UsageError(f"--workers must be within 1..{cores} (the cores of this machine), got {args.workers}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is a file, expected a folder")
+    if (out / "results.json").exists() and not args.overwrite:
+        raise UsageError(f"{out} holds an earlier run (results.json); pass --overwrite to replace it")
+    if args.weights and not Path(args.weights).is_file():
+        raise UsageError(f"critic weights {args.weights} do not exist")
+    if any(p in ("clutternav", "conservative") for p in policies):
+        from policies.weights import load_critic, shipped_weights
+
+        load_critic(args.weights or shipped_weights(args.mode))  # fail early on a bad file
+    cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, args.weights)
+    records = run_all(cfg, args.workers, progress=not args.json)
+    rows = aggregate(records, cfg)
+    command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    files = write_all(out, records, rows, cfg, command)
+    failed = sum(1 for r in records if r.get("error"))
+    keys = ("scenario", "policy", "trials", "removals_mean", "removals_std", "disturbance_mean_m",
+            "disturbance_std_m", "success_rate")
+    summary = [{k: r[k] for k in keys} for r in rows]
+    if not args.json:
+        print(Path(files["md"]).read_text())
+        print(f"{failed} of {len(records)} trials crashed" if failed else f"all {len(records)} trials ran")
+        print("written: " + ", ".join(files.values()))
+    return {"results": summary, "crashed": failed, "files": files}

@@ -1,0 +1,161 @@
+"""Evaluation harness: scenarios × policies × trials, in worker processes, with paper-style tables.
+
+Trial ``k`` of every scenario uses scenario seed ``seed0 + k`` for every policy (paired
+comparison: all policies face the same piles). A trial that raises is recorded with its seed and
+the error; the run goes on. Aggregates per (scenario, policy): removals to reach the target
+(mean ± std over trials that reached it; the paper's metric), disturbance (sum of D_total over
+the episode, m), success rate (target removed within the cap), grasp failures by reason, time.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import traceback
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+# The paper's Tables I and II (100 trials each), for the side-by-side columns.
+PAPER_REMOVALS = {
+    "clutter": {"random": (15.63, 8.93), "conservative": (16.27, 8.73), "clutternav": (8.11, 10.22), "sac_her": (16.86, 7.94)},
+    "pyramid": {"random": (16.06, 8.52), "conservative": (16.99, 8.36), "clutternav": (8.8, 11.32), "sac_her": (15.25, 8.86)},
+    "stack": {"random": (5.84, 2.72), "conservative": (5.47, 2.68), "clutternav": (5.1, 2.71), "sac_her": (5.63, 2.79)},
+    "wall": {"random": (14.64, 8.12), "conservative": (15.55, 8.36), "clutternav": (8.45, 10.29), "sac_her": (14.86, 8.63)},
+}
+PAPER_DISTURBANCE = {
+    "clutter": {"random": (0.27, 0.18), "conservative": (0.05, 0.08), "clutternav": (0.02, 0.06), "sac_her": (0.36, 0.22)},
+    "pyramid": {"random": (0.83, 0.80), "conservative": (0.006, 0.003), "clutternav": (0.11, 0.15), "sac_her": (0.83, 0.75)},
+    "stack": {"random": (1.04, 0.53), "conservative": (0.08, 0.03), "clutternav": (0.08, 0.03), "sac_her": (1.01, 0.56)},
+    "wall": {"random": (1.26, 0.67), "conservative": (0.037, 0.012), "clutternav": (0.13, 0.16), "sac_her": (1.52, 0.81)},
+}
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    scenarios: tuple[str, ...]
+    policies: tuple[str, ...]
+    trials: int
+    mode: str = "delete"
+    source: str = "truth"
+    seed0: int = 1000
+    max_steps: int = 40
+    weights: str | None = None  # critic file; None = the shipped one for ``mode``
+    objects: int | None = None
+
+
+@dataclass(frozen=True)
+class Task:
+    scenario: str
+    policy: str
+    trial: int
+    scenario_seed: int
+
+
+def tasks(cfg: EvalConfig) -> list[Task]:
+    return [Task(s, p, k, cfg.seed0 + k) for s in cfg.scenarios for k in range(cfg.trials) for p in cfg.policies]
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(cfg: EvalConfig) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER["cfg"] = cfg
+    _WORKER["env"] = None
+
+
+def _critic(cfg: EvalConfig) -> Any:
+    if "critic" not in _WORKER:
+        from policies.weights import load_critic, shipped_weights
+
+        path = cfg.weights or shipped_weights(cfg.mode)
+        _WORKER["critic"] = load_critic(path)[0]
+    return _WORKER["critic"]
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """One trial (in a worker). Never raises: errors become a record with ``error``."""
+    from policies.registry import make_policy
+    from twin.env import RemovalEnv
+    from twin.episode import run_episode
+
+    cfg: EvalConfig = _WORKER["cfg"]
+    base = {"scenario": task.scenario, "policy": task.policy, "trial": task.trial, "scenario_seed": task.scenario_seed}
+    try:
+        if _WORKER.get("env") is None:
+            _WORKER["env"] = RemovalEnv(mode=cfg.mode, source=cfg.source, max_steps=cfg.max_steps)
+        env = _WORKER["env"]
+        needs_critic = task.policy in ("clutternav", "conservative")
+        policy = make_policy(task.policy, _critic(cfg) if needs_critic else None, env)
+        res = run_episode(env, policy, task.policy, task.scenario, task.scenario_seed, cfg.objects,
+                          max_steps=cfg.max_steps, seed=task.trial)
+        return {**base, **res.to_json(), "error": ""}
+    except Exception as exc:  # recorded, the run goes on
+        _WORKER["env"] = None
+        return {**base, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=3)}
+
+
+def run_all(cfg: EvalConfig, workers: int, progress: bool = True) -> list[dict[str, Any]]:
+    """Run every task on ``workers`` processes (1: in this process), in a fixed order."""
+    todo = tasks(cfg)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), desc="eval", unit="trial", disable=not progress)
+    results: list[dict[str, Any]] = []
+
+    def collect(it: Iterator[dict[str, Any]]) -> None:
+        for r in it:
+            results.append(r)
+            bar.update(1)
+
+    if workers <= 1:
+        _init_worker(cfg)
+        collect(run_task(t) for t in todo)
+    else:
+        ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg,)) as pool:
+            collect(pool.imap_unordered(run_task, todo, chunksize=1))
+    bar.close()
+    key = {(t.scenario, t.policy, t.trial): i for i, t in enumerate(todo)}
+    return sorted(results, key=lambda r: key[(r["scenario"], r["policy"], r["trial"])])
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float]:
+    if not values:
+        return math.nan, math.nan
+    a = np.asarray(values, float)
+    return float(a.mean()), float(a.std())
+
+
+def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, Any]]:
+    rows = []
+    for s in cfg.scenarios:
+        for p in cfg.policies:
+            rs = [r for r in records if r["scenario"] == s and r["policy"] == p]
+            ok = [r for r in rs if not r.get("error")]
+            reached = [r for r in ok if r["success"]]
+            rem_m, rem_s = _mean_std([r["removals"] for r in reached])
+            dis_m, dis_s = _mean_std([r["disturbance_m"] for r in ok])
+            failures: dict[str, int] = {}
+            attempts = sum(r["attempts"] for r in ok)
+            for r in ok:
+                for k, v in r["failures"].items():
+                    failures[k] = failures.get(k, 0) + v
+            rows.append({
+                "scenario": s, "policy": p, "trials": len(rs), "crashed": len(rs) - len(ok),
+                "removals_mean": rem_m, "removals_std": rem_s,
+                "disturbance_mean_m": dis_m, "disturbance_std_m": dis_s,
+                "success_rate": len(reached) / len(ok) if ok else math.nan,
+                "grasp_success_rate": 1.0 - sum(failures.values()) / attempts if attempts else math.nan,
+                "failures": failures,
+                "episode_time_mean_s": _mean_std([r["wall_time_s"] for r in ok])[0],
+                "sim_time_mean_s": _mean_std([r["sim_time_s"] for r in ok])[0],
+                "seeds": sorted({r["scenario_seed"] for r in rs}),
+            })
+    return rows

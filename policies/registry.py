@@ -1,0 +1,105 @@
+"""Policies by name, as the episode runner's callables ``policy(observation, feasible, rng)``.
+
+``clutternav`` (the planner), ``random``, ``conservative`` (argmax Q), ``geometric`` (occlusion
+heuristic), ``sac_her`` (goal-conditioned SAC+HER, shipped weights) and ``oracle`` (one-step
+lookahead on physics snapshots). Each factory takes the critic and the environment; ``info()``
+returns what the last decision looked like (per-object Q, influence, score for the planner).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from policies.baselines import ClutterNavPolicy, ConservativePolicy, GeometricPolicy, RandomPolicy, SlotBoxes
+from policies.critic import Critic
+from twin.env import RemovalEnv
+from twin.errors import UsageError
+from twin.observe import Observation
+
+
+@dataclass
+class NamedPolicy:
+    name: str
+    fn: Callable[[Observation, np.ndarray, np.random.Generator], int]
+    info: Callable[[], dict[str, Any]] = field(default=lambda: {})
+
+    def __call__(self, obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
+        return self.fn(obs, feasible, rng)
+
+
+def _slot_policy(base: Any, n_max: int) -> Callable[[Observation, np.ndarray, np.random.Generator], int]:
+    def call(obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
+        target = obs.target_slot if obs.target_slot is not None else int(np.flatnonzero(obs.valid)[0])
+        return int(base(obs.obs, target, SlotBoxes.from_boxes(obs.boxes, n_max), feasible, rng))
+
+    return call
+
+
+def _decision(planner: ClutterNavPolicy) -> Callable[[], dict[str, Any]]:
+    def info() -> dict[str, Any]:
+        d = planner.last
+        if d is None:
+            return {}
+        def clean(a: np.ndarray) -> list[float | None]:
+            return [None if not np.isfinite(v) else round(float(v), 5) for v in a]
+        return {"q": clean(d.q), "influence": clean(d.influence), "score": clean(d.score), "choice": int(d.choice)}
+
+    return info
+
+
+def _needs(critic: Critic | None, name: str) -> Critic:
+    if critic is None:
+        raise UsageError(f"policy {name!r} needs a critic")
+    return critic
+
+
+def _random(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+    return NamedPolicy("random", _slot_policy(RandomPolicy(), env.n_max))
+
+
+def _geometric(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+    return NamedPolicy("geometric", _slot_policy(GeometricPolicy(), env.n_max))
+
+
+def _conservative(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+    return NamedPolicy("conservative", _slot_policy(ConservativePolicy(_needs(critic, "conservative")), env.n_max))
+
+
+def _clutternav(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+    planner = ClutterNavPolicy(_needs(critic, "clutternav"))
+    return NamedPolicy("clutternav", _slot_policy(planner, env.n_max), _decision(planner))
+
+
+def _oracle(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+    from twin.oracle import OraclePolicy
+
+    oracle = OraclePolicy(env)
+    return NamedPolicy("oracle", oracle, lambda: dict(oracle.last))
+
+
+def _sac_her(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+    from policies.her import load_her_policy
+
+    return NamedPolicy("sac_her", load_her_policy(env))
+
+
+FACTORIES: dict[str, Callable[[Critic | None, RemovalEnv], NamedPolicy]] = {
+    "clutternav": _clutternav,
+    "random": _random,
+    "conservative": _conservative,
+    "sac_her": _sac_her,
+    "geometric": _geometric,
+    "oracle": _oracle,
+}
+POLICIES = tuple(FACTORIES)
+
+
+def make_policy(name: str, critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+    """The named policy bound to ``env`` (the oracle and SAC+HER need it)."""
+    if name not in FACTORIES:
+        raise UsageError(f"unknown policy {name!r}; allowed: {', '.join(FACTORIES)}")
+    return FACTORIES[name](critic, env)

@@ -1,0 +1,111 @@
+"""Evaluation outputs: results.json, results.csv, results.md (paper-style tables) and PNG plots,
+each written to a temporary file and renamed."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from policies.evaluation import PAPER_DISTURBANCE, PAPER_REMOVALS, EvalConfig
+from twin.io import atomic_path
+
+LABELS = {"clutternav": "ClutterNav", "random": "Random", "conservative": "Conservative", "sac_her": "SAC+HER",
+          "geometric": "Geometric", "oracle": "Oracle (1-step)"}
+CSV_FIELDS = ("scenario", "policy", "trials", "crashed", "removals_mean", "removals_std", "disturbance_mean_m",
+              "disturbance_std_m", "success_rate", "grasp_success_rate", "episode_time_mean_s", "sim_time_mean_s")
+
+
+def _pm(m: float, s: float, digits: int) -> str:
+    return "–" if not math.isfinite(m) else f"{m:.{digits}f} ± {s:.{digits}f}"
+
+
+def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: int) -> str:
+    out = io.StringIO()
+    w = out.write
+    w(f"# Evaluation: {cfg.mode} removals, {cfg.source} observations\n\n")
+    w(f"Command: `{command}`\n\n")
+    w(f"Trials per cell: {cfg.trials}; scenario seeds {cfg.seed0}..{cfg.seed0 + cfg.trials - 1} (the same for every "
+      f"policy); step cap {cfg.max_steps}; crashed trials: {failed}.\n\n")
+    for title, key, paper, digits in (
+        ("Removals to reach the target (mean ± std over trials that reached it)", "removals", PAPER_REMOVALS, 2),
+        ("Disturbance: sum of D_total over the episode, m (mean ± std)", "disturbance", PAPER_DISTURBANCE, 3),
+    ):
+        w(f"## {title}\n\n")
+        w("| scenario | " + " | ".join(LABELS.get(p, p) for p in cfg.policies) + " |\n")
+        w("|---" * (len(cfg.policies) + 1) + "|\n")
+        for s in cfg.scenarios:
+            cells = []
+            for p in cfg.policies:
+                r = next(r for r in rows if r["scenario"] == s and r["policy"] == p)
+                m = r["removals_mean"] if key == "removals" else r["disturbance_mean_m"]
+                sd = r["removals_std"] if key == "removals" else r["disturbance_std_m"]
+                cell = _pm(m, sd, digits)
+                if s in paper and p in paper[s]:
+                    pm, ps = paper[s][p]
+                    cell += f" (paper {pm:g} ± {ps:g})"
+                cells.append(cell)
+            w(f"| {s} | " + " | ".join(cells) + " |\n")
+        w("\n")
+    w("## Success, grasping and time\n\n")
+    w("| scenario | policy | target reached | grasp success | failures | episode wall time, s | simulated, s |\n")
+    w("|---|---|---|---|---|---|---|\n")
+    for r in rows:
+        fails = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "none"
+        w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {r['success_rate']:.0%} | "
+          f"{r['grasp_success_rate']:.0%} | {fails} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n")
+    w("\nPaper numbers: Tables I–II of the ClutterNav paper (PyBullet, deletion removals, ground-truth boxes, "
+      "100 trials). Ours: MuJoCo twin, this run.\n")
+    return out.getvalue()
+
+
+def plot(rows: list[dict[str, Any]], cfg: EvalConfig, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    width = 0.8 / max(len(cfg.policies), 1)
+    x = np.arange(len(cfg.scenarios))
+    for k, p in enumerate(cfg.policies):
+        rs = [next(r for r in rows if r["scenario"] == s and r["policy"] == p) for s in cfg.scenarios]
+        for ax, m, sd in ((axes[0], "removals_mean", "removals_std"), (axes[1], "disturbance_mean_m", "disturbance_std_m")):
+            ax.bar(x + k * width, [r[m] for r in rs], width, yerr=[r[sd] for r in rs], label=LABELS.get(p, p), capsize=2)
+    for ax, t in ((axes[0], "removals to reach the target"), (axes[1], "disturbance (m)")):
+        ax.set_xticks(x + width * (len(cfg.policies) - 1) / 2, cfg.scenarios)
+        ax.set_title(t)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{cfg.mode} removals, {cfg.source} observations, {cfg.trials} trials per cell")
+    fig.tight_layout()
+    with atomic_path(png) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def write_all(out_dir: Path, records: list[dict[str, Any]], rows: list[dict[str, Any]], cfg: EvalConfig,
+              command: str) -> dict[str, str]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    failed = sum(1 for r in records if r.get("error"))
+    files = {}
+    with atomic_path(out_dir / "results.json") as tmp:
+        tmp.write_text(json.dumps({"config": cfg.__dict__, "command": command, "results": rows, "trials": records},
+                                  indent=1, default=list))
+    files["json"] = str(out_dir / "results.json")
+    with atomic_path(out_dir / "results.csv") as tmp, tmp.open("w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows)
+    files["csv"] = str(out_dir / "results.csv")
+    with atomic_path(out_dir / "results.md") as tmp:
+        tmp.write_text(markdown(rows, cfg, command, failed))
+    files["md"] = str(out_dir / "results.md")
+    plot(rows, cfg, out_dir / "results.png")
+    files["png"] = str(out_dir / "results.png")
+    return files

@@ -1,0 +1,120 @@
+"""Episode runner: observe → features → policy → removal, until the target is out or a cap.
+
+The policy is a plain callable ``policy(observation, feasible, rng) -> slot`` (`Observation`
+from `twin.observe`; ``feasible`` the slots the removal skill can grasp: a top-down pinch whose
+finger volumes are free, `twin.grasp.plan_grasp`), so the twin needs no knowledge of critics.
+``on_step`` (optional) sees every step for logging.
+
+Counts: ``removals`` is the number of objects taken out until the target is (the target
+included: the paper's "removals to reach the target"); failed attempts are counted apart.
+``disturbance_m`` sums D_total over all steps of the episode.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin.env import RemovalEnv
+from twin.grasp import GraspParams, plan_grasp
+from twin.observe import Observation
+
+Policy = Callable[[Observation, np.ndarray, np.random.Generator], int]
+
+
+def feasible_slots(obs: Observation, params: GraspParams | None = None) -> np.ndarray:
+    """Slots whose object the removal skill could grasp now (bool, (n_max,))."""
+    valid = obs.valid
+    out = np.zeros(len(valid), bool)
+    boxes = obs.boxes
+    for i in np.flatnonzero(valid):
+        box = boxes[i]
+        if box is None:
+            continue
+        near = [b for j, b in enumerate(boxes) if b is not None and j != i
+                and float(np.linalg.norm(b.pos[:2] - box.pos[:2])) < 0.25]
+        out[i] = plan_grasp(box, near, params)[0] is not None
+    return out
+
+
+@dataclass
+class StepRecord:
+    slot: int
+    object: str
+    target_slot: int | None
+    outcome: dict[str, Any]
+    feasible: int
+    decision: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class EpisodeResult:
+    scenario: str
+    scenario_seed: int
+    policy: str
+    mode: str
+    source: str
+    target: str
+    success: bool  # the target was removed
+    removals: int  # successful removals until the target (included) or the cap
+    attempts: int
+    failures: dict[str, int]
+    disturbance_m: float
+    moved: int
+    sim_time_s: float
+    wall_time_s: float
+    steps: list[StepRecord] = field(default_factory=list)
+    error: str = ""
+
+    def to_json(self, with_steps: bool = False) -> dict[str, Any]:
+        out = asdict(self)
+        if not with_steps:
+            out.pop("steps")
+        return out
+
+
+def run_episode(env: RemovalEnv, policy: Policy, policy_name: str, scenario: str, scenario_seed: int,
+                objects: int | None = None, max_steps: int = 40, seed: int = 0,
+                on_step: Callable[[RemovalEnv, StepRecord], None] | None = None,
+                decision_info: Callable[[], dict[str, Any]] | None = None) -> EpisodeResult:
+    """One episode on ``env`` (its mode and source) of the given scenario and seed."""
+    t0 = time.perf_counter()
+    env.max_steps = max_steps
+    env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects})
+    assert env.scenario is not None and env.last is not None
+    rng = np.random.default_rng([seed, scenario_seed])
+    res = EpisodeResult(scenario, scenario_seed, policy_name, env.mode, env.source, env.scenario.target, False, 0, 0,
+                        {}, 0.0, 0, 0.0, 0.0)
+    sim0 = env.scenario.scene.time
+    done = False
+    while not done:
+        obs = env.last
+        feas = feasible_slots(obs) & obs.valid
+        if not feas.any():
+            feas = obs.valid.copy()  # nothing graspable: let the policy choose, the skill will report why
+        slot = int(policy(obs, feas, rng))
+        scores = np.full(env.n_max, -1.0, np.float32)
+        scores[slot] = 1.0
+        _, _, term, trunc, info = env.step(scores)
+        out = info["outcome"]
+        rec = StepRecord(slot, info["object"], obs.target_slot, out, int(feas.sum()),
+                         decision_info() if decision_info else {})
+        res.steps.append(rec)
+        res.attempts += 1
+        if out["success"]:
+            res.removals += 1
+        else:
+            res.failures[out["outcome"]] = res.failures.get(out["outcome"], 0) + 1
+        res.disturbance_m += float(out["disturbance_m"])
+        res.moved += int(out["moved"])
+        if on_step is not None:
+            on_step(env, rec)
+        done = term or trunc
+        res.success = bool(info["target_removed"])
+    res.sim_time_s = env.scenario.scene.time - sim0
+    res.wall_time_s = time.perf_counter() - t0
+    return res
