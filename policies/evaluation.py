@@ -21,16 +21,51 @@ import numpy as np
 
 # The paper's Tables I and II (100 trials each), for the side-by-side columns.
 PAPER_REMOVALS = {
-    "clutter": {"random": (15.63, 8.93), "conservative": (16.27, 8.73), "clutternav": (8.11, 10.22), "sac_her": (16.86, 7.94)},
-    "pyramid": {"random": (16.06, 8.52), "conservative": (16.99, 8.36), "clutternav": (8.8, 11.32), "sac_her": (15.25, 8.86)},
+    "clutter": {
+        "random": (15.63, 8.93),
+        "conservative": (16.27, 8.73),
+        "clutternav": (8.11, 10.22),
+        "sac_her": (16.86, 7.94),
+    },
+    "pyramid": {
+        "random": (16.06, 8.52),
+        "conservative": (16.99, 8.36),
+        "clutternav": (8.8, 11.32),
+        "sac_her": (15.25, 8.86),
+    },
     "stack": {"random": (5.84, 2.72), "conservative": (5.47, 2.68), "clutternav": (5.1, 2.71), "sac_her": (5.63, 2.79)},
-    "wall": {"random": (14.64, 8.12), "conservative": (15.55, 8.36), "clutternav": (8.45, 10.29), "sac_her": (14.86, 8.63)},
+    "wall": {
+        "random": (14.64, 8.12),
+        "conservative": (15.55, 8.36),
+        "clutternav": (8.45, 10.29),
+        "sac_her": (14.86, 8.63),
+    },
 }
 PAPER_DISTURBANCE = {
-    "clutter": {"random": (0.27, 0.18), "conservative": (0.05, 0.08), "clutternav": (0.02, 0.06), "sac_her": (0.36, 0.22)},
-    "pyramid": {"random": (0.83, 0.80), "conservative": (0.006, 0.003), "clutternav": (0.11, 0.15), "sac_her": (0.83, 0.75)},
-    "stack": {"random": (1.04, 0.53), "conservative": (0.08, 0.03), "clutternav": (0.08, 0.03), "sac_her": (1.01, 0.56)},
-    "wall": {"random": (1.26, 0.67), "conservative": (0.037, 0.012), "clutternav": (0.13, 0.16), "sac_her": (1.52, 0.81)},
+    "clutter": {
+        "random": (0.27, 0.18),
+        "conservative": (0.05, 0.08),
+        "clutternav": (0.02, 0.06),
+        "sac_her": (0.36, 0.22),
+    },
+    "pyramid": {
+        "random": (0.83, 0.80),
+        "conservative": (0.006, 0.003),
+        "clutternav": (0.11, 0.15),
+        "sac_her": (0.83, 0.75),
+    },
+    "stack": {
+        "random": (1.04, 0.53),
+        "conservative": (0.08, 0.03),
+        "clutternav": (0.08, 0.03),
+        "sac_her": (1.01, 0.56),
+    },
+    "wall": {
+        "random": (1.26, 0.67),
+        "conservative": (0.037, 0.012),
+        "clutternav": (0.13, 0.16),
+        "sac_her": (1.52, 0.81),
+    },
 }
 
 
@@ -93,8 +128,16 @@ def run_task(task: Task) -> dict[str, Any]:
         env = _WORKER["env"]
         needs_critic = task.policy in ("clutternav", "conservative")
         policy = make_policy(task.policy, _critic(cfg) if needs_critic else None, env)
-        res = run_episode(env, policy, task.policy, task.scenario, task.scenario_seed, cfg.objects,
-                          max_steps=cfg.max_steps, seed=task.trial)
+        res = run_episode(
+            env,
+            policy,
+            task.policy,
+            task.scenario,
+            task.scenario_seed,
+            cfg.objects,
+            max_steps=cfg.max_steps,
+            seed=task.trial,
+        )
         return {**base, **res.to_json(), "error": ""}
     except Exception as exc:  # recorded, the run goes on
         _WORKER["env"] = None
@@ -147,15 +190,22 @@ def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, 
             for r in ok:
                 for k, v in r["failures"].items():
                     failures[k] = failures.get(k, 0) + v
-            rows.append({
-                "scenario": s, "policy": p, "trials": len(rs), "crashed": len(rs) - len(ok),
-                "removals_mean": rem_m, "removals_std": rem_s,
-                "disturbance_mean_m": dis_m, "disturbance_std_m": dis_s,
-                "success_rate": len(reached) / len(ok) if ok else math.nan,
-                "grasp_success_rate": 1.0 - sum(failures.values()) / attempts if attempts else math.nan,
-                "failures": failures,
-                "episode_time_mean_s": _mean_std([r["wall_time_s"] for r in ok])[0],
-                "sim_time_mean_s": _mean_std([r["sim_time_s"] for r in ok])[0],
-                "seeds": sorted({r["scenario_seed"] for r in rs}),
-            })
+            rows.append(
+                {
+                    "scenario": s,
+                    "policy": p,
+                    "trials": len(rs),
+                    "crashed": len(rs) - len(ok),
+                    "removals_mean": rem_m,
+                    "removals_std": rem_s,
+                    "disturbance_mean_m": dis_m,
+                    "disturbance_std_m": dis_s,
+                    "success_rate": len(reached) / len(ok) if ok else math.nan,
+                    "grasp_success_rate": 1.0 - sum(failures.values()) / attempts if attempts else math.nan,
+                    "failures": failures,
+                    "episode_time_mean_s": _mean_std([r["wall_time_s"] for r in ok])[0],
+                    "sim_time_mean_s": _mean_std([r["sim_time_s"] for r in ok])[0],
+                    "seeds": sorted({r["scenario_seed"] for r in rs}),
+                }
+            )
     return rows

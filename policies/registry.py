@@ -44,8 +44,10 @@ def _decision(planner: ClutterNavPolicy) -> Callable[[], dict[str, Any]]:
         d = planner.last
         if d is None:
             return {}
+
         def clean(a: np.ndarray) -> list[float | None]:
             return [None if not np.isfinite(v) else round(float(v), 5) for v in a]
+
         return {"q": clean(d.q), "influence": clean(d.influence), "score": clean(d.score), "choice": int(d.choice)}
 
     return info

@@ -15,10 +15,28 @@ import numpy as np
 from policies.evaluation import PAPER_DISTURBANCE, PAPER_REMOVALS, EvalConfig
 from twin.io import atomic_path
 
-LABELS = {"clutternav": "ClutterNav", "random": "Random", "conservative": "Conservative", "sac_her": "SAC+HER",
-          "geometric": "Geometric", "oracle": "Oracle (1-step)"}
-CSV_FIELDS = ("scenario", "policy", "trials", "crashed", "removals_mean", "removals_std", "disturbance_mean_m",
-              "disturbance_std_m", "success_rate", "grasp_success_rate", "episode_time_mean_s", "sim_time_mean_s")
+LABELS = {
+    "clutternav": "ClutterNav",
+    "random": "Random",
+    "conservative": "Conservative",
+    "sac_her": "SAC+HER",
+    "geometric": "Geometric",
+    "oracle": "Oracle (1-step)",
+}
+CSV_FIELDS = (
+    "scenario",
+    "policy",
+    "trials",
+    "crashed",
+    "removals_mean",
+    "removals_std",
+    "disturbance_mean_m",
+    "disturbance_std_m",
+    "success_rate",
+    "grasp_success_rate",
+    "episode_time_mean_s",
+    "sim_time_mean_s",
+)
 
 
 def _pm(m: float, s: float, digits: int) -> str:
@@ -30,8 +48,10 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
     w = out.write
     w(f"# Evaluation: {cfg.mode} removals, {cfg.source} observations\n\n")
     w(f"Command: `{command}`\n\n")
-    w(f"Trials per cell: {cfg.trials}; scenario seeds {cfg.seed0}..{cfg.seed0 + cfg.trials - 1} (the same for every "
-      f"policy); step cap {cfg.max_steps}; crashed trials: {failed}.\n\n")
+    w(
+        f"Trials per cell: {cfg.trials}; scenario seeds {cfg.seed0}..{cfg.seed0 + cfg.trials - 1} (the same for every "
+        f"policy); step cap {cfg.max_steps}; crashed trials: {failed}.\n\n"
+    )
     for title, key, paper, digits in (
         ("Removals to reach the target (mean ± std over trials that reached it)", "removals", PAPER_REMOVALS, 2),
         ("Disturbance: sum of D_total over the episode, m (mean ± std)", "disturbance", PAPER_DISTURBANCE, 3),
@@ -57,10 +77,14 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
     w("|---|---|---|---|---|---|---|\n")
     for r in rows:
         fails = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "none"
-        w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {r['success_rate']:.0%} | "
-          f"{r['grasp_success_rate']:.0%} | {fails} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n")
-    w("\nPaper numbers: Tables I–II of the ClutterNav paper (PyBullet, deletion removals, ground-truth boxes, "
-      "100 trials). Ours: MuJoCo twin, this run.\n")
+        w(
+            f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {r['success_rate']:.0%} | "
+            f"{r['grasp_success_rate']:.0%} | {fails} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n"
+        )
+    w(
+        "\nPaper numbers: Tables I–II of the ClutterNav paper (PyBullet, deletion removals, ground-truth boxes, "
+        "100 trials). Ours: MuJoCo twin, this run.\n"
+    )
     return out.getvalue()
 
 
@@ -75,8 +99,13 @@ def plot(rows: list[dict[str, Any]], cfg: EvalConfig, png: Path) -> None:
     x = np.arange(len(cfg.scenarios))
     for k, p in enumerate(cfg.policies):
         rs = [next(r for r in rows if r["scenario"] == s and r["policy"] == p) for s in cfg.scenarios]
-        for ax, m, sd in ((axes[0], "removals_mean", "removals_std"), (axes[1], "disturbance_mean_m", "disturbance_std_m")):
-            ax.bar(x + k * width, [r[m] for r in rs], width, yerr=[r[sd] for r in rs], label=LABELS.get(p, p), capsize=2)
+        for ax, m, sd in (
+            (axes[0], "removals_mean", "removals_std"),
+            (axes[1], "disturbance_mean_m", "disturbance_std_m"),
+        ):
+            ax.bar(
+                x + k * width, [r[m] for r in rs], width, yerr=[r[sd] for r in rs], label=LABELS.get(p, p), capsize=2
+            )
     for ax, t in ((axes[0], "removals to reach the target"), (axes[1], "disturbance (m)")):
         ax.set_xticks(x + width * (len(cfg.policies) - 1) / 2, cfg.scenarios)
         ax.set_title(t)
@@ -89,14 +118,18 @@ def plot(rows: list[dict[str, Any]], cfg: EvalConfig, png: Path) -> None:
     plt.close(fig)
 
 
-def write_all(out_dir: Path, records: list[dict[str, Any]], rows: list[dict[str, Any]], cfg: EvalConfig,
-              command: str) -> dict[str, str]:
+def write_all(
+    out_dir: Path, records: list[dict[str, Any]], rows: list[dict[str, Any]], cfg: EvalConfig, command: str
+) -> dict[str, str]:
     out_dir.mkdir(parents=True, exist_ok=True)
     failed = sum(1 for r in records if r.get("error"))
     files = {}
     with atomic_path(out_dir / "results.json") as tmp:
-        tmp.write_text(json.dumps({"config": cfg.__dict__, "command": command, "results": rows, "trials": records},
-                                  indent=1, default=list))
+        tmp.write_text(
+            json.dumps(
+                {"config": cfg.__dict__, "command": command, "results": rows, "trials": records}, indent=1, default=list
+            )
+        )
     files["json"] = str(out_dir / "results.json")
     with atomic_path(out_dir / "results.csv") as tmp, tmp.open("w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")

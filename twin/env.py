@@ -34,9 +34,18 @@ ENV_ID = "ClutterNav/Removal-v0"
 class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
     metadata = {"render_modes": []}  # noqa: RUF012
 
-    def __init__(self, mode: str = "delete", source: str = "truth", scenarios: tuple[str, ...] = ("clutter",),
-                 objects: tuple[int, int] = (10, 35), max_steps: int = 40, n_max: int = N_MAX,
-                 moved_threshold: float = 0.01, failure_penalty: float = 1.0, noise: bool = False) -> None:
+    def __init__(
+        self,
+        mode: str = "delete",
+        source: str = "truth",
+        scenarios: tuple[str, ...] = ("clutter",),
+        objects: tuple[int, int] = (10, 35),
+        max_steps: int = 40,
+        n_max: int = N_MAX,
+        moved_threshold: float = 0.01,
+        failure_penalty: float = 1.0,
+        noise: bool = False,
+    ) -> None:
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
         if source not in SOURCES:
@@ -86,8 +95,13 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _info(self, **extra: Any) -> dict[str, Any]:
         assert self.scenario is not None and self.last is not None
-        return {"scenario": self.scenario.name, "scenario_seed": self.scenario.seed, "target": self.scenario.target,
-                "target_slot": self.last.target_slot, **extra}
+        return {
+            "scenario": self.scenario.name,
+            "scenario_seed": self.scenario.seed,
+            "target": self.scenario.target,
+            "target_slot": self.last.target_slot,
+            **extra,
+        }
 
     def choose(self, action: np.ndarray) -> int:
         """The valid slot with the highest score (ties: lowest slot)."""

@@ -35,8 +35,11 @@ def feasible_slots(obs: Observation, params: GraspParams | None = None) -> np.nd
         box = boxes[i]
         if box is None:
             continue
-        near = [b for j, b in enumerate(boxes) if b is not None and j != i
-                and float(np.linalg.norm(b.pos[:2] - box.pos[:2])) < 0.25]
+        near = [
+            b
+            for j, b in enumerate(boxes)
+            if b is not None and j != i and float(np.linalg.norm(b.pos[:2] - box.pos[:2])) < 0.25
+        ]
         out[i] = plan_grasp(box, near, params)[0] is not None
     return out
 
@@ -77,18 +80,40 @@ class EpisodeResult:
         return out
 
 
-def run_episode(env: RemovalEnv, policy: Policy, policy_name: str, scenario: str, scenario_seed: int,
-                objects: int | None = None, max_steps: int = 40, seed: int = 0,
-                on_step: Callable[[RemovalEnv, StepRecord], None] | None = None,
-                decision_info: Callable[[], dict[str, Any]] | None = None) -> EpisodeResult:
+def run_episode(
+    env: RemovalEnv,
+    policy: Policy,
+    policy_name: str,
+    scenario: str,
+    scenario_seed: int,
+    objects: int | None = None,
+    max_steps: int = 40,
+    seed: int = 0,
+    on_step: Callable[[RemovalEnv, StepRecord], None] | None = None,
+    decision_info: Callable[[], dict[str, Any]] | None = None,
+) -> EpisodeResult:
     """One episode on ``env`` (its mode and source) of the given scenario and seed."""
     t0 = time.perf_counter()
     env.max_steps = max_steps
     env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects})
     assert env.scenario is not None and env.last is not None
     rng = np.random.default_rng([seed, scenario_seed])
-    res = EpisodeResult(scenario, scenario_seed, policy_name, env.mode, env.source, env.scenario.target, False, 0, 0,
-                        {}, 0.0, 0, 0.0, 0.0)
+    res = EpisodeResult(
+        scenario,
+        scenario_seed,
+        policy_name,
+        env.mode,
+        env.source,
+        env.scenario.target,
+        False,
+        0,
+        0,
+        {},
+        0.0,
+        0,
+        0.0,
+        0.0,
+    )
     sim0 = env.scenario.scene.time
     done = False
     while not done:
@@ -101,8 +126,9 @@ def run_episode(env: RemovalEnv, policy: Policy, policy_name: str, scenario: str
         scores[slot] = 1.0
         _, _, term, trunc, info = env.step(scores)
         out = info["outcome"]
-        rec = StepRecord(slot, info["object"], obs.target_slot, out, int(feas.sum()),
-                         decision_info() if decision_info else {})
+        rec = StepRecord(
+            slot, info["object"], obs.target_slot, out, int(feas.sum()), decision_info() if decision_info else {}
+        )
         res.steps.append(rec)
         res.attempts += 1
         if out["success"]:

@@ -8,8 +8,22 @@ each of the two others is a candidate closing axis with width = the box's extent
 Candidates whose width fits ``max_width`` are tried narrowest first; the TCP sits on the box's
 vertical centre line, ``depth`` below its top face. Each finger (A; B+C side by side) is
 modelled as an oriented box from the pad's bottom up to ``corridor`` above the top face, at
-``width/2 + clearance`` beside the object when open: another object intersecting one of these
+``width/2 + open_margin`` beside the object (the pinch is pre-opened only that far), plus the
+space between the fingers above the top face: another object intersecting one of these
 volumes makes the candidate infeasible (separating-axis test on oriented boxes).
+
+Non-cuboids (a box with ``points``, its surface in the box frame): for each horizontal closing
+axis x (narrow side first) and TCP y = z_down × x, the object is sliced every ``slice_step``
+along y. At slice s the pad centre sits ``depth`` below the slice's top (half way down a thinner
+slice, never lower than ``table_clearance`` above the table for the pad bottom); finger A closes
+to c_A = max x·p over the object's points within finger A's width of s and above the pad bottom,
+B/C to c_B = min x·p within their width. The grasp is centred between them, its width c_A − c_B
+must fit ``max_width``, and the pad band itself must hold material spanning ``solid_fraction`` of
+that width ("solid there"). Slices are tried nearest the points' centroid first (in 2 cm bins,
+narrowest first within a bin), and only within
+``max_lever`` of it: a pinch holds little torque about its closing axis (one contact per pad on
+a mesh, torsional friction only), so a long lever lets the object swing down. Neighbours with
+``points`` collide with a finger volume when one of their points lies inside it.
 """
 
 from __future__ import annotations
@@ -19,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.interface import Box
+from twin.physics import TABLE_TOP_Z
 from twin.transforms import quat_to_matrix
 
 Z_DOWN = np.array([0.0, 0.0, -1.0])
@@ -27,14 +42,22 @@ Z_DOWN = np.array([0.0, 0.0, -1.0])
 @dataclass(frozen=True)
 class GraspParams:
     max_width: float = 0.105  # m, widest box side that the open pinch takes with margin
-    open_gap: float = 0.125  # m, pad gap of the open pinch during approach
+    open_margin: float = 0.008  # m, pad-to-object gap on each side during the approach
     depth: float = 0.025  # m, TCP (pad centre) below the top face
     pad_height: float = 0.03  # m, pad extent along the approach
-    finger_thickness: float = 0.03  # m, finger extent along the closing axis
+    finger_thickness: float = 0.024  # m, finger extent along the closing axis (22 mm distal + pad)
     finger_width_a: float = 0.045  # m, finger A extent across the closing axis
     finger_width_bc: float = 0.11  # m, fingers B + C side by side
     corridor: float = 0.12  # m, how far above the top face the finger volumes extend
     clearance: float = 0.002  # m, extra gap required between fingers and neighbours
+    # non-cuboid (shape) grasps only:
+    slice_step: float = 0.005  # m, spacing of the slices along the grasp's y axis
+    pad_half_width: float = 0.014  # m, half the pad's extent along the grasp's y axis
+    min_width: float = 0.008  # m, thinnest material worth pinching
+    solid_fraction: float = 0.6  # material in the pad band must span this share of the width
+    max_lever: float = 0.06  # m, horizontal distance grasp point – centroid (the pinch resists little torque)
+    table_z: float = TABLE_TOP_Z  # m
+    table_clearance: float = 0.004  # m, pad bottom above the table
 
 
 @dataclass(frozen=True)
@@ -53,6 +76,7 @@ class Grasp:
     axis: int  # index of the box axis used as closing axis
     top_z: float  # m, the top of the object
     fingers: tuple[OBB, ...]  # finger volumes checked at this grasp
+    open_gap: float = 0.125  # m, pad gap to open to before descending
 
 
 def box_obb(box: Box, inflate: float = 0.0) -> OBB:
@@ -109,12 +133,83 @@ def grasp_candidates(box: Box, params: GraspParams, ref_yaw: float = 0.0) -> lis
         T = np.eye(4)
         T[:3, :3] = np.column_stack([x, y, z])
         T[:3, 3] = [box.pos[0], box.pos[1], top - min(params.depth, 0.5 * float(size[up]))]
-        out.append(Grasp(T, width, ax, top, finger_volumes(T, params.open_gap, top, params)))
+        gap = width + 2 * params.open_margin
+        out.append(Grasp(T, width, ax, top, finger_volumes(T, gap, top, params), gap))
     return out
 
 
+def shape_candidates(box: Box, params: GraspParams, ref_yaw: float = 0.0) -> list[Grasp]:
+    """Top-down pinch candidates for a box with ``points`` (see the module docstring): closing
+    axes narrow side first, slices nearest the centroid first."""
+    assert box.points is not None
+    R = quat_to_matrix(box.quat)
+    pos = np.asarray(box.pos, float)
+    rel = np.asarray(box.points, float) @ R.T  # world offsets from the box centre
+    z = pos[2] + rel[:, 2]
+    size = np.asarray(box.size, float)
+    up = _up_axis(R)
+    centroid = rel.mean(axis=0)
+    out: list[Grasp] = []
+    for ax in sorted((i for i in range(3) if i != up), key=lambda i: size[i]):
+        x = R[:, ax].copy()
+        x[2] = 0.0
+        if np.linalg.norm(x) < 1e-6:
+            continue
+        x /= np.linalg.norm(x)
+        if np.cos(np.arctan2(x[1], x[0]) - ref_yaw) < 0:
+            x = -x
+        y = np.cross(Z_DOWN, x)
+        c, ly = rel @ x, rel @ y
+        found = []
+        for s in np.arange(ly.min(), ly.max() + 1e-9, params.slice_step):
+            g = _slice_grasp(pos, x, y, c, ly, z, float(s), ax, params)
+            if g is not None and abs(s - centroid @ y) <= params.max_lever:
+                found.append((abs(s - centroid @ y), g.width, g))
+        out += [g for _, _, g in sorted(found, key=lambda t: (round(t[0] / 0.02), t[1]))]
+    return out
+
+
+def _slice_grasp(pos: np.ndarray, x: np.ndarray, y: np.ndarray, c: np.ndarray, ly: np.ndarray, z: np.ndarray,
+                 s: float, ax: int, params: GraspParams) -> Grasp | None:
+    pad = np.abs(ly - s) <= params.pad_half_width
+    if not pad.any():
+        return None
+    t, b = float(z[pad].max()), float(z[pad].min())
+    zg = max(t - min(params.depth, 0.5 * (t - b)), params.table_z + 0.5 * params.pad_height + params.table_clearance)
+    above = z >= zg - 0.5 * params.pad_height
+    side_a = above & (np.abs(ly - s) <= 0.5 * params.finger_width_a)
+    side_bc = above & (np.abs(ly - s) <= 0.5 * params.finger_width_bc)
+    band = pad & (np.abs(z - zg) <= 0.5 * params.pad_height)
+    if not (side_a.any() and band.any()):
+        return None
+    c_a, c_b = float(c[side_a].max()), float(c[side_bc].min())
+    width = c_a - c_b
+    if not params.min_width <= width <= params.max_width:
+        return None
+    if float(np.ptp(c[band])) < params.solid_fraction * width:
+        return None
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(Z_DOWN, x), Z_DOWN])
+    T[:3, 3] = pos + 0.5 * (c_a + c_b) * x + s * y
+    T[2, 3] = zg
+    top = float(z[side_bc].max())
+    gap = width + 2 * params.open_margin
+    return Grasp(T, width, ax, top, finger_volumes(T, gap, top, params), gap)
+
+
+def _hits(finger: OBB, other: Box, other_obb: OBB) -> bool:
+    """Finger volume against a neighbour: its box, then (when known) its surface points."""
+    if not obb_overlap(finger, other_obb):
+        return False
+    if other.points is None:
+        return True
+    p = (np.asarray(other.points) @ other_obb.R.T + other_obb.centre - finger.centre) @ finger.R
+    return bool(np.any(np.all(np.abs(p) <= finger.half, axis=1)))
+
+
 def finger_volumes(T_base_tcp: np.ndarray, gap: float, top: float, params: GraspParams) -> tuple[OBB, ...]:
-    """Finger A and fingers B+C as boxes beside the pinch point for a pad gap ``gap``."""
+    """Finger A, fingers B+C (boxes beside the pinch point for a pad gap ``gap``) and the space
+    between them above the object's top (``top`` .. ``top + corridor``)."""
     R = T_base_tcp[:3, :3]
     p = T_base_tcp[:3, 3]
     bottom = p[2] - 0.5 * params.pad_height
@@ -128,6 +223,12 @@ def finger_volumes(T_base_tcp: np.ndarray, gap: float, top: float, params: Grasp
         c_ = params.clearance
         half = np.array([0.5 * params.finger_thickness + c_, 0.5 * width + c_, 0.5 * height])
         vols.append(OBB(c, R, half))
+    # The space between the fingers above the object (the palm comes down into it).
+    over_lo, over_hi = top + params.clearance, top + params.corridor
+    c = p.copy()
+    c[2] = 0.5 * (over_lo + over_hi)
+    half = np.array([0.5 * gap + params.finger_thickness, 0.5 * params.finger_width_bc, 0.5 * (over_hi - over_lo)])
+    vols.append(OBB(c, R, half))
     return tuple(vols)
 
 
@@ -135,15 +236,25 @@ def plan_grasp(box: Box, others: list[Box], params: GraspParams | None = None,
                ref_yaw: float = 0.0) -> tuple[Grasp | None, str]:
     """The first candidate whose finger volumes are free of ``others``; (None, reason) if none.
 
-    Reasons: ``"too_wide"`` (no side fits the opening), ``"blocked"`` (every candidate's finger
-    volumes intersect another object)."""
+    Boxes with ``points`` are planned by `shape_candidates`, plain boxes by `grasp_candidates`.
+    Reasons: ``"too_wide"`` (no side / slice fits the opening), ``"blocked"`` (every candidate's
+    finger volumes intersect another object)."""
     params = params or GraspParams()
-    cands = grasp_candidates(box, params, ref_yaw)
+    shaped = box.points is not None
+    cands = shape_candidates(box, params, ref_yaw) if shaped else grasp_candidates(box, params, ref_yaw)
     if not cands:
         return None, "too_wide"
-    obbs = [box_obb(o) for o in others]
+    if not shaped:
+        obbs = [box_obb(o) for o in others]
+        for g in cands:
+            if not any(obb_overlap(f, o) for f in g.fingers for o in obbs):
+                return g, ""
+        return None, "blocked"
+    near = [(o, box_obb(o)) for o in others
+            if np.linalg.norm(np.asarray(o.pos) - np.asarray(box.pos)) < 0.5 * (np.linalg.norm(o.size)
+                                                                                + np.linalg.norm(box.size)) + 0.3]
     for g in cands:
-        if not any(obb_overlap(f, o) for f in g.fingers for o in obbs):
+        if not any(_hits(f, o, ob) for f in g.fingers for o, ob in near):
             return g, ""
     return None, "blocked"
 

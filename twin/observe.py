@@ -46,8 +46,16 @@ class Observation:
 class Observer:
     """Builds `Observation`s of a scene. The renderer is created on first use (perception)."""
 
-    def __init__(self, scene: Scene, source: str = "truth", n_max: int = N_MAX, noise: bool = False,
-                 seed: int = 0, match_gate: float = 0.05, stride: int = 2) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        source: str = "truth",
+        n_max: int = N_MAX,
+        noise: bool = False,
+        seed: int = 0,
+        match_gate: float = 0.05,
+        stride: int = 2,
+    ) -> None:
         if source not in SOURCES:
             raise UsageError(f"unknown observation source {source!r}; allowed: {', '.join(SOURCES)}")
         if len(scene.object_names) > n_max:

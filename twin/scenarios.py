@@ -5,15 +5,20 @@ scene and lets it settle until every object is at rest (linear < 5 mm/s, angular
 the time limit. Cuboid sides are drawn from U(70, 90) mm, density 140 kg/m³ (paper, Sec. II.B).
 
 * ``clutter`` — layered random drop of N cuboids (default 30) over a disc around the pile centre;
-* ``pyramid`` — 4×4 + 3×3 + 2×2 + 1 = 30 cuboids, each upper box over four below;
+* ``pyramid`` — 4×4 + 3×3 + 2×2 + 1 = 30 cuboids at a 12 cm pitch, each upper box on the
+  corners of four below (the gaps leave room for the pinch fingers);
 * ``stack`` — a single column (default 10);
-* ``wall`` — 5 wide × 2 deep × 3 high = 30, target embedded (not on top, not at the ends).
+* ``wall`` — 5 wide × 2 deep × 3 high = 30, target embedded (not on top, not at the ends);
+* ``ycb`` — layered drop of N YCB objects (default 30; `twin.ycb.ycb_pile`). It needs data (the
+  YCB models) and takes keyword options (``ycb_dir``, ``objects``, ``density``), so it is listed
+  in `DATA_SCENARIOS`, not in `SCENARIOS` (the self-contained cuboid scenarios).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -35,9 +40,11 @@ class Layout:
 
 @dataclass(frozen=True)
 class ScenarioInfo:
-    generator: Callable[[np.random.Generator, int], tuple[list[ObjectSpec], list[int]]]
+    generator: Callable[..., tuple[list[ObjectSpec], list[int]]]  # (rng, n, **options)
     default_n: int
     allowed_n: tuple[int, int]  # inclusive range of object counts
+    options: tuple[str, ...] = ()  # keyword options the generator accepts
+    scene_type: type[Scene] = Scene  # what `make_scenario` builds
 
 
 def _yaw_quat(yaw: float, tilt: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float, float]:
@@ -121,7 +128,7 @@ def _grid_layer(rng: np.random.Generator, k: int, pitch: float, z_floor: np.ndar
 
 
 def pyramid(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
-    pitch, specs, tops = 0.094, [], None
+    pitch, specs, tops = 0.12, [], None  # 3-5 cm gaps: room for the pinch fingers (22 mm)
     for k in (4, 3, 2, 1):
         floor = None if tops is None else np.maximum.reduce(
             [tops[:-1, :-1], tops[1:, :-1], tops[:-1, 1:], tops[1:, 1:]])
@@ -144,24 +151,29 @@ def stack(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]
 
 
 def wall(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
-    """5 (along y) × 2 (along x) columns, 3 high; candidates for the target: not in the top
-    layer and not at the wall's ends (embedded)."""
-    pitch_y, pitch_x, rows = 0.092, 0.092, 3
-    specs: list[ObjectSpec] = []
-    embedded = []
+    """A one-brick-thick wall along y: 5 courses of 6 bricks stacked in columns (a stack bond;
+    a running bond's end bricks overhang and topple with these random sizes). Target
+    candidates: not in the top course and not at the wall's ends (embedded). Pinch grasps close
+    across the wall (x)."""
+    pitch, courses, per_course = 0.092, 5, 6
     cx, cy = physics.PILE_CENTER
-    for ix in range(2):
-        for iy in range(5):
-            z = physics.TABLE_TOP_Z
-            for layer in range(rows):
-                size = _sides(rng)
-                z += GAP + size[2] / 2
-                pos = (cx + (ix - 0.5) * pitch_x + float(rng.uniform(-0.002, 0.002)),
-                       cy + (iy - 2) * pitch_y + float(rng.uniform(-0.002, 0.002)), z)
-                if layer < rows - 1 and 0 < iy < 4:
-                    embedded.append(len(specs))
-                specs.append(_spec(len(specs), size, pos, _yaw_quat(float(rng.uniform(-0.04, 0.04))), rng))
-                z += size[2] / 2
+    specs: list[ObjectSpec] = []
+    embedded: list[int] = []
+    prev: list[tuple[float, float]] = []  # (y centre, top z) of the course below
+    for c in range(courses):
+        shift = 0.0
+        row: list[tuple[float, float]] = []
+        for k in range(per_course):
+            size = _sides(rng)
+            y = cy + (k - (per_course - 1) / 2) * pitch + shift
+            below = [top for (yb, top) in prev if abs(yb - y) < pitch / 2] or [physics.TABLE_TOP_Z]
+            z = max(below) + GAP + size[2] / 2
+            pos = (cx + float(rng.uniform(-0.002, 0.002)), y + float(rng.uniform(-0.002, 0.002)), z)
+            if c < courses - 1 and 0 < k < per_course - 1:
+                embedded.append(len(specs))
+            specs.append(_spec(len(specs), size, pos, _yaw_quat(float(rng.uniform(-0.04, 0.04))), rng))
+            row.append((y, z + size[2] / 2))
+        prev = row
     return specs, embedded
 
 
@@ -173,24 +185,45 @@ SCENARIOS: dict[str, ScenarioInfo] = {
 }
 
 
-def layout(name: str, seed: int, n: int | None = None, target: str | None = None) -> Layout:
-    """The initial (unsettled) layout of a scenario; validates the name, count and target."""
-    if name not in SCENARIOS:
-        raise UsageError(f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}")
-    info = SCENARIOS[name]
+def _data_scenarios() -> dict[str, ScenarioInfo]:
+    from twin.ycb import MeshScene, ycb_pile
+
+    return {"ycb": ScenarioInfo(ycb_pile, 30, (1, 40), ("ycb_dir", "objects", "density"), MeshScene)}
+
+
+DATA_SCENARIOS: dict[str, ScenarioInfo] = _data_scenarios()
+ALL_SCENARIOS: dict[str, ScenarioInfo] = {**SCENARIOS, **DATA_SCENARIOS}
+
+
+def layout(name: str, seed: int, n: int | None = None, target: str | None = None, **options: Any) -> Layout:
+    """The initial (unsettled) layout of a scenario; validates the name, count, options and
+    target. ``target`` is an object name or, for mesh scenarios, an object kind (``hammer``: a
+    seeded choice among the hammers). Options whose value is None are ignored."""
+    if name not in ALL_SCENARIOS:
+        raise UsageError(f"unknown scenario {name!r}; allowed: {', '.join(ALL_SCENARIOS)}")
+    info = ALL_SCENARIOS[name]
+    options = {k: v for k, v in options.items() if v is not None}
+    bad = sorted(set(options) - set(info.options))
+    if bad:
+        raise UsageError(f"scenario {name!r} takes no option {', '.join(bad)}; "
+                         f"allowed: {', '.join(info.options) or 'none'}")
     n = info.default_n if n is None else n
     lo, hi = info.allowed_n
     if not lo <= n <= hi:
         raise UsageError(f"scenario {name!r} supports {lo}..{hi} objects, got {n}")
     rng = np.random.default_rng(seed)
-    specs, candidates = info.generator(rng, n)
+    specs, candidates = info.generator(rng, n, **options)
     names = [s.name for s in specs]
     if target is None:
         target = names[int(candidates[int(rng.integers(len(candidates)))])]
     elif target not in names:
-        raise UsageError(f"unknown target {target!r}; objects are {names[0]} .. {names[-1]}")
-    specs = [s if s.name != target else ObjectSpec(s.name, s.size, s.pos, s.quat, rgba=TARGET_RGBA)
-             for s in specs]
+        pool = [int(i) for i in candidates if specs[int(i)].kind == target and target != "cuboid"]
+        if not pool:
+            kinds = sorted({s.kind for s in specs} - {"cuboid"})
+            also = f"; kinds {', '.join(kinds)}" if kinds else ""
+            raise UsageError(f"unknown target {target!r}; objects are {names[0]} .. {names[-1]}{also}")
+        target = names[pool[int(rng.integers(len(pool)))]]
+    specs = [s if s.name != target else replace(s, rgba=TARGET_RGBA) for s in specs]
     return Layout(specs, target)
 
 
@@ -207,9 +240,11 @@ class Scenario:
 
 
 def make_scenario(name: str, seed: int, n: int | None = None, target: str | None = None,
-                  with_robot: bool = True, sleep: bool = True, max_settle_s: float = 6.0) -> Scenario:
-    """Build and settle a scenario."""
-    lay = layout(name, seed, n, target)
-    scene = Scene.build(lay.objects, with_robot=with_robot, sleep=sleep)
+                  with_robot: bool = True, sleep: bool = True, max_settle_s: float = 6.0,
+                  **options: Any) -> Scenario:
+    """Build and settle a scenario (``options``: the scenario's keyword options, see `layout`)."""
+    lay = layout(name, seed, n, target, **options)
+    scene_type = ALL_SCENARIOS[name].scene_type
+    scene = scene_type.build(lay.objects, with_robot=with_robot, sleep=sleep)
     settled, t = scene.settle(max_time=max_settle_s)
     return Scenario(name, seed, scene, lay.target, settled, t)

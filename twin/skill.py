@@ -4,7 +4,8 @@ Sequence (all poses ``[x, y, z, rx, ry, rz]`` in the base frame):
 
 1. plan a top-down pinch from the object's estimated box (`twin.grasp.plan_grasp`), checking
    the finger volumes against the other boxes — ``infeasible`` without any motion if none fits;
-2. open the pinch, ``move_l`` to the pre-grasp ``approach`` above, descend to the grasp;
+2. open the pinch to the object's width plus a margin per side (not wider: the fingers must fit
+   into the gaps between neighbours), ``move_l`` to the pre-grasp ``approach`` above, descend;
 3. close with ``force``; the gripper's own object detection must report contact (else
    ``grasp_missed``);
 4. lift ``lift`` straight up; the object must still be held (gripper status, and the optional
@@ -25,6 +26,7 @@ import numpy as np
 
 from twin.grasp import Grasp, GraspParams, plan_grasp
 from twin.interface import Arm, Box, Gripper, GripperMode, MotionFailure, MotionResult
+from twin.sim_gripper import pinch_gap_to_position
 from twin.transforms import T_to_pose
 
 
@@ -37,7 +39,8 @@ class SkillParams:
     approach_speed: float = 0.10  # m/s for the last descent and the first lift
     close_speed: int = 128  # 0..255
     close_force: int = 100  # 0..255 (~33 N)
-    open_position: int = 0
+    open_position: int = 0  # fully open, for the release
+    gap_to_position: Callable[[float], int] = pinch_gap_to_position  # pad gap (m) -> request 0..255
     rise_tol: float = 0.02  # m; the object must follow the TCP's lift within this
     drop_pose: tuple[float, ...] = (0.08, -0.60, 0.05, np.pi, 0.0, 0.0)  # TCP over the bin
     grasp: GraspParams = field(default_factory=GraspParams)
@@ -88,11 +91,12 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
     if status.mode != GripperMode.PINCH:
         gripper.set_mode(GripperMode.PINCH)
     phase("approach")
-    gripper.move(p.open_position, 255, p.close_force, wait=False)
+    pre_open = p.gap_to_position(grasp.open_gap)
+    gripper.move(pre_open, 255, p.close_force, wait=False)
     res = move(pre, p.speed)
     if not res.ok:
         return _failed(result, _fail_reason(res), res.message)
-    gripper.move(p.open_position, 255, p.close_force, wait=True)
+    gripper.move(pre_open, 255, p.close_force, wait=True)
     phase("descend")
     res = move(T, p.approach_speed)
     if not res.ok:

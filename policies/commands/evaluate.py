@@ -68,8 +68,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     files = write_all(out, records, rows, cfg, command)
     failed = sum(1 for r in records if r.get("error"))
-    keys = ("scenario", "policy", "trials", "removals_mean", "removals_std", "disturbance_mean_m",
-            "disturbance_std_m", "success_rate")
+    keys = (
+        "scenario",
+        "policy",
+        "trials",
+        "removals_mean",
+        "removals_std",
+        "disturbance_mean_m",
+        "disturbance_std_m",
+        "success_rate",
+    )
     summary = [{k: r[k] for k in keys} for r in rows]
     if not args.json:
         print(Path(files["md"]).read_text())

@@ -1,4 +1,7 @@
-"""`clutternav train`: SAC on `ClutterNav/Removal-v0`, exporting the removability critic."""
+"""`clutternav train`: SAC on `ClutterNav/Removal-v0`, exporting the removability critic.
+
+``--algo her`` trains the SAC+HER baseline instead (`policies.her_train`, on the goal variant
+`policies.her_env.GoalRemovalEnv`, one env) and exports its actor (.pt + .json)."""
 
 from __future__ import annotations
 
@@ -13,9 +16,20 @@ from typing import Any
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Train the removability critic with SAC (stable-baselines3)."""
+    p.add_argument(
+        "--algo",
+        choices=("sac", "her"),
+        default="sac",
+        help="sac: the removability critic; her: the goal-conditioned SAC+HER baseline",
+    )
     p.add_argument("--mode", choices=("delete", "physical"), default="delete")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
+    p.add_argument(
+        "--scenarios",
+        default="clutter",
+        help="training scenarios, comma-separated (clutter draws 10-35 objects per episode)",
+    )
     p.add_argument("--envs", type=int, default=1, help="parallel environments (processes)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="critic weights file (.pt)")
@@ -43,17 +57,80 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.resume and not Path(args.resume).is_file():
         raise UsageError(f"checkpoint {args.resume} does not exist")
     log_dir = Path(args.log_dir or f"runs/train_{args.mode}")
-    env_fn = functools.partial(RemovalEnv, mode=args.mode, source=args.source, max_steps=args.max_episode_steps)
+    scenarios = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
+    RemovalEnv(mode=args.mode, source=args.source, scenarios=scenarios)  # validates the names now
+    env_fn = functools.partial(
+        RemovalEnv, mode=args.mode, source=args.source, scenarios=scenarios, max_steps=args.max_episode_steps
+    )
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "clutternav train"
-    path = train(env_fn, args.steps, n_envs=args.envs, seed=args.seed, out=out, checkpoint_every=args.checkpoint_every,
-                 resume_from=args.resume, log_dir=log_dir, progress=not args.json, removal_mode=args.mode,
-                 command=command, learning_starts=args.learning_starts)
-    result: dict[str, Any] = {"weights": str(path), "log_dir": str(log_dir), "mode": args.mode, "steps": args.steps,
-                              "seed": args.seed}
+    if args.algo == "her":
+        return _run_her(args, out, command)
+    path = train(
+        env_fn,
+        args.steps,
+        n_envs=args.envs,
+        seed=args.seed,
+        out=out,
+        checkpoint_every=args.checkpoint_every,
+        resume_from=args.resume,
+        log_dir=log_dir,
+        progress=not args.json,
+        removal_mode=args.mode,
+        command=command,
+        learning_starts=args.learning_starts,
+    )
+    result: dict[str, Any] = {
+        "weights": str(path),
+        "log_dir": str(log_dir),
+        "mode": args.mode,
+        "steps": args.steps,
+        "seed": args.seed,
+    }
     if args.plot:
         from policies.plots import plot_training
 
-        result["plot"] = str(plot_training(log_dir, check_writable(args.plot, ".png"), title=f"SAC critic, {args.mode} removals"))
+        result["plot"] = str(
+            plot_training(log_dir, check_writable(args.plot, ".png"), title=f"SAC critic, {args.mode} removals")
+        )
     if not args.json:
         print(f"critic written to {path} (logs in {log_dir})")
+    return result
+
+
+def _run_her(args: argparse.Namespace, out: Path, command: str) -> dict[str, Any]:
+    from policies.her_env import GoalRemovalEnv
+    from policies.her_train import plot_her_training, train_her
+    from twin.errors import UsageError
+    from twin.io import check_writable
+
+    if args.envs != 1:
+        raise UsageError(f"--algo her trains on one env (SB3's HER buffer), got --envs {args.envs}")
+    log_dir = Path(args.log_dir or f"runs/train_her_{args.mode}")
+    env_fn = functools.partial(GoalRemovalEnv, mode=args.mode, source=args.source, max_steps=args.max_episode_steps)
+    path = train_her(
+        env_fn,
+        args.steps,
+        seed=args.seed,
+        out=out,
+        checkpoint_every=args.checkpoint_every,
+        resume_from=args.resume,
+        log_dir=log_dir,
+        progress=not args.json,
+        command=command,
+        removal_mode=args.mode,
+        learning_starts=max(args.learning_starts, args.max_episode_steps + 1),
+    )
+    result: dict[str, Any] = {
+        "weights": str(path),
+        "log_dir": str(log_dir),
+        "mode": args.mode,
+        "steps": args.steps,
+        "seed": args.seed,
+        "algo": "her",
+    }
+    if args.plot:
+        png = check_writable(args.plot, ".png")
+        result["plot"] = str(plot_her_training(log_dir, png, title=f"SAC+HER, {args.mode} removals"))
+    if not args.json:
+        print(f"SAC+HER actor written to {path} (logs in {log_dir})")
     return result

@@ -9,12 +9,12 @@ from typing import Any
 import numpy as np
 
 from twin.removal import MODES
-from twin.scenarios import SCENARIOS
+from twin.scenarios import ALL_SCENARIOS
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Remove one object (grasp-and-lift or delete) and measure the disturbance."""
-    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(ALL_SCENARIOS)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--objects", type=int, default=None)
     which = p.add_mutually_exclusive_group(required=True)
@@ -25,17 +25,23 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--moved-threshold", type=float, default=0.01, help="m; displacement that counts as moved")
     p.add_argument("--json", action="store_true")
     p.add_argument("--rrd", default=None, help="Rerun recording of the whole motion")
+    from twin.commands.scene import add_ycb_args
+
+    add_ycb_args(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from twin.commands.scene import ycb_options
     from twin.errors import UsageError
     from twin.io import check_writable
     from twin.rig import Rig
+    from twin.scenarios import make_scenario
 
     rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
     if not args.moved_threshold > 0:
         raise UsageError(f"--moved-threshold must be > 0 m, got {args.moved_threshold}")
-    rig = Rig.build(args.scenario, args.seed, args.objects)
+    rig = Rig.from_scenario(make_scenario(args.scenario, args.seed, args.objects, with_robot=True,
+                                          **ycb_options(args)))
     name = args.object or (rig.top_object() if args.top else rig.scenario.target)
     rig.scene.check_object(name)
     t0 = time.perf_counter()

@@ -6,18 +6,37 @@ import argparse
 import time
 from typing import Any
 
-from twin.scenarios import SCENARIOS, Scenario, make_scenario
+from twin.scenarios import ALL_SCENARIOS, Scenario, make_scenario
+
+
+def add_ycb_args(p: argparse.ArgumentParser) -> None:
+    """The ``ycb`` scenario's options (shared by every command that builds scenes)."""
+    from twin.ycb import ENV_DIR, PRESETS
+
+    presets = "; ".join(f"{k}: {','.join(v)}" for k, v in PRESETS.items())
+    p.add_argument("--ycb-dir", default=None, help=f"folder of YCB models for --scenario ycb (default: ${ENV_DIR})")
+    p.add_argument("--objects-list", default=None,
+                   help=f"ycb: comma-separated YCB object names or a preset ({presets}; the default)")
+    p.add_argument("--density", type=float, default=None,
+                   help="ycb: density kg/m^3 for every object (default: the URDF / YCB data-sheet mass)")
+
+
+def ycb_options(args: argparse.Namespace) -> dict[str, Any]:
+    """Scenario options from the parsed ``--ycb-*`` arguments (None = not given)."""
+    return {"ycb_dir": args.ycb_dir, "objects": args.objects_list, "density": args.density}
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Build, settle and print a scenario."""
-    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(ALL_SCENARIOS)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--objects", type=int, default=None, help="object count (scenario default)")
-    p.add_argument("--target", default=None, help="target object name (default: seeded choice)")
+    p.add_argument("--target", default=None,
+                   help="target object name, or for ycb an object kind such as hammer (default: seeded choice)")
     p.add_argument("--no-robot", action="store_true", help="the pile alone, without arm and gripper")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--rrd", default=None, help="write a Rerun recording of the settled scene")
+    add_ycb_args(p)
 
 
 def scene_record(sc: Scenario) -> dict[str, Any]:
@@ -42,7 +61,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
     t0 = time.perf_counter()
-    sc = make_scenario(args.scenario, args.seed, args.objects, args.target, with_robot=not args.no_robot)
+    sc = make_scenario(args.scenario, args.seed, args.objects, args.target, with_robot=not args.no_robot,
+                       **ycb_options(args))
     out = scene_record(sc)
     out["wall_time_s"] = round(time.perf_counter() - t0, 3)
     if rrd is not None:

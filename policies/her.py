@@ -1,0 +1,214 @@
+"""SAC + HER baseline: goal-conditioned SAC with a learnt goal feature encoder (paper, Fig. sac_her).
+
+Networks (SB3 ``MultiInputPolicy`` on `policies.her_env.GoalRemovalEnv`'s Dict observation):
+
+* `GoalFeatures` (one per actor and per critic, trained by their SAC losses): the goal row
+  ``g`` (F+1) goes through the goal encoder ``φ`` (MLP F+1 → 64 → 32), every state row ``s_i``
+  through a row encoder ``ψ`` (same shape); the features are
+  ``[vec(s), φ(g), m_i · ⟨ψ(s_i), φ(g)⟩ / √32]`` — the flattened state, the goal embedding and a
+  learnt per-slot match score (``m`` the mask), which lets the MLPs find the goal among the rows.
+* Actor / critic: SB3's (256, 256) MLPs. As in `policies.sac`, the actor's action is the
+  straight-through one-hot of its tanh-Gaussian slot scores over the valid slots, and
+  `policies.sac.RemovalSAC` stores ``one-hot(info["slot"])`` as each transition's action, so the
+  critic ``Q(s, g, e_i)`` only ever sees the slot that was removed.
+* Replay: SB3's ``HerReplayBuffer`` (``future`` goals, 4 per transition, infos stored for the
+  disturbance term). `SuccessDoneHerBuffer` ends a relabelled transition where its goal is
+  reached: removing the goal object ends that task, as removing the target ends the episode.
+
+Shipped weights: the actor only, ``torch.save({"format", "metadata", "state_dict"})`` in a ``.pt``
+(loaded with ``weights_only=True``) plus a ``.json`` sidecar with the training command, seed and
+numbers. `load_her_policy` acts on an `twin.observe.Observation` with the target's row as goal
+and never picks an invalid or infeasible slot.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.her import HerReplayBuffer
+from stable_baselines3.sac.policies import Actor, MultiInputPolicy
+
+from policies.her_env import goal_reached
+from policies.sac import straight_through_onehot
+from twin.errors import UsageError
+from twin.io import atomic_path, write_json
+from twin.observe import Observation
+
+FORMAT = "clutternav-sac-her/1"
+SHIPPED = Path(__file__).resolve().parent / "weights" / "sac_her_delete.pt"
+
+
+def _mlp(n_in: int, hidden: int, n_out: int) -> torch.nn.Sequential:
+    return torch.nn.Sequential(torch.nn.Linear(n_in, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, n_out))
+
+
+class GoalFeatures(BaseFeaturesExtractor):
+    """``[vec(s), φ(g), m ⊙ ψ(s)φ(g)/√d]`` from the Dict observation (see the module docstring)."""
+
+    def __init__(self, observation_space: gym.spaces.Dict, goal_dim: int = 32, enc_hidden: int = 64) -> None:
+        shape = observation_space["observation"].shape
+        assert shape is not None
+        n_max, n_cols = int(shape[0]), int(shape[1])
+        super().__init__(observation_space, n_max * n_cols + goal_dim + n_max)
+        self.goal_dim, self.enc_hidden = goal_dim, enc_hidden
+        self.goal_encoder = _mlp(n_cols, enc_hidden, goal_dim)
+        self.row_encoder = _mlp(n_cols, enc_hidden, goal_dim)
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        s, g = obs["observation"], obs["desired_goal"]
+        phi = self.goal_encoder(g)  # (B, d)
+        psi = self.row_encoder(s)  # (B, n, d)
+        match = torch.einsum("bnd,bd->bn", psi, phi) / math.sqrt(self.goal_dim) * s[..., -1]
+        return torch.cat([s.flatten(1), phi, match], dim=1)
+
+
+class GoalSlotActor(Actor):
+    """SB3 SAC actor whose action is the straight-through one-hot of its scores (valid slots)."""
+
+    tau: float = 0.1
+
+    def _encode(self, obs: dict[str, torch.Tensor], scores: torch.Tensor) -> torch.Tensor:
+        return straight_through_onehot(scores, obs["observation"][..., -1], self.tau)
+
+    def forward(self, obs: Any, deterministic: bool = False) -> torch.Tensor:
+        return self._encode(obs, super().forward(obs, deterministic))
+
+    def action_log_prob(self, obs: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        scores, log_prob = super().action_log_prob(obs)
+        return self._encode(obs, scores), log_prob
+
+    def scores(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Deterministic slot scores ``tanh(μ)`` (before the one-hot), (B, n_max)."""
+        return Actor.forward(self, obs, deterministic=True)
+
+
+class GoalSlotPolicy(MultiInputPolicy):
+    """``MultiInputPolicy`` with `GoalSlotActor`; ``tau_softmax`` is its softmax temperature."""
+
+    def __init__(self, *args: Any, tau_softmax: float = 0.1, **kwargs: Any) -> None:
+        self.tau_softmax = tau_softmax
+        super().__init__(*args, **kwargs)
+
+    def make_actor(self, features_extractor: Any = None) -> Actor:
+        kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        actor = GoalSlotActor(**kwargs).to(self.device)
+        actor.tau = self.tau_softmax
+        return actor
+
+
+class SuccessDoneHerBuffer(HerReplayBuffer):
+    """``HerReplayBuffer`` whose relabelled transitions are terminal exactly when the new goal is
+    reached (SB3 keeps the stored episode ``done``, which belongs to the original goal)."""
+
+    def _sample_goals(self, batch_indices: np.ndarray, env_indices: np.ndarray) -> np.ndarray:
+        self._last_goals: np.ndarray = super()._sample_goals(batch_indices, env_indices)
+        return self._last_goals
+
+    def _get_virtual_samples(self, batch_indices: np.ndarray, env_indices: np.ndarray, env: Any = None) -> Any:
+        data = super()._get_virtual_samples(batch_indices, env_indices, env)
+        achieved = self.next_observations["achieved_goal"][batch_indices, env_indices]
+        done = goal_reached(achieved, self._last_goals).astype(np.float32).reshape(-1, 1)
+        return data._replace(dones=self.to_torch(done))
+
+
+def policy_kwargs(hidden: tuple[int, ...] = (256, 256), goal_dim: int = 32, enc_hidden: int = 64,
+                  tau_softmax: float = 0.1) -> dict[str, Any]:
+    return {"net_arch": list(hidden), "tau_softmax": tau_softmax, "features_extractor_class": GoalFeatures,
+            "features_extractor_kwargs": {"goal_dim": goal_dim, "enc_hidden": enc_hidden}}
+
+
+def goal_spaces(n_max: int, n_cols: int) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
+    state = gym.spaces.Box(0.0, 1.0, (n_max, n_cols), np.float32)
+    goal = gym.spaces.Box(0.0, 1.0, (n_cols,), np.float32)
+    obs = gym.spaces.Dict({"observation": state, "achieved_goal": goal, "desired_goal": goal})
+    return obs, gym.spaces.Box(-1.0, 1.0, (n_max,), np.float32)
+
+
+def save_her_actor(path: str | Path, actor: GoalSlotActor, meta: dict[str, Any]) -> Path:
+    """Write the actor (``.pt``) and ``.json`` sidecar; ``meta`` needs n_max, n_cols, hidden, goal_dim,
+    enc_hidden, tau_softmax."""
+    path = Path(path)
+    if path.suffix != ".pt":
+        raise UsageError(f"SAC+HER weights file must end in .pt, got {path}")
+    state = {k: v.detach().cpu().float().clone() for k, v in actor.state_dict().items()}
+    with atomic_path(path) as tmp:
+        torch.save({"format": FORMAT, "metadata": meta, "state_dict": state}, tmp)
+    write_json(path.with_suffix(".json"), {"format": FORMAT, **meta})
+    return path
+
+
+def load_her_actor(path: str | Path, n_max: int | None = None, n_cols: int | None = None
+                   ) -> tuple[GoalSlotActor, dict[str, Any]]:
+    """Load and validate shipped SAC+HER weights; any problem -> `UsageError` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"SAC+HER weights {path}: file not found (train with `clutternav train --algo her`)")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated / not a torch file
+        raise UsageError(f"SAC+HER weights {path}: unreadable or truncated ({type(exc).__name__})") from None
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise UsageError(f"SAC+HER weights {path}: not a {FORMAT} file")
+    meta = blob.get("metadata", {})
+    try:
+        dims = int(meta["n_max"]), int(meta["n_cols"])
+        kwargs = policy_kwargs(tuple(int(h) for h in meta["hidden"]), int(meta["goal_dim"]),
+                               int(meta["enc_hidden"]), float(meta["tau_softmax"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UsageError(f"SAC+HER weights {path}: metadata is incomplete ({exc!r})") from None
+    for name, want, have in (("n_max", n_max, dims[0]), ("columns (F+1)", n_cols, dims[1])):
+        if want is not None and want != have:
+            raise UsageError(f"SAC+HER weights {path}: trained for {name}={have}, observations have {want}")
+    obs_space, act_space = goal_spaces(*dims)
+    policy = GoalSlotPolicy(obs_space, act_space, lambda _: 0.0, **kwargs)
+    try:
+        policy.actor.load_state_dict(blob["state_dict"])
+    except (KeyError, RuntimeError) as exc:
+        raise UsageError(f"SAC+HER weights {path}: tensors do not match the metadata ({exc})") from None
+    actor = policy.actor
+    assert isinstance(actor, GoalSlotActor)
+    return actor.eval(), meta
+
+
+def her_slot(actor: GoalSlotActor, obs: Observation, feasible: np.ndarray) -> int:
+    """The allowed slot (valid and feasible; valid if none is feasible) with the best score."""
+    valid = obs.valid
+    allowed = np.asarray(feasible, bool).reshape(-1)[: len(valid)] & valid
+    if not allowed.any():
+        allowed = valid
+    if not allowed.any():
+        raise UsageError("no valid object left to remove")
+    t = obs.target_slot
+    goal = obs.obs[t] if t is not None else np.zeros(obs.obs.shape[1], np.float32)
+    batch = {"observation": obs.obs[None], "achieved_goal": np.zeros_like(goal)[None], "desired_goal": goal[None]}
+    with torch.no_grad():
+        scores = actor.scores({k: torch.as_tensor(v, dtype=torch.float32) for k, v in batch.items()})
+    s = np.where(allowed, scores[0].numpy().astype(np.float64), -np.inf)
+    return int(np.argmax(s))
+
+
+def load_her_policy(env: Any, path: str | Path | None = None
+                    ) -> Callable[[Observation, np.ndarray, np.random.Generator], int]:
+    """The episode runner's ``policy(observation, feasible, rng) -> slot`` from SAC+HER weights
+    (default: the shipped ``policies/weights/sac_her_delete.pt``), checked against ``env``."""
+    shape = getattr(getattr(env, "observation_space", None), "shape", None)
+    n_max, n_cols = (int(shape[0]), int(shape[1])) if shape is not None and len(shape) == 2 else (None, None)
+    actor, _ = load_her_actor(SHIPPED if path is None else path, n_max, n_cols)
+
+    def policy(obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
+        return her_slot(actor, obs, feasible)
+
+    return policy
+
+
+def read_meta(path: str | Path) -> dict[str, Any]:
+    """The ``.json`` sidecar of a weights file (for READMEs and reports)."""
+    return dict(json.loads(Path(path).with_suffix(".json").read_text()))

@@ -1,0 +1,124 @@
+"""`clutternav perceive`: one overhead depth frame of a scenario → boxes, scored against the truth.
+
+Renders the ``overhead`` camera (depth; optional RealSense-like noise, seeded by ``--seed``),
+runs `twin.perception.perceive` and `twin.features.build_state`, and scores the detections
+against the scenario's true boxes that the camera sees (segmentation render, evaluation only).
+``--rrd`` records the scene, the depth image with its pinhole, the object points coloured by
+segment, and the detected boxes next to the true ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+
+from twin.scenarios import SCENARIOS
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """Perceive a scenario from the overhead depth camera and score the boxes."""
+    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed (also seeds the noise)")
+    p.add_argument("--objects", type=int, default=None, help="object count (scenario default)")
+    p.add_argument("--noise", action="store_true",
+                   help="RealSense-like depth noise, with the settings for noisy depth")
+    p.add_argument("--stride", type=int, default=None,
+                   help="use every N-th pixel (default 2; 1 with --noise)")
+    p.add_argument("--with-robot", action="store_true",
+                   help="keep the arm in the scene (its links in view may be detected)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--rrd", default=None, help="write a Rerun recording of the frame and boxes")
+
+
+def _box_json(box: Any) -> dict[str, Any]:
+    return {"name": box.name, "pos": [round(float(v), 5) for v in box.pos],
+            "size": [round(float(v), 5) for v in box.size], "yaw": round(float(box.yaw), 5),
+            "quat": [round(float(v), 6) for v in box.quat]}
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    import mujoco
+
+    from twin.camera import CameraModel, DepthNoise, render
+    from twin.errors import UsageError
+    from twin.features import build_state
+    from twin.io import check_writable
+    from twin.perception import PerceptionParams, perceive
+    from twin.perception.evaluate import evaluate, visibility
+    from twin.physics import TABLE_TOP_Z
+    from twin.scenarios import make_scenario
+
+    rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
+    if args.stride is not None and args.stride < 1:
+        raise UsageError(f"--stride must be an integer >= 1, got {args.stride}")
+    kw = {} if args.stride is None else {"stride": args.stride}
+    params = PerceptionParams.for_noisy_depth(**kw) if args.noise else PerceptionParams(**kw)
+    sc = make_scenario(args.scenario, args.seed, args.objects, with_robot=args.with_robot)
+    scene = sc.scene
+    camera = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
+    renderer = mujoco.Renderer(scene.model, camera.height, camera.width)
+    try:
+        render(renderer, scene.data, camera)  # warm-up: the first render uploads the model
+        t0 = time.perf_counter()
+        frame = render(renderer, scene.data, camera, noise=DepthNoise() if args.noise else None,
+                       rng=np.random.default_rng(args.seed))
+        t1 = time.perf_counter()
+        result = perceive(frame.depth, camera, params)
+        t2 = time.perf_counter()
+        build_state(result.boxes, params.table_z)
+        t3 = time.perf_counter()
+        truth_frame = render(renderer, scene.data, camera, segmentation=True)
+    finally:
+        renderer.close()
+    assert truth_frame.segmentation is not None
+    truth = scene.true_boxes()
+    vis = visibility(truth, truth_frame.segmentation, truth_frame.body_names, truth_frame.depth,
+                     camera)
+    ev = evaluate(result.boxes, truth, vis)
+    timings = {"render": t1 - t0, **result.timings, "features": t3 - t2, "total": t3 - t0}
+    out: dict[str, Any] = {
+        "scenario": sc.name, "seed": sc.seed, "objects": len(truth), "noise": bool(args.noise),
+        "stride": params.stride, "table_z": TABLE_TOP_Z,
+        "detections": [_box_json(b) for b in result.boxes],
+        "metrics": ev.metrics(),
+        "matches": [{"detection": d, "object": t, "centroid_error_m": round(c, 5),
+                     "size_error_m": round(s, 5)} for d, t, c, s in ev.matches],
+        "timings_ms": {k: round(v * 1e3, 2) for k, v in timings.items()},
+        "wall_time_s": round(t3 - t0, 4),
+    }
+    if rrd is not None:
+        _record(rrd, sc, frame, result, [t for t in truth if vis[t.name][0] > 0])
+    if not args.json:
+        m = out["metrics"]
+
+        def mm(v: float | None) -> str:
+            return "n/a" if v is None else f"{v * 1e3:.1f} mm"
+
+        print(f"{sc.name} seed {sc.seed}: {len(result.boxes)} detections of {m['n_visible']} "
+              f"visible objects ({len(truth)} in the scene), noise {'on' if args.noise else 'off'}"
+              f", stride {params.stride}")
+        print(f"  recall {m['recall']:.2f} (of {m['n_eligible']} with >= 30 % of the top visible)"
+              f", precision {m['precision']:.2f}, centroid error {mm(m['centroid_error_median_m'])}"
+              f", size error {mm(m['size_error_median_m'])} (medians)")
+        print("  " + ", ".join(f"{k} {v:.1f} ms" for k, v in out["timings_ms"].items()))
+        if rrd is not None:
+            print(f"recording: {rrd}")
+    return out
+
+
+def _record(path: Any, sc: Any, frame: Any, result: Any, visible_truth: list[Any]) -> None:
+    from twin.recording import SceneRecording
+    from twin.viz import log_boxes, log_depth, log_points
+
+    with SceneRecording(sc.scene, path) as rec:
+        rec.set_time()
+        log_depth(rec.stream, "perception/camera", frame.depth, frame.camera)
+        pts = result.points.reshape(-1, 3)
+        ok = np.all(np.isfinite(pts), axis=1)
+        log_points(rec.stream, "perception/points", pts[ok],
+                   labels=result.object_labels.reshape(-1)[ok].astype(np.int64))
+        log_boxes(rec.stream, "perception/detections", result.boxes, color=(255, 160, 0))
+        log_boxes(rec.stream, "perception/truth", visible_truth, color=(90, 200, 90))
