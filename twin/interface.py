@@ -209,13 +209,17 @@ class Box:
 
     ``pos``: centre in the base frame (m); ``size``: full extents along the box axes (m);
     ``quat``: orientation (w, x, y, z) of the box axes in the base frame. ``name`` identifies the
-    object when known (ground truth); perception uses ``det_k``.
+    object when known (ground truth); perception uses ``det_k``. ``points`` (optional, (P, 3), m):
+    points on the object's surface in the box frame (box centre = origin, box axes) when its shape
+    is known — the mesh of a YCB object, a perceived segment; None means "a solid cuboid". Grasp
+    planning uses them to find where a non-cuboid is solid (`twin.grasp`).
     """
 
     name: str
     pos: FloatArray
     size: FloatArray
     quat: FloatArray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    points: FloatArray | None = None
 
     @property
     def yaw(self) -> float:

@@ -15,6 +15,7 @@ displaced by more than ``moved_threshold`` (default 1 cm). The reward of the cri
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -26,7 +27,8 @@ from twin.skill import SkillParams, SkillResult, remove_object
 
 MODES = ("physical", "delete")
 REWARD_DISTURBANCE_WEIGHT = 0.1
-KEEP_AWAKE_S = 0.5  # s after a removal during which sleeping objects are re-woken (see Scene.settle)
+BIN_WAIT_S = 1.5  # s to wait for a released object to come to rest in the bin
+KEEP_AWAKE_S = 0.3  # s after a removal during which objects are kept from sleeping (see Scene.settle)
 
 
 @dataclass
@@ -52,6 +54,12 @@ class RemovalOutcome:
         out = asdict(self)
         out["reward"] = self.reward
         return out
+
+
+def settle_until(scene: Scene, done: Callable[[], bool], max_s: float, chunk: int = 25) -> None:
+    t_end = scene.time + max_s
+    while scene.time < t_end and not done():
+        scene.step(chunk)
 
 
 def measure(scene: Scene, before: dict[str, np.ndarray], threshold: float) -> tuple[float, list[str]]:

@@ -30,6 +30,8 @@ from twin.errors import UsageError
 from twin.interface import JOINT_NAMES, Box
 
 PARK_Z = -5.0  # m, where deleted objects are parked (below the floor, out of everything)
+BIN_INNER_HALF, BIN_HEIGHT = 0.15, 0.15  # m, assets/workcell/workcell.xml
+KEEP_AWAKE_TOLERANCE = 1e-5  # sleep tolerance while a removal's aftermath must stay awake
 
 
 @dataclass(frozen=True)
@@ -140,16 +142,17 @@ class Scene:
 
     def velocities(self, names: Iterable[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Linear (m/s) and angular (rad/s) speed of each object."""
-        names = self.present if names is None else list(names)
-        q = self.data.qvel
-        lin = np.array([np.linalg.norm(q[self._vadr[n]: self._vadr[n] + 3]) for n in names])
-        ang = np.array([np.linalg.norm(q[self._vadr[n] + 3: self._vadr[n] + 6]) for n in names])
-        return lin, ang
+        if names is None:
+            v = self.data.qvel[self._obj_dofs[self._present_mask]]
+        else:
+            v = self.data.qvel[self._obj_dofs[[self.object_names.index(n) for n in names]]]
+        return np.linalg.norm(v[:, :3], axis=1), np.linalg.norm(v[:, 3:], axis=1)
 
-    def at_rest(self, lin_tol: float = physics.REST_LINEAR, ang_tol: float = physics.REST_ANGULAR) -> bool:
+    def at_rest(self, lin_tol: float = physics.REST_LINEAR, ang_tol: float = physics.REST_ANGULAR,
+                names: Iterable[str] | None = None) -> bool:
         if not self.present:
             return True
-        lin, ang = self.velocities()
+        lin, ang = self.velocities(names)
         return bool(np.all(lin < lin_tol) and np.all(ang < ang_tol))
 
     def settle(self, max_time: float = 6.0, min_time: float = 0.3, check_every: int = 25,
@@ -157,13 +160,17 @@ class Scene:
         """Step until every present object is at rest (checked every ``check_every`` steps after
         ``min_time``) or ``max_time`` of simulated time; returns (settled, seconds simulated).
 
-        With sleeping enabled, ``keep_awake_s`` re-wakes any object that falls asleep during the
-        first seconds: a box that starts to tip from rest accelerates so slowly that MuJoCo would
-        put it back to sleep before it moves (measured: a leaning box slept again after 9 steps)."""
+        With sleeping enabled, ``keep_awake_s`` lowers the sleep tolerance for the first seconds:
+        a box that starts to tip from rest accelerates so slowly that MuJoCo would put it back to
+        sleep before it moves (measured: a leaning box slept again after 9 steps)."""
         t0 = self.time
-        while self.time - t0 < keep_awake_s:
-            self.wake(only_asleep=True)
-            self.step(1)
+        if keep_awake_s > 0 and self.sleep_enabled:
+            tol = self.model.opt.sleep_tolerance
+            self.model.opt.sleep_tolerance = KEEP_AWAKE_TOLERANCE
+            try:
+                self.step(max(int(round(keep_awake_s / self.model.opt.timestep)), 1))
+            finally:
+                self.model.opt.sleep_tolerance = tol
         while True:
             self.step(check_every)
             elapsed = self.time - t0
@@ -234,6 +241,12 @@ class Scene:
     @property
     def arm_prefix(self) -> str:
         return ARM_PREFIX
+
+    def in_bin(self, name: str) -> bool:
+        """True when the object's centre lies inside the drop bin (walls, floor to rim)."""
+        b = self.model.body("bin").id
+        p = self.data.xpos[self._body[name]] - self.data.xpos[b]
+        return bool(abs(p[0]) < BIN_INNER_HALF and abs(p[1]) < BIN_INNER_HALF and 0.0 < p[2] < BIN_HEIGHT + 0.05)
 
     def table_height(self) -> float:
         return physics.TABLE_TOP_Z

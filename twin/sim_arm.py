@@ -64,7 +64,7 @@ def _check_speed(speed: float, accel: float, vmax: float, amax: float, unit: str
 class SimArm:
     """Implements `twin.interface.Arm` on a `Scene` (which must contain the robot)."""
 
-    def __init__(self, scene: Scene, control_dt: float = 0.01, line_tol: float = 0.002,
+    def __init__(self, scene: Scene, control_dt: float = 0.02, line_tol: float = 0.002,
                  goal_tol: float = 0.001, settle_tol: float = 0.0005, settle_max_s: float = 0.5) -> None:
         if not scene.with_robot:
             raise ValueError("SimArm needs a scene with the robot")

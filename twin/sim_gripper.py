@@ -67,6 +67,7 @@ STALL_RATE = 10.0  # units/s below which a finger counts as stopped
 STALL_LAG = 12.0  # units the ramp may lead a finger before a stalled finger counts as blocked
 SCISSOR_FORCE_MAX = 5.0  # N m, the scissor servo's force range (current scale)
 FINGERS = ("a", "b", "c")
+MOMENT_ARM_EVERY = 10  # physics steps between refreshes of the pad moment arm (grip force limit)
 COUPLING = np.array([1.0, 0.25, -1.25])  # d(q1, q2, q3)/dq1 of one finger (the XML's equalities)
 CURRENT_FULL_SCALE = 2.0 * FORCE_MAX_N * 0.106  # N m: summed joint_1 torque at 60 N, mid stroke
 
@@ -111,6 +112,7 @@ class SimGripper:
         self._t = float(data.time)
         self._jac = np.zeros((3, model.nv))
         self._chain_dofs = np.array([model.jnt_dofadr[j] for j in chain])
+        self._ticks, self._force_n, self._limit = 0, -1.0, 0.0
         self.update(self._t)  # hold the current pose until commanded
 
     # --- physics side -------------------------------------------------------------------------
@@ -133,8 +135,11 @@ class SimGripper:
             ctrl[self._close] = self._ramp
         ctrl[self._scissor] = self._scissor_target
         force = FORCE_MIN_N + (FORCE_MAX_N - FORCE_MIN_N) * self._cmd.force / 255.0
-        limit = 2.0 * force * self._moment_arm()
-        self.model.actuator_forcerange[self._close] = (-limit, limit)
+        self._ticks += 1
+        if self._ticks % MOMENT_ARM_EVERY == 0 or force != self._force_n:
+            # The moment arm changes slowly with the finger angle: refresh it every few steps.
+            self._limit, self._force_n = 2.0 * force * self._moment_arm(), force
+        self.model.actuator_forcerange[self._close] = (-self._limit, self._limit)
 
     def _moment_arm(self) -> float:
         """dx_pad/dq1 (m/rad): speed of pad A along the tcp x axis per unit joint_1 speed, for
