@@ -65,6 +65,9 @@ class Rig:
             raise UsageError("the scene holds no objects")
         return max(boxes, key=top_z).name
 
+    def remove_top(self, mode: str = "physical") -> RemovalOutcome:
+        return self.remove(self.top_object(), mode)
+
     def remove(self, name: str, mode: str = "physical", box: Box | None = None, others: list[Box] | None = None,
                params: SkillParams | None = None, moved_threshold: float = 0.01) -> RemovalOutcome:
         """Remove ``name`` in ``mode`` (``physical`` or ``delete``) and report the outcome."""
