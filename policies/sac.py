@@ -224,9 +224,11 @@ def train(
     command: str | None = None,
     start_method: str | None = None,
     torch_threads: int = 1,
+    init_critic: str | Path | None = None,
 ) -> Path:
     """Train SAC for ``steps`` env steps in total (a resumed run continues to that total) and
-    write the critic to ``out`` (.pt + .json). Returns ``out``."""
+    write the critic to ``out`` (.pt + .json). Returns ``out``. ``init_critic`` warm-starts the Q
+    networks from a critic file (e.g. fine-tuning the deletion critic on physical removals)."""
     if steps < 1 or checkpoint_every < 1:
         raise UsageError(f"steps and checkpoint_every must be >= 1, got {steps}, {checkpoint_every}")
     torch.set_num_threads(torch_threads)
@@ -255,6 +257,13 @@ def train(
             policy_kwargs={"net_arch": list(hidden), "tau_softmax": tau_softmax},
         )
         csv_name = "progress.csv"
+        if init_critic is not None:  # warm start: every Q network (and its target) from a critic file
+            from policies.weights import load_critic
+
+            start, _ = load_critic(init_critic, n_max=n_max, n_features=n_features)
+            state = start.state_dict()
+            for net in (*model.critic.q_networks, *model.critic_target.q_networks):
+                net.load_state_dict(state)
     model.set_logger(Logger(str(log_dir), [CSVOutputFormat(str(log_dir / csv_name))]))
     callbacks = CallbackList([
         CheckpointCallback(max(checkpoint_every // n_envs, 1), str(ckpt_dir), name_prefix="sac",

@@ -91,29 +91,22 @@ def run_episode(
     seed: int = 0,
     on_step: Callable[[RemovalEnv, StepRecord], None] | None = None,
     decision_info: Callable[[], dict[str, Any]] | None = None,
+    on_start: Callable[[RemovalEnv], None] | None = None,
+    before_step: Callable[[RemovalEnv, int, dict[str, Any]], None] | None = None,
 ) -> EpisodeResult:
-    """One episode on ``env`` (its mode and source) of the given scenario and seed."""
+    """One episode on ``env`` (its mode and source) of the given scenario and seed. Hooks for
+    logging: ``on_start(env)`` after the reset, ``before_step(env, slot, decision)`` once the
+    policy chose, ``on_step(env, record)`` after the removal."""
     t0 = time.perf_counter()
     env.max_steps = max_steps
     env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects})
     assert env.scenario is not None and env.last is not None
+    if on_start is not None:
+        on_start(env)
     rng = np.random.default_rng([seed, scenario_seed])
-    res = EpisodeResult(
-        scenario,
-        scenario_seed,
-        policy_name,
-        env.mode,
-        env.source,
-        env.scenario.target,
-        False,
-        0,
-        0,
-        {},
-        0.0,
-        0,
-        0.0,
-        0.0,
-    )
+    res = EpisodeResult(scenario, scenario_seed, policy_name, env.mode, env.source, env.scenario.target,
+                        success=False, removals=0, attempts=0, failures={}, disturbance_m=0.0, moved=0,
+                        sim_time_s=0.0, wall_time_s=0.0)
     sim0 = env.scenario.scene.time
     done = False
     while not done:
@@ -122,13 +115,14 @@ def run_episode(
         if not feas.any():
             feas = obs.valid.copy()  # nothing graspable: let the policy choose, the skill will report why
         slot = int(policy(obs, feas, rng))
+        decision = decision_info() if decision_info else {}
+        if before_step is not None:
+            before_step(env, slot, decision)
         scores = np.full(env.n_max, -1.0, np.float32)
         scores[slot] = 1.0
         _, _, term, trunc, info = env.step(scores)
         out = info["outcome"]
-        rec = StepRecord(
-            slot, info["object"], obs.target_slot, out, int(feas.sum()), decision_info() if decision_info else {}
-        )
+        rec = StepRecord(slot, info["object"], obs.target_slot, out, int(feas.sum()), decision)
         res.steps.append(rec)
         res.attempts += 1
         if out["success"]:

@@ -26,6 +26,7 @@ from twin.ur_kinematics import JOINT_VEL_LIMIT
 
 STATIC_OBSTACLES = ("table_top", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin_wall_py", "bin_wall_ny")
 MOVING_LINKS = ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+FINGER_GEOM_KEYS = ("finger_", "pad_")
 
 
 @dataclass(frozen=True)
@@ -63,8 +64,11 @@ class ArmIK:
         for b in range(m.nbody):  # the gripper's bodies: everything below its attachment
             if m.body(b).name.startswith(GRIPPER_PREFIX) or b == grip_root:
                 robot_bodies.add(b)
+        # Fingers are left out: the IK model's rigid gripper is fully open, wider than the pinch is
+        # opened for a grasp; the grasp planner checks the fingers at the real opening instead.
         self.robot_geoms = [g for g in range(m.ngeom)
-                            if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] != 0]
+                            if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] != 0
+                            and not any(k in m.geom(g).name for k in FINGER_GEOM_KEYS)]
         self.static_geoms = [m.geom(n).id for n in STATIC_OBSTACLES]
         self.min_distance, self.detection_distance = min_distance, detection_distance
         self._ignore: frozenset[str] = frozenset()

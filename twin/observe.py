@@ -95,7 +95,13 @@ class Observer:
             self._renderer = mujoco.Renderer(sc.model, cam.height, cam.width)
         frame = render(self._renderer, sc.data, cam, noise=DepthNoise() if self.noise else None, rng=self.rng)
         params = PerceptionParams.for_noisy_depth() if self.noise else PerceptionParams(stride=self.stride)
-        result = perceive(frame.depth, cam, params)
+        exclude = None
+        if sc.with_robot:  # the robot's own links are not objects
+            from twin.self_filter import inside_any, robot_volumes
+
+            vols = robot_volumes(sc.model, sc.data, sc.arm_prefix)
+            exclude = lambda pts: inside_any(pts, vols)  # noqa: E731
+        result = perceive(frame.depth, cam, params, exclude=exclude)
         self.last_perception, self.last_frame = result, frame
         dets = list(result.boxes)[: self.n_max]
         present = sc.present

@@ -36,6 +36,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-dir", default=None, help="checkpoints and progress.csv (default: runs/train_<mode>)")
     p.add_argument("--checkpoint-every", type=int, default=500)
     p.add_argument("--resume", default=None, help="checkpoint .zip to resume from")
+    p.add_argument("--init-critic", default=None, help="warm-start the Q networks from this critic file")
     p.add_argument("--learning-starts", type=int, default=100)
     p.add_argument("--max-episode-steps", type=int, default=40)
     p.add_argument("--plot", default=None, help="write the training curve as PNG")
@@ -54,6 +55,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     cores = os.cpu_count() or 1
     if not 1 <= args.envs <= cores:
         raise UsageError(f"--envs must be within 1..{cores} (the cores of this machine), got {args.envs}")
+    if args.init_critic and not Path(args.init_critic).is_file():
+        raise UsageError(f"--init-critic {args.init_critic} does not exist")
     if args.resume and not Path(args.resume).is_file():
         raise UsageError(f"checkpoint {args.resume} does not exist")
     log_dir = Path(args.log_dir or f"runs/train_{args.mode}")
@@ -78,6 +81,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         removal_mode=args.mode,
         command=command,
         learning_starts=args.learning_starts,
+        init_critic=args.init_critic,
     )
     result: dict[str, Any] = {
         "weights": str(path),

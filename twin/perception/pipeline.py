@@ -11,6 +11,8 @@ frame, a camera that sees no workspace, or a bare table give an empty, valid res
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import time
 from dataclasses import dataclass, field
 
@@ -109,8 +111,10 @@ class PerceptionResult:
 
 
 def perceive(depth: NDArray[np.floating], camera: CameraModel,
-             params: PerceptionParams | None = None) -> PerceptionResult:
-    """Run the pipeline on one depth image (m, NaN/0 invalid) seen by ``camera``."""
+             params: PerceptionParams | None = None,
+             exclude: Callable[[FloatArray], NDArray[np.bool_]] | None = None) -> PerceptionResult:
+    """Run the pipeline on one depth image (m, NaN/0 invalid) seen by ``camera``. ``exclude``
+    maps (..., 3) base-frame points to a mask of points to drop (the robot's self-filter)."""
     params = params if params is not None else PerceptionParams()
     t = {"start": time.perf_counter()}
     if params.median_px:
@@ -126,6 +130,8 @@ def perceive(depth: NDArray[np.floating], camera: CameraModel,
         with np.errstate(invalid="ignore"):
             inside &= ~((points[..., 0] >= x0) & (points[..., 0] <= x1)
                         & (points[..., 1] >= y0) & (points[..., 1] <= y1))
+    if exclude is not None:
+        inside &= ~exclude(points)
     points[~inside] = np.nan
     if params.table == "ransac":
         plane = fit_table_plane(points, params.table_z, rng=np.random.default_rng(params.seed))

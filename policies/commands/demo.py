@@ -1,0 +1,149 @@
+"""`clutternav demo`: one physical ClutterNav episode on a pyramid, perception on, in Rerun.
+
+The twin builds a seeded pyramid, the overhead camera's depth goes through the perception
+pipeline, the shipped critic and the planner choose, the UR5e + 3F remove objects until the
+target is out. The recording (``runs/demo.rrd``) holds the robot's motion, the point cloud
+coloured by segment, the fitted boxes, and per step the bar charts of removability Q,
+influence |G| and combined score S with the target marked (the paper's Figs. 7–9).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """One physical ClutterNav episode with perception, recorded in Rerun."""
+    p.add_argument("--scenario", default="pyramid")
+    p.add_argument("--seed", type=int, default=3)
+    p.add_argument("--rrd", default="runs/demo.rrd")
+    p.add_argument("--max-steps", type=int, default=20, help="removal cap (a short demo: 1-2)")
+    p.add_argument("--source", choices=("perception", "truth"), default="perception")
+    p.add_argument("--weights", default=None, help="critic file (default: the shipped physical critic)")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
+    p.add_argument("--json", action="store_true")
+
+
+def _log_decision(stream: Any, env: Any, slot: int, decision: dict[str, Any]) -> None:
+    import numpy as np
+
+    from twin.viz import log_bar_chart, log_boxes
+
+    obs = env.last
+    valid = np.flatnonzero(obs.valid)
+    target = obs.target_slot
+    hl = int(np.flatnonzero(valid == target)[0]) if target is not None and target in valid else None
+    for key, path in (("q", "charts/removability_Q"), ("influence", "charts/influence_G"), ("score", "charts/score_S")):
+        vals = decision.get(key)
+        if vals:
+            arr = np.array([abs(vals[i]) if key == "influence" else vals[i] for i in valid], dtype=float)
+            log_bar_chart(stream, path, np.nan_to_num(arr), hl)
+    chosen = obs.boxes[slot]
+    if chosen is not None:
+        log_boxes(stream, "twin/plan/chosen", [chosen], color=(255, 220, 0), solid=True)
+
+
+def _log_observation(stream: Any, env: Any) -> None:
+    import numpy as np
+
+    from twin.viz import log_boxes, log_depth, log_points
+
+    obs = env.last
+    boxes = [b for b in obs.boxes if b is not None]
+    log_boxes(stream, "perception/boxes", boxes, color=(255, 140, 0))
+    truth = env.scenario.scene.true_boxes()
+    log_boxes(stream, "perception/truth", truth, color=(90, 200, 90))
+    result, frame = env.observer.last_perception, env.observer.last_frame
+    if result is not None and frame is not None:
+        pts = result.points.reshape(-1, 3)
+        lab = result.object_labels.reshape(-1)
+        ok = np.isfinite(pts).all(axis=1) & (lab >= 0)
+        if ok.any():
+            log_points(stream, "perception/points", pts[ok], labels=lab[ok])
+        log_depth(stream, "perception/camera", frame.depth, frame.camera)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from policies.registry import make_policy
+    from policies.weights import load_critic, shipped_weights
+    from twin.env import RemovalEnv
+    from twin.episode import run_episode
+    from twin.errors import UsageError
+    from twin.io import check_writable
+    from twin.recording import SceneRecording
+    from twin.scenarios import SCENARIOS
+    from twin.viz import log_scalar
+
+    if args.scenario not in SCENARIOS:
+        raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")
+    if args.max_steps < 1:
+        raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
+    rrd = Path(args.rrd)
+    rrd.parent.mkdir(parents=True, exist_ok=True)
+    check_writable(rrd, ".rrd")
+    critic, meta = load_critic(args.weights or shipped_weights("physical"))
+    env = RemovalEnv(mode="physical", source=args.source)
+    policy = make_policy("clutternav", critic, env)
+    rec: dict[str, Any] = {}
+    t0 = time.perf_counter()
+
+    def on_start(e: Any) -> None:
+        rec["r"] = SceneRecording(e.scenario.scene, rrd).__enter__()
+        rec["r"].set_time()
+        _log_observation(rec["r"].stream, e)
+
+    def before_step(e: Any, slot: int, decision: dict[str, Any]) -> None:
+        r = rec["r"]
+        r.set_time()
+        _log_decision(r.stream, e, slot, decision)
+
+    def on_step(e: Any, step: Any) -> None:
+        r = rec["r"]
+        r.set_time()
+        log_scalar(r.stream, "metrics/disturbance_m", float(step.outcome["disturbance_m"]))
+        log_scalar(r.stream, "metrics/moved", float(step.outcome["moved"]))
+        _log_observation(r.stream, e)
+        if not args.json:
+            o = step.outcome
+            print(f"  step {len(res_steps) + 1}: {step.object} -> {o['outcome']}, disturbance "
+                  f"{o['disturbance_m'] * 100:.1f} cm, {o['moved']} moved")
+        res_steps.append(step)
+
+    res_steps: list[Any] = []
+    if not args.json:
+        print(f"demo: {args.scenario} seed {args.seed}, physical removals, {args.source} boxes, critic "
+              f"{meta.removal_mode}-mode ({meta.steps} steps)")
+    try:
+        res = run_episode(env, policy, "clutternav", args.scenario, args.seed, max_steps=args.max_steps,
+                          seed=args.seed, on_step=on_step, decision_info=policy.info, on_start=on_start,
+                          before_step=before_step)
+    except BaseException as exc:
+        if "r" in rec:
+            rec["r"].__exit__(type(exc), exc, None)
+        raise
+    rec["r"].__exit__(None, None, None)
+    env.close()
+    wall = time.perf_counter() - t0
+    out = {"scenario": args.scenario, "seed": args.seed, "target": res.target, "target_reached": res.success,
+           "removals": res.removals, "attempts": res.attempts, "failures": res.failures,
+           "disturbance_m": res.disturbance_m, "moved": res.moved, "sim_time_s": res.sim_time_s,
+           "wall_time_s": wall, "rrd": str(rrd)}
+    if not args.json:
+        state = "reached" if res.success else "NOT reached"
+        print(f"target {res.target} {state} after {res.removals} removals ({res.attempts} attempts); "
+              f"disturbance {res.disturbance_m * 100:.1f} cm, {res.moved} objects moved; "
+              f"{res.sim_time_s:.0f} s simulated in {wall:.0f} s")
+        print(f"recording: {rrd}  (view: rerun {rrd})")
+    if args.spawn:
+        import shutil
+        import subprocess
+
+        viewer = shutil.which("rerun")
+        if viewer:
+            subprocess.Popen([viewer, str(rrd)])
+        elif not args.json:
+            print("no Rerun viewer on PATH; open the file with `rerun runs/demo.rrd` on a machine with a display")
+    return out
