@@ -219,7 +219,12 @@ class Robotiq3F:
         self._wait(lambda s: not s.activated, timeout_s, "gripper reset", raise_faults=False)
         self._write(RobotiqRequest(activate=True, mode=mode))
         left = max(timeout_s - (time.monotonic() - t0), 1e-3)
-        st, ok = self._wait(lambda s: s.ready, left, "gripper activation")
+        # A fault counts once the status shows the new activation (gACT = 1): an image from
+        # before the request (the 100 Hz refresh) may still carry the fault the reset cleared.
+        st, ok = self._wait(lambda s: s.ready or (s.activated and s.fault in BLOCKING_FAULTS), left,
+                            "gripper activation", raise_faults=False)
+        if st.fault in BLOCKING_FAULTS and st.activated:
+            raise GripperFaultError(st.fault, st, "gripper activation")
         if not ok:
             raise GripperActivationTimeout(
                 f"gripper did not finish activating within {timeout_s} s "

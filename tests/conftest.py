@@ -6,9 +6,9 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import pytest  # noqa: E402
+import pytest
 
-from twin.scenarios import Scenario, make_scenario  # noqa: E402
+from twin.scenarios import Scenario, make_scenario
 
 _CACHE: dict[tuple, Scenario] = {}
 

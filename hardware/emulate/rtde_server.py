@@ -101,6 +101,7 @@ class RTDEServer:
         self._listener: socket.socket | None = None
         self._threads: list[threading.Thread] = []
         self.refuse_until = 0.0  # perf_counter time; connections before it are closed at once
+        self.accepted_versions: tuple[int, ...] = (1, 2)  # RTDE protocol versions answered "accepted"
 
     # lifecycle --------------------------------------------------------------------------
     def start(self) -> None:
@@ -181,7 +182,7 @@ class RTDEServer:
         log.debug("RTDE %s <- %s %r", s.peer, chr(ptype), payload[:200])
         if ptype == ord("V"):
             (version,) = struct.unpack(">H", payload[:2])
-            ok = version in (1, 2)
+            ok = version in self.accepted_versions
             if ok:
                 s.version = version
             s.send(ptype, struct.pack(">B", int(ok)))

@@ -11,9 +11,8 @@ frame, a camera that sees no workspace, or a bare table give an empty, valid res
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -1,0 +1,1 @@
+"""`clutternav emulate` and `clutternav run`: the hardware bridge's commands (wiring only)."""

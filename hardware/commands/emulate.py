@@ -1,0 +1,64 @@
+"""`clutternav emulate`: serve a seeded twin as a UR5e controller + Robotiq 3F until Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+
+def add_ports(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rtde-port", type=int, default=30004)
+    p.add_argument("--dashboard-port", type=int, default=29999)
+    p.add_argument("--script-port", type=int, default=30003)
+    p.add_argument("--modbus-port", type=int, default=502)
+    p.add_argument("--state-port", type=int, default=30100, help="the twin's world-state service (--camera twin)")
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """Serve the twin over RTDE/dashboard/script (UR) and Modbus TCP (Robotiq 3F)."""
+    from twin.scenarios import SCENARIOS
+
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (a 127.x.y.z address per twin)")
+    p.add_argument("--scenario", default="pyramid", help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--objects", type=int, default=None)
+    p.add_argument("--realtime-factor", type=float, default=1.0, help="sim seconds per wall second (0.1..10)")
+    add_ports(p)
+    p.add_argument("--duration", type=float, default=None,
+                   help="serve this many seconds, then exit (default: until Ctrl-C)")
+    p.add_argument("--json", action="store_true")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from hardware.twin_server import TwinServer, TwinServerConfig
+    from twin.errors import UsageError
+    from twin.scenarios import SCENARIOS
+
+    if args.scenario not in SCENARIOS:
+        raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")
+    cfg = TwinServerConfig(args.scenario, args.seed, args.objects, args.host, args.rtde_port, args.dashboard_port,
+                           args.script_port, args.modbus_port, args.state_port, args.realtime_factor)
+    server = TwinServer(cfg).start()
+    t0 = time.perf_counter()
+    served = {"host": cfg.host, "ports": cfg.ports(), "scenario": cfg.scenario, "seed": cfg.seed,
+              "objects": len(server.scene.object_names), "target": server.rig.scenario.target,
+              "realtime_factor": cfg.realtime_factor}
+    if not args.json:
+        p = cfg.ports()
+        print(f"twin {cfg.scenario} seed {cfg.seed} ({served['objects']} objects, target {served['target']}) at "
+              f"{cfg.realtime_factor:g}x real time on {cfg.host}:")
+        print(f"  UR controller: RTDE {p['rtde']}, dashboard {p['dashboard']}, script {p['script']}")
+        print(f"  Robotiq 3F:    Modbus TCP {p['modbus']}")
+        print(f"  world state:   {p['state']} (for `clutternav run --camera twin`)")
+        print("Ctrl-C to stop.", flush=True)
+    try:
+        while args.duration is None or time.perf_counter() - t0 < args.duration:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        info = server.info()
+        server.close()
+    served.update(sim_time_s=round(info["sim_time"], 3), present=len(info["present"]), binned=info["binned"])
+    return served

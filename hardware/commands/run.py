@@ -1,0 +1,234 @@
+"""`clutternav run`: ClutterNav episodes on the robot (or its emulator) with the twin's prediction.
+
+Wiring only: `hardware.ur_arm.URArm` + `hardware.robotiq3f.Robotiq3F`, wrapped by
+`hardware.shadow` (the twin predicts every command), the world from `hardware.world` (the
+emulator's twin state, or a RealSense camera), `hardware.hw_episode.run_hardware_episode`, and a
+Rerun recording (`hardware.episode_log`). Faults and bad input: one line, exit code 2, the
+recording closed with everything logged up to the fault.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from typing import Any
+
+import numpy as np
+
+HARDWARE_POLICIES = ("clutternav", "random", "conservative", "geometric")
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """Run ClutterNav episodes through URArm + Robotiq3F (real robot or `clutternav emulate`)."""
+    p.add_argument("--robot", required=True, help="UR controller address (ports 30004/29999/30003)")
+    p.add_argument("--gripper", required=True, help="Robotiq 3F Modbus TCP address")
+    p.add_argument("--gripper-port", type=int, default=502)
+    p.add_argument("--camera", choices=("realsense", "twin"), required=True)
+    p.add_argument("--state-port", type=int, default=30100, help="the emulator's world-state port (--camera twin)")
+    p.add_argument("--source", choices=("truth", "perception"), default=None,
+                   help="observation: the twin's true boxes or perception on depth (default: truth with "
+                        "--camera twin, perception with realsense)")
+    p.add_argument("--calibration", default=None, help="camera-to-base calibration JSON (--camera realsense)")
+    p.add_argument("--scenario", default=None, help="scenario of the twin prediction (default: the emulator's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--objects", type=int, default=None)
+    p.add_argument("--policy", default="clutternav", help=f"one of: {', '.join(HARDWARE_POLICIES)}")
+    p.add_argument("--weights", default=None, help="critic file (default: the shipped physical critic)")
+    p.add_argument("--max-steps", type=int, default=40)
+    p.add_argument("--recover", action="store_true", help="unlock protective stops and go on")
+    p.add_argument("--max-tcp-speed", type=float, default=0.5, help="m/s; the safety envelope's TCP speed cap")
+    p.add_argument("--dry-run", action="store_true", help="plan and log every motion, send nothing")
+    p.add_argument("--rrd", default=None, help="Rerun recording: real/ and twin/ side by side")
+    p.add_argument("--timeout", type=float, default=3.0, help="s; connection timeouts")
+    p.add_argument("--json", action="store_true")
+
+
+class _EchoGripper:
+    """The dry run's gripper: sends nothing, reports the twin's predicted status."""
+
+    def __init__(self, twin: Any) -> None:
+        self.twin = twin
+
+    def activate(self, timeout_s: float = 5.0) -> Any:
+        return self.twin.gripper.status()
+
+    def set_mode(self, mode: Any, timeout_s: float = 5.0) -> Any:
+        return self.twin.gripper.status()
+
+    def move(self, position: int, speed: int = 255, force: int = 150, wait: bool = True, timeout_s: float = 5.0) -> Any:
+        return self.twin.gripper.status()
+
+    def status(self) -> Any:
+        return self.twin.gripper.status()
+
+    def close(self) -> None:
+        pass
+
+
+def _twin_tcp_offset(rig: Any) -> tuple[float, ...]:
+    """The twin's TCP in the flange frame (UR pose) — the ``tcp_offset`` URArm must use."""
+    from twin.transforms import T_to_pose
+    from twin.ur_kinematics import fk_dh
+
+    T = np.linalg.inv(fk_dh(rig.arm.actual_q())) @ rig.arm.T_base_tcp()
+    return tuple(float(round(v, 6)) for v in T_to_pose(T))
+
+
+def _build_twin(scenario: str | None, seed: int, objects: int | None) -> Any:
+    from twin.rig import Rig
+
+    if scenario is not None:
+        return Rig.build(scenario, seed, objects)
+    rig = Rig.build("stack", 0, 1)  # an empty cell: the twin predicts the robot only
+    rig.scene.delete(rig.scene.object_names[0])
+    return rig
+
+
+def _policy(args: argparse.Namespace) -> Any:
+    from policies.registry import make_policy
+    from twin.env import RemovalEnv
+    from twin.errors import UsageError
+
+    if args.policy not in HARDWARE_POLICIES:
+        raise UsageError(f"policy {args.policy!r} cannot run on hardware; allowed: {', '.join(HARDWARE_POLICIES)}")
+    critic = None
+    if args.policy in ("clutternav", "conservative"):
+        from policies.weights import load_critic, shipped_weights
+
+        critic, _ = load_critic(args.weights or shipped_weights("physical"))
+    return make_policy(args.policy, critic, RemovalEnv(mode="physical"))
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from hardware.envelope import EnvelopeViolation, SafetyEnvelope
+    from hardware.hw_episode import EpisodeConfig, HardwareFault, run_hardware_episode
+    from hardware.robotiq3f import GripperError, Robotiq3F, Robotiq3FConfig
+    from hardware.shadow import PredictedArm, PredictedGripper, Tracking
+    from hardware.ur_arm import URArm, URArmConfig
+    from hardware.world import CameraWorld, LocalWorld, TwinWorld
+    from twin.errors import UsageError
+    from twin.io import check_writable
+    from twin.transforms import pose_to_T
+
+    logging.basicConfig(level=logging.WARNING)
+    source = args.source or ("truth" if args.camera == "twin" else "perception")
+    if source == "truth" and args.camera != "twin":
+        raise UsageError("--source truth needs --camera twin (a real cell has no ground truth)")
+    if args.camera == "realsense" and not args.calibration:
+        raise UsageError("--camera realsense needs --calibration FILE (camera-to-base transform)")
+    if args.max_steps < 1:
+        raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
+    if not 0.1 <= args.timeout <= 60:
+        raise UsageError(f"--timeout must be in [0.1, 60] s, got {args.timeout}")
+    rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
+    policy = _policy(args)
+    cleanup: list[Any] = []
+
+    world: Any
+    if args.camera == "realsense":
+        from hardware.calibration import load_calibration
+        from hardware.realsense import RealSenseSource
+
+        T_base_cam = load_calibration(args.calibration)
+        twin = _build_twin(args.scenario, args.seed, args.objects)
+        if not args.dry_run:
+            cam = RealSenseSource(T_base_cam).start()
+            cleanup.append(cam)
+            world = CameraWorld(cam.read)
+    elif not args.dry_run:
+        from hardware.twin_state import TwinStateClient
+
+        try:
+            client = TwinStateClient(args.robot, args.state_port, args.timeout)
+        except ConnectionError as exc:
+            raise UsageError(str(exc)) from None
+        cleanup.append(client)
+        world = TwinWorld(client)
+        twin = _build_twin(args.scenario or world.scenario, args.seed if args.scenario else world.seed,
+                           args.objects if args.scenario else len(world.names))
+    else:
+        twin = _build_twin(args.scenario or "pyramid", args.seed, args.objects)
+    if args.dry_run:
+        world = LocalWorld(twin)
+    tcp_offset = _twin_tcp_offset(twin)
+    tracking = Tracking(pose_to_T(np.array(tcp_offset)))
+    envelope = SafetyEnvelope(max_tcp_speed=args.max_tcp_speed) if args.max_tcp_speed > 0 else None
+    if envelope is None:
+        raise UsageError(f"--max-tcp-speed must be > 0 m/s, got {args.max_tcp_speed}")
+    ur = URArm(URArmConfig(host=args.robot, tcp_offset=tcp_offset, connect_timeout_s=args.timeout,
+                           position_tol=0.005, joint_tol=0.01), envelope=envelope, dry_run=args.dry_run,
+               dry_run_q0=twin.arm.actual_q())
+    recorder = None
+    log = None
+    try:
+        try:
+            ur.connect()
+        except ConnectionError as exc:
+            raise UsageError(f"robot {args.robot}: {' '.join(str(exc).split())}") from None
+        except RuntimeError as exc:  # ur_rtde: RTDE handshake refused (protocol version, variables)
+            raise UsageError(f"robot {args.robot}: RTDE setup failed (protocol version mismatch or unsupported "
+                             f"controller): {' '.join(str(exc).split())[:200]}") from None
+        cleanup.append(ur)
+        if args.dry_run:
+            grip: Any = _EchoGripper(twin)
+        else:
+            grip = Robotiq3F(Robotiq3FConfig(args.gripper, args.gripper_port, timeout_s=min(args.timeout, 5.0)))
+            try:
+                grip.connect()
+                cleanup.append(grip)
+                grip.activate(timeout_s=5.0)
+                grip.set_mode("pinch", timeout_s=5.0)
+            except GripperError as exc:
+                raise UsageError(f"gripper {args.gripper}:{args.gripper_port}: {exc}") from None
+        if rrd is not None:
+            from hardware.episode_log import EpisodeLog
+            from twin.viz import Recorder, side_by_side_blueprint
+
+            recorder = Recorder(rrd, application_id="clutternav_hardware",
+                                blueprint=side_by_side_blueprint(["real", "twin"], series_origin="/tracking"))
+            recorder.open()
+            log = EpisodeLog(recorder.stream, twin, tracking.T_flange_tcp)
+            log.event("episode start", robot=args.robot, camera=args.camera, dry_run=args.dry_run)
+        arm = PredictedArm(ur, twin, tracking, time_scale=world.time_scale, on_motion=log.motion if log else None)
+        gripper = PredictedGripper(grip, twin, tracking, on_status=log.gripper if log else None)
+        cfg = EpisodeConfig(source=source, max_steps=args.max_steps, recover=args.recover)
+        try:
+            result = run_hardware_episode(
+                arm, gripper, world, policy, args.policy, cfg,
+                on_observe=log.observation if log else None,
+                on_step=(lambda r: log.event(f"step: {r.object} {r.outcome['outcome']}")) if log else None,  # type: ignore[union-attr]
+                on_phase=(lambda ph: log.event(f"phase {ph}")) if log else None)  # type: ignore[union-attr]
+        except (HardwareFault, EnvelopeViolation) as exc:
+            if log is not None:
+                log.event(f"fault: {exc}", "ERROR")
+            raise UsageError(f"episode stopped: {exc}") from None
+        report = tracking.report()
+        if log is not None:
+            log.event("episode end", success=result.success, removals=result.removals)
+    finally:
+        if recorder is not None and recorder.is_open:
+            recorder.close()  # the recording is kept, complete, also after a fault
+        for item in reversed(cleanup):
+            try:
+                item.close()
+            except Exception as exc:  # closing must not hide the fault
+                logging.getLogger(__name__).warning("close failed: %s", exc)
+    out = result.to_json(with_steps=True)
+    out["tracking"] = report
+    out["dry_run"] = bool(args.dry_run)
+    out["planned_motions"] = len(ur.planned)
+    if rrd is not None:
+        out["rrd"] = str(rrd)
+    if not args.json:
+        t = report
+        print(f"{result.scenario} seed {result.scenario_seed}, target {result.target}: "
+              f"{'reached' if result.success else 'not reached'} after {result.attempts} attempts "
+              f"({result.removals} removed, failures {result.failures}); "
+              f"disturbance {result.disturbance_m * 100:.2f} cm")
+        if t["joint_rms_rad"] is not None:
+            print(f"twin tracking: joint RMS {t['joint_rms_rad']:.4f} rad (max {t['joint_max_rad']:.4f}), "
+                  f"TCP RMS {t['tcp_rms_mm']:.2f} mm (max {t['tcp_max_mm']:.2f}) over {t['motions']} motions; "
+                  f"gripper disagreements {len(t['gripper_disagreements'])} of {t['gripper_checks']}")
+        if rrd is not None:
+            print(f"recording: {rrd}")
+    return out

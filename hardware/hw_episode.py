@@ -1,0 +1,168 @@
+"""A ClutterNav episode on hardware: observe → policy → `twin.skill.remove_object` on the real arm.
+
+The loop is `twin.episode.run_episode`'s, with the world seen through `hardware.world` instead of
+an in-process scene, and the removal skill running on the hardware drivers (wrapped by
+`hardware.shadow` for the twin's prediction). The record is the same `EpisodeResult` /
+`StepRecord` / `RemovalOutcome`, so a run against the emulator compares field by field with
+the in-process twin of the same scenario and seed.
+
+Disturbance after a removal: with the twin's truth (emulated cell), the other objects' true
+centroids before the pick and once the pile is at rest again (polled, at most ``settle_s`` of
+sim time), as `twin.removal.measure`; on a real cell, perceived centroids matched to the
+nearest detection before the pick (unmatched ones count as moved by ``match_gate``).
+
+Faults end the episode with `HardwareFault` (message on one line): a lost link, a protective
+stop (unless ``recover``), a refused command (safety envelope), a gripper fault or timeout.
+Nothing is commanded after the fault.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hardware.world import CameraWorld, LocalWorld, World, observe
+from twin.episode import EpisodeResult, Policy, StepRecord, feasible_slots
+from twin.interface import Box, MotionRejected
+from twin.observe import Observation
+from twin.removal import RemovalOutcome
+from twin.skill import SkillParams, SkillResult, remove_object
+
+
+class HardwareFault(RuntimeError):
+    """The episode stopped on a hardware fault; the message says which and where."""
+
+
+@dataclass
+class EpisodeConfig:
+    source: str = "truth"  # "truth" (twin only) or "perception"
+    max_steps: int = 40
+    moved_threshold: float = 0.01  # m
+    settle_s: float = 3.0  # s of sim time to wait for the pile to come to rest
+    match_gate: float = 0.05  # m
+    recover: bool = False  # unlock a protective stop and go on, instead of stopping
+    seed: int = 0  # policy rng: default_rng([seed, scenario_seed]) as run_episode
+
+
+def _after_failure(arm: Any, step: int, recover: bool) -> None:
+    """After a failed pick: a lost link or a protective stop is a fault (the latter recovered
+    with ``recover``); a controller program that ended (runtime error, e.g. no IK) is restarted."""
+    real = getattr(arm, "real", arm)
+    if getattr(real, "dry_run", False):
+        return
+    if getattr(real, "link_lost", False):
+        raise HardwareFault(f"step {step}: connection to the robot lost")
+    if real.is_protective_stopped():
+        if not recover:
+            raise HardwareFault(f"step {step}: protective stop (inspect the cell; --recover unlocks and goes on)")
+        if not real.recover():
+            raise HardwareFault(f"step {step}: protective stop could not be unlocked")
+    if not real.program_running() and not real.recover():
+        raise HardwareFault(f"step {step}: the controller program stopped and could not be restarted")
+
+
+def _measure(before: dict[str, np.ndarray], after: dict[str, np.ndarray], threshold: float) -> tuple[float, list[str]]:
+    total, moved = 0.0, []
+    for n, p0 in before.items():
+        if n in after:
+            d = float(np.linalg.norm(after[n] - p0))
+            total += d
+            if d > threshold:
+                moved.append(n)
+    return total, moved
+
+
+def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, policy_name: str,
+                         cfg: EpisodeConfig, params: SkillParams | None = None,
+                         on_observe: Callable[[Observation, np.ndarray | None], None] | None = None,
+                         on_step: Callable[[StepRecord], None] | None = None,
+                         on_phase: Callable[[str], None] | None = None) -> EpisodeResult:
+    """One episode; raises `HardwareFault` on a fault (the partial result is on the exception)."""
+    t0 = time.perf_counter()
+    scenario = getattr(world, "scenario", "real")
+    sc_seed = int(getattr(world, "seed", 0))
+    rng = np.random.default_rng([cfg.seed, sc_seed])
+    target = world.target or ""
+    res = EpisodeResult(scenario, sc_seed, policy_name, "physical", cfg.source, target, False, 0, 0, {}, 0.0, 0,
+                        0.0, 0.0)
+
+    def positions() -> dict[str, np.ndarray]:
+        if not isinstance(world, CameraWorld):
+            truth, removed, _ = world.truth()
+            return {n: b.pos for n, b in truth.items() if n not in removed}
+        obs, _ = observe(world, "perception", match_gate=cfg.match_gate)
+        return {f"det_{k}": b.pos for k, b in enumerate(obs.boxes) if b is not None}
+
+    removed_ok: set[str] = set()
+    try:
+        obs, cloud = observe(world, cfg.source, match_gate=cfg.match_gate)
+        if on_observe:
+            on_observe(obs, cloud)
+        for step in range(cfg.max_steps):
+            if not obs.valid.any():
+                break
+            feas = feasible_slots(obs) & obs.valid
+            if not feas.any():
+                feas = obs.valid.copy()
+            slot = int(policy(obs, feas, rng))
+            name = obs.names[slot] or f"slot_{slot}"
+            box = obs.boxes[slot]
+            assert box is not None
+            others: list[Box] = [b for i, b in enumerate(obs.boxes) if b is not None and i != slot]
+            before = {n: p for n, p in positions().items() if n != name}
+            track = None if isinstance(world, CameraWorld) else (lambda n=name: world.pos(n))  # type: ignore[misc, union-attr]
+            t_step = time.perf_counter()
+            if hasattr(arm, "ignore"):
+                arm.ignore = {name}  # the twin's planner does not avoid the object it picks
+            try:
+                skill: SkillResult = remove_object(arm, gripper, box, others, params, track=track, on_phase=on_phase)
+            except MotionRejected as exc:
+                raise HardwareFault(f"step {step}: command refused before sending: {exc}") from exc
+            except (ConnectionError, TimeoutError) as exc:
+                raise HardwareFault(f"step {step}: {exc}") from exc
+            except RuntimeError as exc:  # gripper faults, ur_rtde errors
+                raise HardwareFault(f"step {step}: {exc}") from exc
+            finally:
+                if hasattr(arm, "ignore"):
+                    arm.ignore = set()
+            if not skill.success:
+                _after_failure(arm, step, cfg.recover)
+            if hasattr(arm, "after_removal") and not isinstance(world, LocalWorld):
+                arm.after_removal(name, skill.success, cfg.settle_s)
+            settled = world.wait_settled(name, skill.success, cfg.settle_s)
+            total, moved = _measure(before, positions(), cfg.moved_threshold)
+            if skill.success:
+                removed_ok.add(name)
+            outcome = RemovalOutcome(name, "physical", skill.success, "success" if skill.success else skill.reason,
+                                     total, len(moved), moved, settled, 0.0, time.perf_counter() - t_step,
+                                     skill.message, "true centroids from the twin" if not isinstance(world, CameraWorld)
+                                     else "perceived centroids")
+            out = outcome.to_json()
+            out.pop("wall_time_s")
+            rec = StepRecord(slot, name, obs.target_slot, out, int(feas.sum()))
+            res.steps.append(rec)
+            res.attempts += 1
+            res.removals += int(skill.success)
+            if not skill.success:
+                res.failures[skill.reason] = res.failures.get(skill.reason, 0) + 1
+            res.disturbance_m += total
+            res.moved += len(moved)
+            if on_step:
+                on_step(rec)
+            res.success = bool(target) and target in removed_ok
+            if res.success:
+                break
+            obs, cloud = observe(world, cfg.source, match_gate=cfg.match_gate)
+            if on_observe:
+                on_observe(obs, cloud)
+    except HardwareFault as exc:
+        res.error = str(exc)
+        res.wall_time_s = time.perf_counter() - t0
+        exc.result = res  # type: ignore[attr-defined]
+        raise
+    res.wall_time_s = time.perf_counter() - t0
+    return res

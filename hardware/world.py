@@ -1,0 +1,180 @@
+"""What the run process knows about the cell: a camera, and (emulated cell only) the twin's truth.
+
+* `TwinWorld`: the emulator's world-state service (`hardware.twin_state`) — true boxes, object
+  names, the target, whether the pile is at rest, and depth frames of the twin's camera.
+* `CameraWorld`: a depth camera only (`hardware.realsense.RealSenseSource`): no names, no
+  truth; disturbance is then measured on perceived centroids.
+
+`observe` turns either into the `twin.observe.Observation` the policy reads, the same way
+`twin.observe.Observer` does in-process: ``truth`` slots are the scenario's objects in scene
+order; ``perception`` slots are the detections of `twin.perception.perceive` on the depth frame
+(linked to the nearest true object within ``match_gate`` when the truth is known).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hardware.twin_state import TwinStateClient
+from twin import physics
+from twin.camera import CameraModel
+from twin.errors import UsageError
+from twin.features import N_MAX, build_state, observation
+from twin.interface import Box
+from twin.observe import Observation
+
+DepthSource = Callable[[], tuple[np.ndarray, CameraModel]]
+
+
+@dataclass
+class TwinWorld:
+    client: TwinStateClient
+    names: list[str] = field(default_factory=list)
+    target: str | None = None
+    time_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        info = self.client.info()
+        self.names, self.target = list(info["objects"]), str(info["target"])
+        self.time_scale = float(info["realtime_factor"])
+        self.scenario, self.seed = str(info["scenario"]), int(info["seed"])
+
+    def truth(self) -> tuple[dict[str, Box], set[str], bool]:
+        boxes, removed, at_rest = self.client.boxes()
+        return {b.name: b for b in boxes}, removed, at_rest
+
+    def depth(self) -> tuple[np.ndarray, CameraModel]:
+        return self.client.depth()
+
+    def pos(self, name: str) -> np.ndarray:
+        return self.client.pos(name)
+
+    def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
+        """Poll until the pile is at rest (and a picked object has left the cell), at most
+        ``settle_s`` of sim time (after a minimum of 0.3 s)."""
+        scale = max(self.time_scale, 1e-3)
+        t_end = time.perf_counter() + settle_s / scale
+        time.sleep(0.3 / scale)
+        while True:
+            _, removed, at_rest = self.truth()
+            if at_rest and (not success or name in removed):
+                return True
+            if time.perf_counter() >= t_end:
+                return False
+            time.sleep(0.05)
+
+
+@dataclass
+class CameraWorld:
+    source: DepthSource
+    names: list[str] = field(default_factory=list)
+    target: str | None = None
+    time_scale: float = 1.0
+
+    def truth(self) -> tuple[dict[str, Box], set[str], bool]:
+        raise UsageError("no ground truth on a real cell; use --source perception")
+
+    def depth(self) -> tuple[np.ndarray, CameraModel]:
+        return self.source()
+
+    def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
+        time.sleep(min(settle_s, 1.0))  # nothing to poll: give the pile a second
+        return False
+
+
+def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0.05,
+            stride: int = 2) -> tuple[Observation, np.ndarray | None]:
+    """The observation and, for ``perception``, the deprojected cloud (base frame, m)."""
+    if source == "truth":
+        boxes_by_name, removed, _ = world.truth()
+        names: list[str | None] = [n if n not in removed else None for n in world.names]
+        boxes: list[Box | None] = [boxes_by_name.get(n) if n else None for n in names]
+        slots = [i for i, n in enumerate(names) if n is not None]
+        feats, mask = build_state([boxes[i] for i in slots], physics.TABLE_TOP_Z, slots, n_max)  # type: ignore[misc]
+        names += [None] * (n_max - len(names))
+        boxes += [None] * (n_max - len(boxes))
+        t = names.index(world.target) if world.target in names else None
+        return Observation(observation(feats, mask), boxes, names, t), None
+    from twin.perception import PerceptionParams, deproject, perceive
+
+    depth, cam = world.depth()
+    result = perceive(depth, cam, PerceptionParams(stride=stride))
+    dets: list[Box] = list(result.boxes)[:n_max]
+    grid = deproject(depth, cam, stride=4).reshape(-1, 3)
+    cloud = grid[np.all(np.isfinite(grid), axis=1)]
+    det_names: list[str | None] = [f"det_{k}" for k in range(len(dets))]
+    if not isinstance(world, CameraWorld):
+        truth, removed, _ = world.truth()
+        present = [n for n in world.names if n not in removed and n in truth]
+        P = np.array([truth[n].pos for n in present]).reshape(-1, 3)
+        taken: set[str] = set()
+        det_names = []
+        for d in dets:
+            dist = np.linalg.norm(P - d.pos, axis=1) if len(present) else np.array([])
+            k = int(np.argmin(dist)) if dist.size else -1
+            ok = k >= 0 and dist[k] < match_gate and present[k] not in taken
+            det_names.append(present[k] if ok else None)
+            if ok:
+                taken.add(present[k])
+        tgt = world.target
+        if tgt is not None and tgt in present and tgt not in det_names and len(dets) < n_max:
+            dets.append(truth[tgt])
+            det_names.append(tgt)
+    feats, mask = build_state(dets, physics.TABLE_TOP_Z, None, n_max)
+    out_boxes: list[Box | None] = list(dets) + [None] * (n_max - len(dets))
+    det_names += [None] * (n_max - len(det_names))
+    t = det_names.index(world.target) if world.target in det_names else None
+    return Observation(observation(feats, mask), out_boxes, det_names, t), cloud
+
+
+
+@dataclass
+class LocalWorld:
+    """A twin scene in this process as the world (``--dry-run``: the twin's own prediction)."""
+
+    rig: object
+    names: list[str] = field(default_factory=list)
+    target: str | None = None
+    time_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        sc = self.rig.scenario  # type: ignore[attr-defined]
+        self.names, self.target = list(sc.scene.object_names), sc.target
+        self.scenario, self.seed = sc.name, sc.seed
+        self._renderer: object | None = None
+
+    def truth(self) -> tuple[dict[str, Box], set[str], bool]:
+        scene = self.rig.scene  # type: ignore[attr-defined]
+        return {b.name: b for b in scene.true_boxes()}, set(scene.removed), scene.at_rest()
+
+    def depth(self) -> tuple[np.ndarray, CameraModel]:
+        import mujoco
+
+        from twin.camera import render
+
+        scene = self.rig.scene  # type: ignore[attr-defined]
+        cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(scene.model, cam.height, cam.width)
+        frame = render(self._renderer, scene.data, cam)  # type: ignore[arg-type]
+        return frame.depth, cam
+
+    def pos(self, name: str) -> np.ndarray:
+        return self.rig.scene.pos(name)  # type: ignore[attr-defined, no-any-return]
+
+    def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
+        """As `twin.removal.remove_physical`: a picked object leaves the cell, the pile settles."""
+        from twin.removal import KEEP_AWAKE_S
+
+        scene = self.rig.scene  # type: ignore[attr-defined]
+        if success and name in scene.present:
+            scene.delete(name)
+        settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
+        return bool(settled)
+
+
+World = TwinWorld | CameraWorld | LocalWorld

@@ -1,0 +1,105 @@
+"""Camera side of the bridge: calibration files (validated on load) and the librealsense frame
+path, exercised with pyrealsense2's software_device fed depth rendered by the twin."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from hardware.calibration import FORMAT, load_calibration, save_calibration, validate_transform
+from twin.errors import UsageError
+
+rs = pytest.importorskip("pyrealsense2")
+
+
+def _rigid(yaw: float = 0.3, t=(0.5, -0.1, 1.2)) -> np.ndarray:
+    T = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]] @ np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = t
+    return T
+
+
+def test_calibration_round_trip(tmp_path):
+    path = save_calibration(tmp_path / "cal.json", _rigid(), camera_serial="123", note="test")
+    assert json.loads(path.read_text())["format"] == FORMAT
+    np.testing.assert_allclose(load_calibration(path), _rigid())
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda T: T * np.array([[1.01], [1], [1], [1]]), "not orthonormal"),
+    (lambda T: T @ np.diag([1.0, 1.0, -1.0, 1.0]), "det -1"),
+    (lambda T: np.vstack([T[:3], [[0, 0, 0.1, 1]]]), "last row must be 0 0 0 1"),
+    (lambda T: np.where(np.eye(4, dtype=bool), np.nan, T), "NaN"),
+    (lambda T: T[:3], "must be 4x4"),
+    (lambda T: T + np.pad(np.array([[0, 0, 0, 9.0]]), ((0, 3), (0, 0))), "not a work cell"),
+])
+def test_bad_transforms_are_refused_with_the_reason(tmp_path, change, message):
+    T = change(_rigid())
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"format": FORMAT, "T_base_cam": np.asarray(T).tolist()}))
+    with pytest.raises(UsageError, match=message):
+        load_calibration(path)
+
+
+def test_bad_files_are_refused(tmp_path):
+    with pytest.raises(UsageError, match="not found"):
+        load_calibration(tmp_path / "missing.json")
+    (tmp_path / "a.json").write_text("{not json")
+    with pytest.raises(UsageError, match="not readable JSON"):
+        load_calibration(tmp_path / "a.json")
+    (tmp_path / "b.json").write_text(json.dumps({"T_base_cam": _rigid().tolist()}))
+    with pytest.raises(UsageError, match="format"):
+        load_calibration(tmp_path / "b.json")
+    with pytest.raises(UsageError, match="4x4 array of numbers"):
+        validate_transform([["a"] * 4] * 4)
+
+
+def test_software_device_carries_twin_depth_and_intrinsics(scenario_factory):
+    from hardware.realsense import SoftwareRealSense
+    from twin.camera import CameraModel, render
+    from twin.perception import PerceptionParams, deproject, perceive
+
+    sc = scenario_factory("stack", 0)
+    scene = sc.scene
+    cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
+    with mujoco.Renderer(scene.model, cam.height, cam.width) as renderer:
+        depth = render(renderer, scene.data, cam).depth
+    device = SoftwareRealSense(cam)
+    try:
+        device.inject(depth)
+        got, got_cam = device.read()
+    finally:
+        device.close()
+    assert (got_cam.width, got_cam.height) == (cam.width, cam.height)
+    np.testing.assert_allclose([got_cam.fx, got_cam.fy, got_cam.cx, got_cam.cy], [cam.fx, cam.fy, cam.cx, cam.cy],
+                               rtol=1e-6)  # librealsense stores intrinsics as float32
+    valid = np.isfinite(depth)
+    assert np.array_equal(np.isfinite(got), valid)
+    assert np.max(np.abs(got[valid] - depth[valid])) <= 0.0005 + 1e-6  # z16 at 1 mm units
+    # the frame deprojects to the same base-frame points (within the quantisation) ...
+    a, b = deproject(depth, cam, 8), deproject(got, got_cam, 8)
+    ok = np.all(np.isfinite(a), axis=-1)
+    assert np.max(np.linalg.norm(a[ok] - b[ok], axis=-1)) < 0.002
+    # ... and perception sees in it what it sees in the same depth quantised to z16 counts: the
+    # frame path adds nothing but the device's 1 mm quantisation
+    quantised = (np.round(depth.astype(np.float64) / 0.001) * 0.001).astype(np.float32)
+    params = PerceptionParams(stride=2)
+    pa, pb = perceive(quantised, cam, params).boxes, perceive(got, got_cam, params).boxes
+    assert len(pa) == len(pb) >= 1
+    np.testing.assert_allclose([x.pos for x in pa], [x.pos for x in pb], atol=1e-4)
+
+
+def test_software_device_rejects_wrong_image_size():
+    from hardware.realsense import SoftwareRealSense
+    from twin.camera import CameraModel
+
+    dev = SoftwareRealSense(CameraModel(32, 24, 30.0, 30.0, 15.5, 11.5))
+    try:
+        with pytest.raises(UsageError, match="24x32"):
+            dev.inject(np.ones((10, 10)))
+    finally:
+        dev.close()
