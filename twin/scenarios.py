@@ -65,6 +65,14 @@ def _yaw_quat(yaw: float, tilt: tuple[float, float] = (0.0, 0.0)) -> tuple[float
     return (float(r[0]), float(r[1]), float(r[2]), float(r[3]))
 
 
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _vec4(v: np.ndarray) -> tuple[float, float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]), float(v[3]))
+
+
 def _sides(rng: np.random.Generator) -> tuple[float, float, float]:
     s = rng.uniform(*SIDE_RANGE, size=3)
     return (float(s[0]), float(s[1]), float(s[2]))
@@ -102,8 +110,8 @@ def clutter(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[in
             layer.append(_spec(len(specs) + len(layer), _sides(rng), (float(p[0]), float(p[1]), z), quat, rng))
         scene = Scene.build(specs + layer, with_robot=False)
         scene.settle(max_time=3.0)
-        specs = [ObjectSpec(o.name, o.size, tuple(map(float, scene.pos(o.name))),
-                            tuple(map(float, scene.quat(o.name))), rgba=o.rgba) for o in specs + layer]
+        specs = [ObjectSpec(o.name, o.size, _vec3(scene.pos(o.name)), _vec4(scene.quat(o.name)), rgba=o.rgba)
+                 for o in specs + layer]
         top = max(float(scene.positions()[:, 2].max()) + 0.045, physics.TABLE_TOP_Z)
     return specs, list(range(n))
 
@@ -112,7 +120,8 @@ def _grid_layer(rng: np.random.Generator, k: int, pitch: float, z_floor: np.ndar
                 start: int, centre: tuple[float, float]) -> tuple[list[ObjectSpec], np.ndarray]:
     """A k×k layer of boxes on a grid of ``pitch`` around ``centre``; ``z_floor`` (k×k) is the
     height each box rests on. Returns specs and the tops (k×k)."""
-    specs, tops = [], np.zeros((k, k))
+    specs: list[ObjectSpec] = []
+    tops = np.zeros((k, k))
     offs = (np.arange(k) - (k - 1) / 2) * pitch
     for a in range(k):
         for b in range(k):
@@ -128,9 +137,11 @@ def _grid_layer(rng: np.random.Generator, k: int, pitch: float, z_floor: np.ndar
 
 
 def pyramid(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
-    pitch, specs, tops = 0.12, [], None  # 3-5 cm gaps: room for the pinch fingers (22 mm)
+    pitch = 0.12  # 3-5 cm gaps: room for the pinch fingers (22 mm)
+    specs: list[ObjectSpec] = []
+    tops: np.ndarray | None = None
     for k in (4, 3, 2, 1):
-        floor = None if tops is None else np.maximum.reduce(
+        floor: np.ndarray | None = None if tops is None else np.maximum.reduce(
             [tops[:-1, :-1], tops[1:, :-1], tops[:-1, 1:], tops[1:, 1:]])
         layer, tops = _grid_layer(rng, k, pitch, floor, len(specs), physics.PILE_CENTER)
         specs += layer

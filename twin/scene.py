@@ -168,7 +168,7 @@ class Scene:
             tol = self.model.opt.sleep_tolerance
             self.model.opt.sleep_tolerance = KEEP_AWAKE_TOLERANCE
             try:
-                self.step(max(int(round(keep_awake_s / self.model.opt.timestep)), 1))
+                self.step(max(round(keep_awake_s / self.model.opt.timestep), 1))
             finally:
                 self.model.opt.sleep_tolerance = tol
         while True:

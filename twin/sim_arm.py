@@ -191,8 +191,8 @@ class SimArm:
         # Wait for the servos to converge on the goal (bounded).
         t_end = sc.time + self.settle_max_s
         while sc.time < t_end:
-            err = np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3])
-            if err < self.settle_tol and np.max(np.abs(sc.data.qvel[sc.arm_dofadr])) < 0.01:
+            gap = float(np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3]))
+            if gap < self.settle_tol and np.max(np.abs(sc.data.qvel[sc.arm_dofadr])) < 0.01:
                 break
             sc.step(5)
         err = float(np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3]))

@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         feas if feas.any() else None,
         np.random.default_rng(args.seed),
     )
-    objects = []
+    objects: list[dict[str, Any]] = []
     for i in np.flatnonzero(obs.valid):
         objects.append(
             {

@@ -50,9 +50,9 @@ def bench_scene(seeds: int, steps: int) -> dict[str, Any]:
             rate = statistics.median(rates)
             key = f"{'arm_gripper' if robot else 'boxes_only'}_{'sleep' if sleep else 'awake'}"
             out[key] = {"steps_per_s": round(rate), "real_time_factor": round(rate * m.opt.timestep, 2)}
-    for sleep in ("sleep", "awake"):
-        out[f"arm_cost_ratio_{sleep}"] = round(
-            out[f"boxes_only_{sleep}"]["steps_per_s"] / out[f"arm_gripper_{sleep}"]["steps_per_s"], 2
+    for state in ("sleep", "awake"):
+        out[f"arm_cost_ratio_{state}"] = round(
+            out[f"boxes_only_{state}"]["steps_per_s"] / out[f"arm_gripper_{state}"]["steps_per_s"], 2
         )
     return out
 
@@ -62,7 +62,8 @@ def bench_removal(seeds: int) -> dict[str, Any]:
     from twin.rig import Rig
     from twin.scenarios import make_scenario
 
-    phys, deletes = [], []
+    phys: list[dict[str, Any]] = []
+    deletes: list[float] = []
     for seed in range(seeds):
         rig = Rig.build("clutter", seed)
         name = rig.top_object()
@@ -92,7 +93,7 @@ def bench_removal(seeds: int) -> dict[str, Any]:
             sc.scene.restore(s2)
 
     def med(key: str) -> float:
-        return statistics.median(p[key] for p in phys)
+        return float(statistics.median(float(p[key]) for p in phys))
 
     d_med = statistics.median(deletes)
     return {
