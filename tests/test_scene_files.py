@@ -1,0 +1,42 @@
+"""Every scene file compiles and steps 1 s with no MuJoCo warning; the composed twin too."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import pytest
+
+from twin.compose import compile_model, compose
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+SCENES = sorted(ASSETS.glob("*/scene.xml"))
+
+
+def _warnings(d: mujoco.MjData) -> dict[str, int]:
+    return {mujoco.mjtWarning(i).name: int(d.warning[i].number)
+            for i in range(mujoco.mjtWarning.mjNWARNING) if d.warning[i].number}
+
+
+@pytest.mark.parametrize("path", SCENES, ids=[p.parent.name for p in SCENES])
+def test_scene_file_steps_without_warnings(path):
+    m = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(m)
+    mujoco.mj_step(m, d, int(1.0 / m.opt.timestep))
+    assert _warnings(d) == {}
+
+
+def test_every_asset_folder_has_a_scene_and_a_readme():
+    for folder in (p for p in ASSETS.iterdir() if p.is_dir()):
+        assert (folder / "scene.xml").is_file(), folder
+        assert (folder / "README.md").is_file(), folder
+
+
+def test_composed_twin_steps_without_warnings():
+    m = compile_model(compose([]))
+    d = mujoco.MjData(m)
+    mujoco.mj_step(m, d, 500)
+    assert _warnings(d) == {}
+    for name in ("overhead", ):
+        assert m.camera(name).id >= 0
+    assert m.site("ur5e/robotiq_3f/tcp").id >= 0 and m.site("ur5e/flange").id >= 0
