@@ -1,7 +1,6 @@
 """Critic validation: does Q rank objects like the true cost of removing them?
 
-For a held-out scene (scenario, seed) and every candidate object (valid; in physical mode also
-graspable), the true cost is measured by removing that object from a snapshot of the same state
+For a held-out scene (scenario, seed) and every valid object, the true cost is measured by removing that object from a snapshot of the same state
 in the chosen mode — reward ``-O_d - 0.1·D_total`` (minus the env's failure penalty) — and the
 state is restored. Per scene: the Spearman rank correlation between Q and the true reward, and
 whether the critic's best object is among the three truly cheapest (ties counted generously:
@@ -49,8 +48,10 @@ def validate_scene(
     assert obs is not None
     with torch.no_grad():
         q_all = critic.q_all(torch.as_tensor(obs.obs, dtype=torch.float32)).numpy()
-    cand = obs.valid & (feasible_slots(obs) if env.mode == "physical" else obs.valid)
-    slots = [int(i) for i in np.flatnonzero(cand)]
+    # Every valid object is a candidate in both modes: in physical mode an object the skill
+    # cannot grasp fails at once, and its true cost is the env's failure penalty.
+    feasible = feasible_slots(obs)
+    slots = [int(i) for i in np.flatnonzero(obs.valid)]
     rewards = []
     for slot in slots:
         snap = env.snapshot()
@@ -63,7 +64,8 @@ def validate_scene(
     best = int(np.argmax(q)) if q else -1
     third = sorted(rewards, reverse=True)[min(2, len(rewards) - 1)] if rewards else math.nan
     hit = bool(best >= 0 and rewards[best] >= third)
-    return SceneValidation(scenario, seed, slots, q, rewards, rho, hit, {"spearman_ties": rho_ties})
+    return SceneValidation(scenario, seed, slots, q, rewards, rho, hit,
+                           {"spearman_ties": rho_ties, "feasible": int(feasible[slots].sum()) if slots else 0})
 
 
 def _spearman(a: list[float], b: list[float]) -> float:
