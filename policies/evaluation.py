@@ -41,6 +41,15 @@ PAPER_REMOVALS = {
         "sac_her": (14.86, 8.63),
     },
 }
+# Tables III and IV (YCB, 50 trials): Blue Moon bottle ~ mustard_bottle, soap ~ foam_brick, hammer.
+PAPER_REMOVALS.update({
+    "ycb:mustard_bottle": {"random": (13.18, 8.35), "conservative": (8.25, 4.73), "clutternav": (4.03, 3.57),
+                           "sac_her": (14.6, 9.2)},
+    "ycb:foam_brick": {"random": (14.4, 7.64), "conservative": (15.0, 0.0), "clutternav": (7.03, 2.63),
+                       "sac_her": (15.3, 9.21)},
+    "ycb:hammer": {"random": (15.34, 8.38), "conservative": (10.32, 6.46), "clutternav": (2.68, 2.25),
+                   "sac_her": (15.04, 7.62)},
+})
 PAPER_DISTURBANCE = {
     "clutter": {
         "random": (0.27, 0.18),
@@ -69,6 +78,12 @@ PAPER_DISTURBANCE = {
 }
 
 
+def split_scenario(name: str) -> tuple[str, str | None]:
+    """``"ycb:hammer"`` -> (``"ycb"``, target kind ``"hammer"``); cuboid names have no target."""
+    base, _, target = name.partition(":")
+    return base, (target or None)
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     scenarios: tuple[str, ...]
@@ -80,6 +95,7 @@ class EvalConfig:
     max_steps: int = 40
     weights: str | None = None  # critic file; None = the shipped one for ``mode``
     objects: int | None = None
+    ycb_dir: str | None = None  # for ``ycb:<target kind>`` scenarios
 
 
 @dataclass(frozen=True)
@@ -124,21 +140,16 @@ def run_task(task: Task) -> dict[str, Any]:
     base = {"scenario": task.scenario, "policy": task.policy, "trial": task.trial, "scenario_seed": task.scenario_seed}
     try:
         if _WORKER.get("env") is None:
-            _WORKER["env"] = RemovalEnv(mode=cfg.mode, source=cfg.source, max_steps=cfg.max_steps)
+            opts = {"ycb_dir": cfg.ycb_dir} if cfg.ycb_dir else {}
+            _WORKER["env"] = RemovalEnv(mode=cfg.mode, source=cfg.source, max_steps=cfg.max_steps,
+                                        scenario_options=opts)
         env = _WORKER["env"]
         needs_critic = task.policy in ("clutternav", "conservative")
         policy = make_policy(task.policy, _critic(cfg) if needs_critic else None, env)
-        res = run_episode(
-            env,
-            policy,
-            task.policy,
-            task.scenario,
-            task.scenario_seed,
-            cfg.objects,
-            max_steps=cfg.max_steps,
-            seed=task.trial,
-        )
-        return {**base, **res.to_json(), "error": ""}
+        scenario, target = split_scenario(task.scenario)
+        res = run_episode(env, policy, task.policy, scenario, task.scenario_seed, cfg.objects,
+                          max_steps=cfg.max_steps, seed=task.trial, target=target)
+        return {**res.to_json(), **base, "error": ""}
     except Exception as exc:  # recorded, the run goes on
         _WORKER["env"] = None
         return {**base, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=3)}
@@ -209,3 +220,13 @@ def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, 
                 }
             )
     return rows
+
+
+PAPER_DISTURBANCE.update({
+    "ycb:mustard_bottle": {"random": (0.37, 0.22), "conservative": (0.06, 0.05), "clutternav": (0.02, 0.03),
+                           "sac_her": (0.35, 0.26)},
+    "ycb:foam_brick": {"random": (0.26, 0.14), "conservative": (0.009, 0.014), "clutternav": (0.021, 0.034),
+                       "sac_her": (0.138, 0.11)},
+    "ycb:hammer": {"random": (0.38, 0.42), "conservative": (0.08, 0.18), "clutternav": (0.008, 0.014),
+                   "sac_her": (0.253, 0.606)},
+})

@@ -1,10 +1,11 @@
 """Critic validation: does Q rank objects like the true cost of removing them?
 
-For a held-out scene (scenario, seed) and every valid object, the true cost is measured by removing that object from a snapshot of the same state
-in the chosen mode — reward ``-O_d - 0.1·D_total`` (minus the env's failure penalty) — and the
-state is restored. Per scene: the Spearman rank correlation between Q and the true reward, and
-whether the critic's best object is among the three truly cheapest (ties counted generously:
-its true reward ≥ the third-best true reward). Per scenario: the means over scenes.
+For a held-out scene (scenario, seed) and every valid object, the true cost is measured by
+removing that object from a snapshot of the same state in the chosen mode — reward
+``-O_d - 0.1·D_total`` (minus the env's failure penalty) — and the state is restored. Per
+scene: the Spearman rank correlation between Q and the true reward, and whether the critic's
+best object is among the three truly cheapest (ties counted generously: its true reward ≥ the
+third-best true reward). Per scenario: the means over scenes.
 
 Many removals cost almost nothing (D of a few 0.1 mm from settling), and ranking that noise is
 meaningless, so a second Spearman treats true rewards within ``TIE_RESOLUTION`` (0.001, i.e.

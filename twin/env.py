@@ -26,7 +26,7 @@ from twin.features import FEATURE_NAMES, N_FEATURES, N_MAX
 from twin.interface import Box
 from twin.observe import SOURCES, Observation, Observer
 from twin.removal import MODES, RemovalOutcome, remove_delete
-from twin.scenarios import SCENARIOS, Scenario, make_scenario
+from twin.scenarios import ALL_SCENARIOS, Scenario, make_scenario
 
 ENV_ID = "ClutterNav/Removal-v0"
 
@@ -45,19 +45,21 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         moved_threshold: float = 0.01,
         failure_penalty: float = 1.0,
         noise: bool = False,
+        scenario_options: dict[str, Any] | None = None,
     ) -> None:
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
         if source not in SOURCES:
             raise UsageError(f"unknown source {source!r}; allowed: {', '.join(SOURCES)}")
         for s in scenarios:
-            if s not in SCENARIOS:
-                raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(SCENARIOS)}")
+            if s not in ALL_SCENARIOS:
+                raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(ALL_SCENARIOS)}")
         if not 1 <= objects[0] <= objects[1] <= n_max:
             raise UsageError(f"objects range {objects} must lie within 1..{n_max}")
         self.mode, self.source, self.scenarios, self.objects = mode, source, tuple(scenarios), objects
         self.max_steps, self.n_max, self.noise = max_steps, n_max, noise
         self.moved_threshold, self.failure_penalty = moved_threshold, failure_penalty
+        self.scenario_options = dict(scenario_options or {})  # e.g. {"ycb_dir": ...} for the ycb scenario
         self.removal_mode, self.feature_names = mode, FEATURE_NAMES  # read by policies.sac for metadata
         self.observation_space = gym.spaces.Box(0.0, 1.0, (n_max, N_FEATURES + 1), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (n_max,), np.float32)
@@ -74,7 +76,7 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         opts = dict(options or {})
         rng = self.np_random
         name = opts.get("scenario") or self.scenarios[int(rng.integers(len(self.scenarios)))]
-        info = SCENARIOS[name]
+        info = ALL_SCENARIOS[name]
         lo, hi = info.allowed_n
         n = opts.get("objects")
         if n is None and name == "clutter":
@@ -83,7 +85,8 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.observer is not None:
             self.observer.close()
         physical = self.mode == "physical"
-        self.scenario = make_scenario(name, sc_seed, n, opts.get("target"), with_robot=physical)
+        extra = {k: v for k, v in self.scenario_options.items() if k in info.options}
+        self.scenario = make_scenario(name, sc_seed, n, opts.get("target"), with_robot=physical, **extra)
         if physical:
             from twin.rig import Rig
 

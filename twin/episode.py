@@ -93,13 +93,15 @@ def run_episode(
     decision_info: Callable[[], dict[str, Any]] | None = None,
     on_start: Callable[[RemovalEnv], None] | None = None,
     before_step: Callable[[RemovalEnv, int, dict[str, Any]], None] | None = None,
+    target: str | None = None,
 ) -> EpisodeResult:
     """One episode on ``env`` (its mode and source) of the given scenario and seed. Hooks for
     logging: ``on_start(env)`` after the reset, ``before_step(env, slot, decision)`` once the
     policy chose, ``on_step(env, record)`` after the removal."""
     t0 = time.perf_counter()
     env.max_steps = max_steps
-    env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects})
+    env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects,
+                                  "target": target})
     assert env.scenario is not None and env.last is not None
     if on_start is not None:
         on_start(env)

@@ -25,13 +25,15 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=1000, help="scenario seed of trial 0")
     p.add_argument("--max-steps", type=int, default=40)
     p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
+    p.add_argument("--ycb-dir", default=None,
+                   help="YCB models for ycb:<target> scenarios, e.g. ycb:hammer (or $CLUTTERNAV_YCB_DIR)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out")
     p.add_argument("--json", action="store_true")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from policies.evaluation import EvalConfig, aggregate, run_all
+    from policies.evaluation import EvalConfig, aggregate, run_all, split_scenario
     from policies.registry import POLICIES
     from policies.report import write_all
     from twin.errors import UsageError
@@ -39,8 +41,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     scenarios, policies = _names(args.scenarios), _names(args.policies)
     for s in scenarios:
-        if s not in SCENARIOS:
-            raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(SCENARIOS)}")
+        base, target = split_scenario(s)
+        if base not in SCENARIOS and not (base == "ycb" and target):
+            raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(SCENARIOS)}, or ycb:<target kind> "
+                             "(e.g. ycb:hammer)")
     for pol in policies:
         if pol not in POLICIES:
             raise UsageError(f"unknown policy {pol!r}; allowed: {', '.join(POLICIES)}")
@@ -62,7 +66,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from policies.weights import load_critic, shipped_weights
 
         load_critic(args.weights or shipped_weights(args.mode))  # fail early on a bad file
-    cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, args.weights)
+    ycb_dir = args.ycb_dir or os.environ.get("CLUTTERNAV_YCB_DIR")
+    if any(s.startswith("ycb:") for s in scenarios):
+        from twin.ycb import resolve_dir
+
+        ycb_dir = str(resolve_dir(ycb_dir))  # a clear error when there is no YCB folder
+    cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, args.weights,
+                     ycb_dir=ycb_dir)
     records = run_all(cfg, args.workers, progress=not args.json)
     rows = aggregate(records, cfg)
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
