@@ -23,7 +23,6 @@ whose bindings hold the GIL while they block) and forwards these calls over a pi
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import threading
 import time
 from dataclasses import asdict, dataclass
@@ -31,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from hardware.child_process import ChildServer, serve_in_child
 from hardware.emulate.modbus_gripper import ModbusGripperServer
 from hardware.emulate.ur_controller import ControllerConfig, URControllerEmulator
 from hardware.twin_backend import Pacer, TwinArm, Yield
@@ -246,87 +246,19 @@ _CALLS = frozenset({"protective_stop", "drop_connection", "gripper_fault", "stal
 
 
 def _child(conn: Any, config: TwinServerConfig) -> None:
-    logging.basicConfig(level=logging.WARNING)
-    try:
-        server = TwinServer(config).start()
-    except Exception as exc:
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        return
-    conn.send(("ready", server.info()))
-    while True:
-        try:
-            name, args = conn.recv()
-        except EOFError:
-            break
-        if name == "close":
-            break
-        try:
-            if name == "after":
-                delay, name, args = args
-                threading.Timer(delay, getattr(server, name), args).start()
-                conn.send(("ok", None))
-            else:
-                conn.send(("ok", getattr(server, name)(*args)))
-        except Exception as exc:
-            conn.send(("error", repr(exc)))
-    server.close()
-    conn.send(("closed", None))
+    serve_in_child(conn, lambda: TwinServer(config).start(), lambda server: server.info())
 
 
-class TwinServerProcess:
+class TwinServerProcess(ChildServer):
     """`TwinServer` in a spawned child; every call has a timeout (a wedged child raises)."""
 
     def __init__(self, config: TwinServerConfig, timeout_s: float = 60.0) -> None:
-        self.config, self.timeout_s = config, timeout_s
-        ctx = multiprocessing.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_child, args=(child, config), daemon=True)
+        self.config = config
+        super().__init__(_child, (config,), _CALLS | {"info"}, "twin server", timeout_s, start_error=UsageError)
 
     def start(self) -> TwinServerProcess:
-        self._proc.start()
-        status, value = self._receive()
-        if status != "ready":
-            self._proc.join(timeout=2.0)
-            raise UsageError(f"twin server did not start: {value}")
+        super().start()
         return self
-
-    def _receive(self) -> tuple[str, Any]:
-        try:
-            if not self._conn.poll(self.timeout_s):
-                raise TimeoutError(f"twin server process silent for {self.timeout_s} s")
-            reply: tuple[str, Any] = self._conn.recv()
-        except (EOFError, OSError) as exc:
-            raise RuntimeError(f"twin server process died (exit code {self._proc.exitcode})") from exc
-        return reply
-
-    def call(self, name: str, *args: Any, delay_s: float = 0.0) -> Any:
-        """Run ``name(*args)`` on the server now, or ``delay_s`` later (timed in the child)."""
-        if name not in _CALLS:
-            raise UsageError(f"unknown twin server call {name!r}; allowed: {', '.join(sorted(_CALLS))}")
-        self._conn.send(("after", (delay_s, name, args)) if delay_s > 0 else (name, args))
-        status, value = self._receive()
-        if status != "ok":
-            raise RuntimeError(f"twin server call {name} failed: {value}")
-        return value
-
-    def info(self) -> dict[str, Any]:
-        result: dict[str, Any] = self.call("info")
-        return result
-
-    def close(self) -> None:
-        if self._proc.is_alive():
-            try:
-                self._conn.send(("close", ()))
-                self._receive()
-            except (OSError, TimeoutError, RuntimeError):
-                pass
-            self._proc.join(timeout=5.0)
-            if self._proc.is_alive():
-                self._proc.terminate()
-                self._proc.join(timeout=2.0)
 
     def __enter__(self) -> TwinServerProcess:
         return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

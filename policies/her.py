@@ -7,7 +7,8 @@ Networks (SB3 ``MultiInputPolicy`` on `policies.her_env.GoalRemovalEnv`'s Dict o
   through a row encoder ``ψ`` (same shape); the features are
   ``[vec(s), φ(g), m_i · ⟨ψ(s_i), φ(g)⟩ / √32]`` — the flattened state, the goal embedding and a
   learnt per-slot match score (``m`` the mask), which lets the MLPs find the goal among the rows.
-* Actor / critic: SB3's (256, 256) MLPs. As in `policies.sac`, the actor's action is the
+* Actor / critic: SB3's (256, 256) MLPs; the critic also gets the chosen row and its goal match
+  (`GoalSlotCritic`). As in `policies.sac`, the actor's action is the
   straight-through one-hot of its tanh-Gaussian slot scores over the valid slots, and
   `policies.sac.RemovalSAC` stores ``one-hot(info["slot"])`` as each transition's action, so the
   critic ``Q(s, g, e_i)`` only ever sees the slot that was removed.
@@ -32,6 +33,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.her import HerReplayBuffer
 from stable_baselines3.sac.policies import Actor, MultiInputPolicy
@@ -90,8 +92,36 @@ class GoalSlotActor(Actor):
         return Actor.forward(self, obs, deterministic=True)
 
 
+class GoalSlotCritic(ContinuousCritic):
+    """SB3 twin critic whose MLPs also see what the one-hot action ``a`` picks out of the
+    features: the chosen row ``aᵀs`` (F+1) and its goal match ``aᵀ match`` (1) — a bilinear term
+    an MLP on ``[features, a]`` learns only slowly."""
+
+    def __init__(self, *, features_dim: int, n_max: int, n_cols: int, **kwargs: Any) -> None:
+        self.n_max, self.n_cols = n_max, n_cols
+        super().__init__(features_dim=features_dim + n_cols + 1, **kwargs)
+
+    def _with_choice(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        state = features[:, : self.n_max * self.n_cols].reshape(-1, self.n_max, self.n_cols)
+        match = features[:, -self.n_max:]
+        row = torch.einsum("bn,bnc->bc", actions, state)
+        return torch.cat([features, row, (actions * match).sum(-1, keepdim=True), actions], dim=1)
+
+    def forward(self, obs: Any, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        with torch.set_grad_enabled(not self.share_features_extractor):
+            features = self.extract_features(obs, self.features_extractor)
+        x = self._with_choice(features, actions)
+        return tuple(q(x) for q in self.q_networks)
+
+    def q1_forward(self, obs: Any, actions: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            features = self.extract_features(obs, self.features_extractor)
+        return self.q_networks[0](self._with_choice(features, actions))
+
+
 class GoalSlotPolicy(MultiInputPolicy):
-    """``MultiInputPolicy`` with `GoalSlotActor`; ``tau_softmax`` is its softmax temperature."""
+    """``MultiInputPolicy`` with `GoalSlotActor` and `GoalSlotCritic`; ``tau_softmax`` is the
+    actor's softmax temperature."""
 
     def __init__(self, *args: Any, tau_softmax: float = 0.1, **kwargs: Any) -> None:
         self.tau_softmax = tau_softmax
@@ -102,6 +132,11 @@ class GoalSlotPolicy(MultiInputPolicy):
         actor = GoalSlotActor(**kwargs).to(self.device)
         actor.tau = self.tau_softmax
         return actor
+
+    def make_critic(self, features_extractor: Any = None) -> ContinuousCritic:
+        kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        shape = self.observation_space["observation"].shape  # type: ignore[index]
+        return GoalSlotCritic(**kwargs, n_max=int(shape[0]), n_cols=int(shape[1])).to(self.device)
 
 
 class SuccessDoneHerBuffer(HerReplayBuffer):
@@ -181,7 +216,10 @@ def load_her_actor(path: str | Path, n_max: int | None = None, n_cols: int | Non
 def her_slot(actor: GoalSlotActor, obs: Observation, feasible: np.ndarray) -> int:
     """The allowed slot (valid and feasible; valid if none is feasible) with the best score."""
     valid = obs.valid
-    allowed = np.asarray(feasible, bool).reshape(-1)[: len(valid)] & valid
+    feasible = np.asarray(feasible, bool).reshape(-1)
+    if feasible.shape != valid.shape:
+        raise UsageError(f"feasible must be a bool mask of {valid.size} slots, got {feasible.size} entries")
+    allowed = feasible & valid
     if not allowed.any():
         allowed = valid
     if not allowed.any():

@@ -75,7 +75,8 @@ class GoalRemovalEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         assert state.shape is not None
         self.n_max, self.n_cols = int(state.shape[0]), int(state.shape[1])
         goal = gym.spaces.Box(0.0, 1.0, (self.n_cols,), np.float32)
-        self.observation_space = gym.spaces.Dict({"observation": state, "achieved_goal": goal, "desired_goal": goal})
+        spaces = {"observation": state, "achieved_goal": goal, "desired_goal": goal}
+        self.observation_space = gym.spaces.Dict(spaces)  # type: ignore[assignment]
         self.action_space = self.base.action_space
         self.removal_mode, self.feature_names = self.base.removal_mode, self.base.feature_names
         self._achieved = np.zeros(self.n_cols, np.float32)

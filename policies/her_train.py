@@ -57,9 +57,13 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
               log_dir: str | Path = "runs/train_her", progress: bool = True, *, gamma: float = 0.95,
               hidden: tuple[int, ...] = (256, 256), goal_dim: int = 32, enc_hidden: int = 64,
               learning_rate: float = 3e-4, batch_size: int = 256, learning_starts: int = 200,
-              n_sampled_goal: int = 4, tau_softmax: float = 0.1, command: str = "", removal_mode: str = "unknown",
+              n_sampled_goal: int = 4, tau_softmax: float = 0.1, ent_coef: str = "auto_0.01", command: str = "",
+              removal_mode: str = "unknown",
               torch_threads: int = 1) -> Path:
-    """Train for ``steps`` env steps in total (a resumed run continues to that total); returns ``out``."""
+    """Train for ``steps`` env steps in total (a resumed run continues to that total); returns ``out``.
+    ``ent_coef`` "auto_0.01": SAC's automatic temperature, started at 0.01 rather than 1 — the
+    log-density of 40 slot scores is ~−50, so at α ≳ 0.1 the entropy bonus swamps the −1
+    per-step reward (only the argmax of the scores matters to the env)."""
     if steps < 1 or checkpoint_every < 1:
         raise UsageError(f"steps and checkpoint_every must be >= 1, got {steps}, {checkpoint_every}")
     torch.set_num_threads(torch_threads)
@@ -87,7 +91,7 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
         model = RemovalSAC(
             GoalSlotPolicy, vec, gamma=gamma, learning_rate=learning_rate, batch_size=batch_size,
             buffer_size=max(steps, batch_size), learning_starts=learning_starts, seed=seed, device="cpu",
-            replay_buffer_class=SuccessDoneHerBuffer,
+            ent_coef=ent_coef, replay_buffer_class=SuccessDoneHerBuffer,
             replay_buffer_kwargs={"n_sampled_goal": n_sampled_goal, "goal_selection_strategy": "future",
                                   "copy_info_dict": True},
             policy_kwargs=policy_kwargs(hidden, goal_dim, enc_hidden, tau_softmax),
@@ -105,12 +109,13 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
     model.save_replay_buffer(ckpt_dir / f"sac_her_replay_buffer_{model.num_timesteps}_steps.pkl")
     actor = model.actor
     assert isinstance(actor, GoalSlotActor)
-    success = list(model.ep_success_buffer)
+    success = list(model.ep_success_buffer or [])
     meta = {
         "n_max": n_max, "n_cols": n_cols, "hidden": list(hidden), "goal_dim": goal_dim, "enc_hidden": enc_hidden,
         "tau_softmax": tau_softmax, "command": command, "seed": seed, "removal_mode": removal_mode,
         "gamma": float(model.gamma), "steps": int(model.num_timesteps), "batch_size": batch_size,
-        "learning_rate": learning_rate, "learning_starts": learning_starts, "n_sampled_goal": n_sampled_goal,
+        "learning_rate": learning_rate, "ent_coef": ent_coef, "learning_starts": learning_starts,
+        "n_sampled_goal": n_sampled_goal,
         "disturbance_weight": float(vec.get_attr("disturbance_weight", indices=[0])[0]),
         "wall_time_s": round(time.perf_counter() - t0, 1), "torch_threads": torch_threads,
         "train_success_rate_last_episodes": round(float(np.mean(success)), 3) if success else None,

@@ -23,7 +23,6 @@ a child process, which is required when the ur_rtde client runs in the same Pyth
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from hardware.child_process import ChildServer, serve_in_child
 from hardware.emulate.dashboard import DashboardServer
 from hardware.emulate.rtde_server import RTDEServer, output_type
 from hardware.emulate.script_server import ControlScript, ScriptServer
@@ -342,37 +342,20 @@ def _info(emu: URControllerEmulator) -> dict[str, Any]:
     }
 
 
-def _child_main(conn: Any, config: ControllerConfig, arm_factory: Callable[[], Arm]) -> None:
-    logging.basicConfig(level=logging.WARNING)
+def _build(config: ControllerConfig, arm_factory: Callable[[], Arm]) -> URControllerEmulator:
     emu = URControllerEmulator(arm_factory(), config=config)
     try:
         emu.start()
     except OSError as exc:
-        conn.send(("error", f"cannot bind {config.host}: {exc}"))
-        return
-    conn.send(("ready", None))
-    while True:
-        try:
-            name, args = conn.recv()
-        except EOFError:
-            break
-        if name == "close":
-            break
-        try:
-            if name == "after":  # (delay_s, call, args): fire while the parent is blocked
-                delay, name, args = args
-                threading.Timer(delay, getattr(emu, name), args).start()
-                value = None
-            else:
-                value = _info(emu) if name == "info" else getattr(emu, name)(*args)
-            conn.send(("ok", value))
-        except Exception as exc:
-            conn.send(("error", repr(exc)))
-    emu.close()
-    conn.send(("closed", None))
+        raise OSError(f"cannot bind {config.host}: {exc}") from None
+    return emu
 
 
-class EmulatorProcess:
+def _child_main(conn: Any, config: ControllerConfig, arm_factory: Callable[[], Arm]) -> None:
+    serve_in_child(conn, lambda: _build(config, arm_factory), _info)
+
+
+class EmulatorProcess(ChildServer):
     """`URControllerEmulator` in a child process (spawned), controlled over a pipe.
 
     ``arm_factory`` must be picklable (a module-level callable); it builds the backend in the
@@ -384,73 +367,20 @@ class EmulatorProcess:
         from hardware.emulate.kinematic_arm import KinematicArmEmulator
 
         self.config = config or ControllerConfig()
-        self.timeout_s = timeout_s
-        ctx = multiprocessing.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_child_main, daemon=True,
-                                 args=(child, self.config, arm_factory or KinematicArmEmulator))
+        super().__init__(_child_main, (self.config, arm_factory or KinematicArmEmulator), _REMOTE_CALLS,
+                         "UR emulator", timeout_s)
 
     def start(self) -> EmulatorProcess:
-        self._proc.start()
-        status, value = self._receive()
-        if status != "ready":
-            self._proc.join(timeout=2.0)
-            raise RuntimeError(f"UR emulator did not start: {value}")
+        super().start()
         return self
-
-    def _receive(self) -> tuple[str, Any]:
-        try:
-            if not self._conn.poll(self.timeout_s):
-                raise TimeoutError(f"UR emulator process silent for {self.timeout_s} s")
-            reply: tuple[str, Any] = self._conn.recv()
-        except (EOFError, OSError) as exc:
-            raise RuntimeError(f"UR emulator process died: exit code {self._proc.exitcode}") from exc
-        return reply
-
-    def call(self, name: str, *args: Any) -> Any:
-        if name not in _REMOTE_CALLS:
-            raise ValueError(f"unknown emulator call {name!r}; allowed: {sorted(_REMOTE_CALLS)}")
-        self._conn.send((name, args))
-        status, value = self._receive()
-        if status != "ok":
-            raise RuntimeError(f"emulator call {name} failed: {value}")
-        return value
-
-    def info(self) -> dict[str, Any]:
-        result: dict[str, Any] = self.call("info")
-        return result
-
-    def protective_stop(self, delay_s: float = 0.0) -> None:
-        """Raise a protective stop now, or ``delay_s`` later (timed in the child, so it fires
-        while this process is blocked inside a ur_rtde call)."""
-        self._later(delay_s, "protective_stop", ())
-
-    def drop_connection(self, refuse_s: float = 0.0, delay_s: float = 0.0) -> None:
-        self._later(delay_s, "drop_connection", (refuse_s,))
-
-    def _later(self, delay_s: float, name: str, args: tuple[Any, ...]) -> None:
-        if delay_s > 0.0:
-            self._conn.send(("after", (delay_s, name, args)))
-            status, value = self._receive()
-            if status != "ok":
-                raise RuntimeError(f"emulator call {name} failed: {value}")
-        else:
-            self.call(name, *args)
-
-    def close(self) -> None:
-        if self._proc.is_alive():
-            try:
-                self._conn.send(("close", ()))
-                self._receive()
-            except (OSError, TimeoutError, EOFError):
-                pass
-            self._proc.join(timeout=5.0)
-            if self._proc.is_alive():
-                self._proc.terminate()
-                self._proc.join(timeout=2.0)
 
     def __enter__(self) -> EmulatorProcess:
         return self.start()
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def protective_stop(self, delay_s: float = 0.0) -> None:
+        """Raise a protective stop now, or ``delay_s`` later (timed in the child, so it fires
+        while this process is blocked inside a ur_rtde call)."""
+        self.call("protective_stop", delay_s=delay_s)
+
+    def drop_connection(self, refuse_s: float = 0.0, delay_s: float = 0.0) -> None:
+        self.call("drop_connection", refuse_s, delay_s=delay_s)
