@@ -235,6 +235,10 @@ class URArm:
         c, r, cfg = self._control(), self._receive(), self.config
         if self.link_lost:
             return MotionResult.failed(MotionFailure.CONNECTION, "link to the controller lost")
+        if not self._link_alive():
+            self.link_lost = True
+            return MotionResult.failed(MotionFailure.CONNECTION,
+                                       f"link to the controller lost (no robot state for {cfg.stale_s} s)")
         if r.isProtectiveStopped():
             return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "arm is protective-stopped")
         self._stop.clear()
@@ -272,6 +276,20 @@ class URArm:
             return self._check_arrival(kind, target, time.perf_counter() - t0)
         finally:
             self._moving = False
+
+    def _link_alive(self) -> bool:
+        """Before sending anything: both clients connected and the state stream still advancing
+        (a link dropped between motions would otherwise be found by ur_rtde's own reconnect,
+        which blocks for minutes)."""
+        c, r, cfg = self._control(), self._receive(), self.config
+        if not (c.isConnected() and r.isConnected()):
+            return False
+        stamp, t_end = r.getTimestamp(), time.perf_counter() + cfg.stale_s
+        while time.perf_counter() < t_end:
+            time.sleep(POLL_S)
+            if r.getTimestamp() != stamp:
+                return True
+        return False
 
     def _check_arrival(self, kind: str, target: FloatArray, elapsed: float) -> MotionResult:
         cfg, r = self.config, self._receive()

@@ -138,8 +138,6 @@ def test_lost_object_during_the_lift_is_reported_as_dropped(server, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open: a link dropped while the run is between motions lets ur_rtde's own reconnect "
-                          "logic take over; the run finished after minutes instead of failing fast", strict=False)
 def test_dropped_connection_stops_the_episode(server, capsys):
     server.call("drop_connection", 3.0, delay_s=2.0)
     code, err, dt = run(capsys, "--max-steps", "1")

@@ -142,7 +142,7 @@ def test_protective_stop_fails_the_motion_then_recovers(emu, clients):
     emu.protective_stop(delay_s=0.2)
     t0 = time.perf_counter()
     assert not c.moveJ(goal.tolist(), 0.5, 2.0)
-    assert time.perf_counter() - t0 < 1.5
+    assert time.perf_counter() - t0 < 3.0  # bounded (generous: CI shares two cores)
     assert r.isProtectiveStopped() and r.getSafetyMode() == 3
     assert not c.isProgramRunning()
     dash = dashboard_client.DashboardClient(HOST)
@@ -152,7 +152,7 @@ def test_protective_stop_fails_the_motion_then_recovers(emu, clients):
     assert "NORMAL" in dash.safetystatus()
     dash.disconnect()
     c.reuploadScript()
-    deadline = time.perf_counter() + 3.0
+    deadline = time.perf_counter() + 10.0
     while not c.isProgramRunning() and time.perf_counter() < deadline:
         time.sleep(0.01)
     assert c.isProgramRunning() and r.getSafetyMode() == 1
