@@ -96,6 +96,7 @@ class EvalConfig:
     weights: str | None = None  # critic file; None = the shipped one for ``mode``
     objects: int | None = None
     ycb_dir: str | None = None  # for ``ycb:<target kind>`` scenarios
+    feasibility: bool = True  # offer policies only what the removal skill can grasp
 
 
 @dataclass(frozen=True)
@@ -148,7 +149,7 @@ def run_task(task: Task) -> dict[str, Any]:
         policy = make_policy(task.policy, _critic(cfg) if needs_critic else None, env)
         scenario, target = split_scenario(task.scenario)
         res = run_episode(env, policy, task.policy, scenario, task.scenario_seed, cfg.objects,
-                          max_steps=cfg.max_steps, seed=task.trial, target=target)
+                          max_steps=cfg.max_steps, seed=task.trial, target=target, feasibility=cfg.feasibility)
         return {**res.to_json(), **base, "error": ""}
     except Exception as exc:  # recorded, the run goes on
         _WORKER["env"] = None

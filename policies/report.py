@@ -48,6 +48,8 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
     w = out.write
     w(f"# Evaluation: {cfg.mode} removals, {cfg.source} observations\n\n")
     w(f"Command: `{command}`\n\n")
+    offered = "the objects the removal skill can grasp" if cfg.feasibility else "every object (graspable or not)"
+    w(f"Policies are offered {offered}. ")
     w(
         f"Trials per cell: {cfg.trials}; scenario seeds {cfg.seed0}..{cfg.seed0 + cfg.trials - 1} (the same for every "
         f"policy); step cap {cfg.max_steps}; crashed trials: {failed}.\n\n"

@@ -94,10 +94,12 @@ def run_episode(
     on_start: Callable[[RemovalEnv], None] | None = None,
     before_step: Callable[[RemovalEnv, int, dict[str, Any]], None] | None = None,
     target: str | None = None,
+    feasibility: bool = True,
 ) -> EpisodeResult:
     """One episode on ``env`` (its mode and source) of the given scenario and seed. Hooks for
     logging: ``on_start(env)`` after the reset, ``before_step(env, slot, decision)`` once the
-    policy chose, ``on_step(env, record)`` after the removal."""
+    policy chose, ``on_step(env, record)`` after the removal. ``feasibility=False`` offers the
+    policy every valid object (the paper's deletion setting: any object can be deleted)."""
     t0 = time.perf_counter()
     env.max_steps = max_steps
     env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects,
@@ -113,7 +115,7 @@ def run_episode(
     done = False
     while not done:
         obs = env.last
-        feas = feasible_slots(obs) & obs.valid
+        feas = feasible_slots(obs) & obs.valid if feasibility else obs.valid.copy()
         if not feas.any():
             feas = obs.valid.copy()  # nothing graspable: let the policy choose, the skill will report why
         slot = int(policy(obs, feas, rng))

@@ -25,6 +25,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=1000, help="scenario seed of trial 0")
     p.add_argument("--max-steps", type=int, default=40)
     p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
+    p.add_argument("--any-object", action="store_true",
+                   help="offer every object, graspable or not (the paper's deletion setting)")
     p.add_argument("--ycb-dir", default=None,
                    help="YCB models for ycb:<target> scenarios, e.g. ycb:hammer (or $CLUTTERNAV_YCB_DIR)")
     p.add_argument("--out", required=True, help="output folder")
@@ -72,7 +74,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
         ycb_dir = str(resolve_dir(ycb_dir))  # a clear error when there is no YCB folder
     cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, args.weights,
-                     ycb_dir=ycb_dir)
+                     ycb_dir=ycb_dir, feasibility=not args.any_object)
     records = run_all(cfg, args.workers, progress=not args.json)
     rows = aggregate(records, cfg)
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
