@@ -26,9 +26,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
 
 from policies.her import GoalSlotActor, GoalSlotPolicy, SuccessDoneHerBuffer, policy_kwargs, save_her_actor
-from policies.sac import RemovalSAC, replay_path_for
+from policies.sac import RemovalSAC, resume
 from twin.errors import UsageError
-from twin.io import atomic_path
 
 
 class _Progress(BaseCallback):
@@ -79,14 +78,7 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
     assert state_shape is not None
     n_max, n_cols = int(state_shape[0]), int(state_shape[1])
     if resume_from is not None:
-        resume_from = Path(resume_from)
-        if not resume_from.is_file():
-            raise UsageError(f"checkpoint {resume_from} not found")
-        model = RemovalSAC.load(resume_from, env=vec, device="cpu")
-        replay = replay_path_for(resume_from)
-        if replay.is_file():
-            model.load_replay_buffer(replay)
-        csv_name = f"progress_from_{model.num_timesteps}.csv"
+        model, csv_name = resume(resume_from, vec)
     else:
         model = RemovalSAC(
             GoalSlotPolicy, vec, gamma=gamma, learning_rate=learning_rate, batch_size=batch_size,
@@ -126,32 +118,9 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
 
 def plot_her_training(log_dir: str | Path, png: str | Path, title: str = "SAC+HER") -> Path:
     """Episode reward, success rate and episode length (removals) from SB3's progress CSVs."""
-    import matplotlib
+    from policies.plots import plot_progress
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from policies.plots import read_progress
-
-    data = read_progress(Path(log_dir))
-    if "time/total_timesteps" not in data:
-        raise UsageError(f"no training progress in {log_dir} (progress*.csv missing or empty)")
-    x = data["time/total_timesteps"]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for ax, key, label in zip(axes, ("rollout/ep_rew_mean", "rollout/success_rate", "rollout/ep_len_mean"),
-                              ("episode reward (mean of 100)", "target removed within the cap",
-                               "episode length = removals (mean)"), strict=True):
-        y = data.get(key)
-        if y is not None and np.isfinite(y).any():
-            ok = np.isfinite(y)
-            ax.plot(x[ok], y[ok], lw=1.5)
-        ax.set_xlabel("environment steps")
-        ax.set_title(label)
-        ax.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    png = Path(png)
-    with atomic_path(png) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
-    return png
+    panels = (("rollout/ep_rew_mean", "episode reward (mean of 100)"),
+              ("rollout/success_rate", "target removed within the cap"),
+              ("rollout/ep_len_mean", "episode length = removals (mean)"))
+    return plot_progress(Path(log_dir), Path(png), panels, title)

@@ -27,17 +27,21 @@ def read_progress(log_dir: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def plot_training(log_dir: Path, png: Path, title: str = "training") -> Path:
+def plot_progress(log_dir: Path, png: Path, panels: tuple[tuple[str, str], ...], title: str) -> Path:
+    """One panel per (progress.csv column, panel title) against environment steps."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = read_progress(log_dir)
-    x = data.get("time/total_timesteps", np.arange(len(next(iter(data.values()), []))))
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for key, ax, label in (("rollout/ep_rew_mean", axes[0], "episode reward (mean)"),
-                           ("train/critic_loss", axes[1], "critic loss")):
+    from twin.errors import UsageError
+
+    data = read_progress(Path(log_dir))
+    if "time/total_timesteps" not in data:
+        raise UsageError(f"no training progress in {log_dir} (progress*.csv missing or empty)")
+    x = data["time/total_timesteps"]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels) + 1, 3.6), squeeze=False)
+    for ax, (key, label) in zip(axes[0], panels, strict=True):
         y = data.get(key)
         if y is not None and np.isfinite(y).any():
             ok = np.isfinite(y)
@@ -47,7 +51,14 @@ def plot_training(log_dir: Path, png: Path, title: str = "training") -> Path:
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
+    png = Path(png)
     with atomic_path(png) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
     return png
+
+
+def plot_training(log_dir: Path, png: Path, title: str = "training") -> Path:
+    """The critic's training curve: mean episode reward and critic loss."""
+    return plot_progress(log_dir, png, (("rollout/ep_rew_mean", "episode reward (mean)"),
+                                        ("train/critic_loss", "critic loss")), title)

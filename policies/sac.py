@@ -194,6 +194,19 @@ def make_vec_env(env_fn: Callable[[], gym.Env], n_envs: int, start_method: str |
     return DummyVecEnv(fns) if n_envs == 1 else SubprocVecEnv(fns, start_method=start_method)
 
 
+def resume(checkpoint: str | Path, vec: VecEnv) -> tuple[RemovalSAC, str]:
+    """Load a checkpoint and its replay buffer to continue training; returns the model and the
+    name of the CSV log to continue in."""
+    checkpoint = Path(checkpoint)
+    if not checkpoint.is_file():
+        raise UsageError(f"checkpoint {checkpoint} not found")
+    model = RemovalSAC.load(checkpoint, env=vec, device="cpu")
+    replay = replay_path_for(checkpoint)
+    if replay.is_file():
+        model.load_replay_buffer(replay)
+    return model, f"progress_from_{model.num_timesteps}.csv"
+
+
 def replay_path_for(checkpoint: Path) -> Path:
     """The replay buffer SB3's CheckpointCallback writes beside ``<prefix>_<N>_steps.zip``."""
     m = re.fullmatch(r"(.*)_(\d+)_steps\.zip", checkpoint.name)
@@ -241,14 +254,7 @@ def train(
         raise UsageError(f"observation space must be Box(n_max, F+1), got {space}")
     n_max, n_features = int(space.shape[0]), int(space.shape[1]) - 1
     if resume_from is not None:
-        resume_from = Path(resume_from)
-        if not resume_from.is_file():
-            raise UsageError(f"checkpoint {resume_from} not found")
-        model = RemovalSAC.load(resume_from, env=vec, device="cpu")
-        replay = replay_path_for(resume_from)
-        if replay.is_file():
-            model.load_replay_buffer(replay)
-        csv_name = f"progress_from_{model.num_timesteps}.csv"
+        model, csv_name = resume(resume_from, vec)
     else:
         model = RemovalSAC(
             RemovalSACPolicy, vec, gamma=gamma, learning_rate=learning_rate, batch_size=batch_size,
