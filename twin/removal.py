@@ -102,8 +102,12 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | 
         res = remove_object(arm, gripper, box, others, params, track=lambda: scene.pos(name))
     finally:
         arm.ignore = set()
+    if res.success:  # released over the bin: it must land in it
+        settle_until(scene, lambda: scene.in_bin(name) and scene.at_rest(names=[name]), BIN_WAIT_S)
+        if not scene.in_bin(name):
+            res.success, res.reason, res.message = False, "dropped", "the object did not land in the bin"
     if res.success:
-        scene.delete(name)
+        scene.delete(name)  # out of the cell (the bin never overflows); wakes the pile
     settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
     total, moved = measure(scene, before, moved_threshold)
     outcome = RemovalOutcome(name, "physical", res.success, "success" if res.success else res.reason, total,

@@ -202,17 +202,3 @@ class SimArm:
             msg = f"TCP blocked {err * 1000:.1f} mm / {np.degrees(rot):.1f}° from the goal"
             return MotionResult.failed(MotionFailure.COLLISION, msg, duration)
         return MotionResult.success(duration)
-
-    def contacts_with(self, geoms: set[int]) -> int:
-        """Number of active contacts between the robot and the given geoms."""
-        d, m = self.scene.data, self.scene.model
-        count = 0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.geom1 in geoms or c.geom2 in geoms:
-                b1 = m.body(m.geom_bodyid[c.geom1]).name
-                b2 = m.body(m.geom_bodyid[c.geom2]).name
-                if b1.startswith(self.scene.arm_prefix) or b2.startswith(self.scene.arm_prefix):
-                    count += 1
-        return count
-
