@@ -25,7 +25,7 @@ from twin.transforms import orientation_error
 from twin.ur_kinematics import JOINT_VEL_LIMIT
 
 STATIC_OBSTACLES = ("table_top", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin_wall_py", "bin_wall_ny")
-MOVING_LINKS = ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+MOVING_LINKS = ("upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 FINGER_GEOM_KEYS = ("finger_", "pad_")
 
 

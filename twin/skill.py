@@ -5,7 +5,8 @@ Sequence (all poses ``[x, y, z, rx, ry, rz]`` in the base frame):
 1. plan a top-down pinch from the object's estimated box (`twin.grasp.plan_grasp`), checking
    the finger volumes against the other boxes — ``infeasible`` without any motion if none fits;
 2. open the pinch to the object's width plus a margin per side (not wider: the fingers must fit
-   into the gaps between neighbours), ``move_l`` to the pre-grasp ``approach`` above, descend;
+   into the gaps between neighbours), rise to the pre-grasp height if below it, ``move_l`` across
+   to the pre-grasp ``approach`` above the object, descend;
 3. close with ``force``; the gripper's own object detection must report contact (else
    ``grasp_missed``);
 4. lift ``lift`` straight up; the object must still be held (gripper status, and the optional
@@ -93,6 +94,11 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
     phase("approach")
     pre_open = p.gap_to_position(grasp.open_gap)
     gripper.move(pre_open, 255, p.close_force, wait=False)
+    now = np.asarray(arm.actual_tcp_pose(), float)
+    if now[2] < pre[2, 3] - 1e-3:  # rise first: a straight line up-and-over could sweep the pile
+        res = arm.move_l([now[0], now[1], pre[2, 3], *now[3:]], p.speed, p.accel)
+        if not res.ok:
+            return _failed(result, _fail_reason(res), res.message)
     res = move(pre, p.speed)
     if not res.ok:
         return _failed(result, _fail_reason(res), res.message)
