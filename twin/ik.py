@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mink
+import mujoco
 import numpy as np
 
 from twin.compose import ARM_PREFIX, GRIPPER_PREFIX, ObjectSpec, compile_model, compose
@@ -110,6 +111,22 @@ class ArmIK:
         v = mink.solve_ik(self.cfg, [self.frame, self.posture], dt, "daqp", damping=1e-6, limits=limits)
         self.cfg.integrate_inplace(v, dt)
         return self.cfg.q.copy()
+
+    def clearance(self, q: np.ndarray) -> float:
+        """Smallest distance (m) between the tool/arm geoms and the current obstacles at ``q``
+        (negative: penetration), up to the detection distance."""
+        self.cfg.update(q)
+        m, d = self.model, self.cfg.data
+        obstacles = list(self.static_geoms)
+        for name in self._present:
+            if name not in self._ignore:
+                obstacles += self._object_geoms[name]
+        best = self.detection_distance
+        fromto = np.zeros(6)
+        for g1 in self.robot_geoms:
+            for g2 in obstacles:
+                best = min(best, mujoco.mj_geomDistance(m, d, g1, g2, self.detection_distance, fromto))
+        return float(best)
 
     def solve(self, T_target: np.ndarray, q0: np.ndarray, iters: int = 400, dt: float = 0.02,
               pos_tol: float = 5e-4, rot_tol: float = 0.004, collisions: bool = True) -> IKResult:

@@ -123,6 +123,24 @@ class SimArm:
         plan.tcp_path = np.array([self.ik.tcp(x)[:3, 3] for x in qs[:: max(1, n // 50)]])
         return self._execute(plan, self.ik.tcp(q))
 
+    def move_j_pose(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_JOINT_SPEED,
+                    accel: float = itf.DEFAULT_JOINT_ACCEL) -> MotionResult:
+        """UR's ``movej`` with a pose target: joint-space motion to the IK solution nearest the
+        commanded joints (for transits, where the TCP's path does not matter). The joint path is
+        checked for collisions at 20 samples before anything moves."""
+        pose = np.asarray(pose, float)
+        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            raise MotionRejected(f"move_j_pose needs a pose [x, y, z, rx, ry, rz], got {pose.tolist()}")
+        _check_speed(speed, accel, itf.MAX_JOINT_SPEED, itf.MAX_JOINT_ACCEL, "rad")
+        self.ik.set_obstacles({n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}, self.ignore)
+        res = self.ik.solve(pose_to_T(pose), self.q_cmd, collisions=False)
+        if not res.ok:
+            return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK solution for {np.round(pose, 3).tolist()}")
+        for a in np.linspace(0.0, 1.0, 20):
+            if self.ik.clearance((1 - a) * self.q_cmd + a * res.q) < 0.0:
+                return MotionResult.failed(MotionFailure.COLLISION, f"joint path collides at {a:.0%} of the way")
+        return self.move_j(res.q, speed, accel)
+
     def move_l(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_TOOL_SPEED,
                accel: float = itf.DEFAULT_TOOL_ACCEL) -> MotionResult:
         pose = np.asarray(pose, float)

@@ -9,10 +9,14 @@ Sequence (all poses ``[x, y, z, rx, ry, rz]`` in the base frame):
    to the pre-grasp ``approach`` above the object, descend;
 3. close with ``force``; the gripper's own object detection must report contact (else
    ``grasp_missed``);
-4. lift ``lift`` straight up; the object must still be held (gripper status, and the optional
+4. lift ``lift`` straight up (halved down to 5 cm when out of reach, e.g. the top of a tall
+   stack); the object must still be held (gripper status, and the optional
    ``track`` callable — ground truth in the twin — must see it rise with the TCP, else
    ``dropped``);
 5. carry over the bin, open, and return to the pre-grasp height above the bin.
+
+Transits (to the pre-grasp, over the bin) fall back to ``move_j_pose`` — UR's movej with a pose
+target — when the arm offers it and the straight line cannot be followed.
 
 A motion that fails returns ``unreachable`` / ``collision`` with the arm's message. The same
 function runs on `SimArm`/`SimGripper` and on `URArm`/`Robotiq3F`.
@@ -29,6 +33,9 @@ from twin.grasp import Grasp, GraspParams, plan_grasp
 from twin.interface import Arm, Box, Gripper, GripperMode, MotionFailure, MotionResult
 from twin.sim_gripper import pinch_gap_to_position
 from twin.transforms import T_to_pose
+
+MIN_LIFT = 0.05  # m; the shortest lift tried when the full one is out of reach
+CARRY_MAX_Z = 0.35  # m (base frame); the bin is not reachable higher up (0.65 m above the table)
 
 
 @dataclass(frozen=True)
@@ -95,11 +102,14 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
     pre_open = p.gap_to_position(grasp.open_gap)
     gripper.move(pre_open, 255, p.close_force, wait=False)
     now = np.asarray(arm.actual_tcp_pose(), float)
+    res = MotionResult.success(0.0)
     if now[2] < pre[2, 3] - 1e-3:  # rise first: a straight line up-and-over could sweep the pile
         res = arm.move_l([now[0], now[1], pre[2, 3], *now[3:]], p.speed, p.accel)
-        if not res.ok:
-            return _failed(result, _fail_reason(res), res.message)
-    res = move(pre, p.speed)
+    if res.ok:
+        res = move(pre, p.speed)
+    transit = getattr(arm, "move_j_pose", None)  # UR's movej to a pose, where the arm offers it
+    if not res.ok and res.failure == MotionFailure.UNREACHABLE and transit is not None:
+        res = transit(T_to_pose(pre))  # a line that cannot be followed (e.g. near the elbow singularity)
     if not res.ok:
         return _failed(result, _fail_reason(res), res.message)
     gripper.move(pre_open, 255, p.close_force, wait=True)
@@ -116,21 +126,31 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         return _failed(result, "grasp_missed", f"gripper reports no object (detection {st.detection})")
     z0 = track()[2] if track is not None else None
     phase("lift")
+    lift = p.lift
     res = move(lifted, p.approach_speed)
+    while not res.ok and res.failure == MotionFailure.UNREACHABLE and lift > MIN_LIFT:
+        lift = max(lift / 2, MIN_LIFT)  # near the top of the reach (a tall stack): lift less
+        lifted = T.copy()
+        lifted[2, 3] += lift
+        res = move(lifted, p.approach_speed)
     if not res.ok:
         return _failed(result, _fail_reason(res), res.message)
+    result.tcp_waypoints[2] = T_to_pose(lifted)
     st = gripper.status()
     if not st.object_held:
         return _failed(result, "dropped", "gripper lost the object during the lift")
     if track is not None and z0 is not None:
         rise = track()[2] - z0
-        if rise < p.lift - p.rise_tol:
-            return _failed(result, "dropped", f"object rose {rise * 100:.1f} cm of the TCP's {p.lift * 100:.0f} cm")
+        if rise < lift - p.rise_tol:
+            return _failed(result, "dropped", f"object rose {rise * 100:.1f} cm of the TCP's {lift * 100:.0f} cm")
     phase("carry")
     drop = np.array(p.drop_pose, float)
     above_drop = drop.copy()
-    above_drop[2] = max(drop[2], lifted[2, 3])
+    above_drop[2] = max(drop[2], min(lifted[2, 3], CARRY_MAX_Z))
+    transit = getattr(arm, "move_j_pose", None)
     res = arm.move_l(above_drop, p.speed, p.accel)
+    if not res.ok and res.failure == MotionFailure.UNREACHABLE and transit is not None:
+        res = transit(above_drop)
     if not res.ok:
         return _failed(result, _fail_reason(res), res.message)
     res = arm.move_l(drop, p.speed, p.accel)
