@@ -165,8 +165,10 @@ def wall(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]
     """A one-brick-thick wall along y: 5 courses of 6 bricks stacked in columns (a stack bond;
     a running bond's end bricks overhang and topple with these random sizes). Target
     candidates: not in the top course and not at the wall's ends (embedded). Pinch grasps close
-    across the wall (x)."""
+    across the wall (x); all bricks share one depth so the faces are flush and the fingers fit in
+    front of and behind a brick."""
     pitch, courses, per_course = 0.092, 5, 6
+    depth = float(rng.uniform(*SIDE_RANGE))  # one depth for every brick: flush wall faces
     cx, cy = physics.PILE_CENTER
     specs: list[ObjectSpec] = []
     embedded: list[int] = []
@@ -175,7 +177,8 @@ def wall(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]
         shift = 0.0
         row: list[tuple[float, float]] = []
         for k in range(per_course):
-            size = _sides(rng)
+            _, sy, sz = _sides(rng)
+            size = (depth, sy, sz)
             y = cy + (k - (per_course - 1) / 2) * pitch + shift
             below = [top for (yb, top) in prev if abs(yb - y) < pitch / 2] or [physics.TABLE_TOP_Z]
             z = max(below) + GAP + size[2] / 2
