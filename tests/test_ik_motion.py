@@ -120,3 +120,13 @@ def test_joint_limit_target_is_a_typed_failure(arm):
 def test_pose_round_trip_helpers():
     pose = np.array([0.4, -0.1, 0.2, 3.0, 0.2, -0.1])
     np.testing.assert_allclose(T_to_pose(pose_to_T(pose)), pose, atol=1e-12)
+
+
+def test_move_j_pose_reaches_the_pose_in_joint_space(arm):
+    goal = np.array([0.35, 0.2, 0.15, np.pi, 0.0, 0.0])
+    res = arm.move_j_pose(goal)
+    assert res.ok, res.message
+    assert np.linalg.norm(arm.T_base_tcp()[:3, 3] - goal[:3]) < 1e-3
+    # a pose below the table top has no collision-free solution
+    res = arm.move_j_pose([0.5, 0.0, -0.40, np.pi, 0.0, 0.0])
+    assert not res.ok and res.failure in (MotionFailure.UNREACHABLE, MotionFailure.COLLISION)

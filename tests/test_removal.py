@@ -110,3 +110,11 @@ def test_remove_cli_json_and_bad_input(tmp_path, capsys):
     rrd = tmp_path / "nope" / "x.rrd"
     assert main(["remove", "--scenario", "stack", "--top", "--rrd", str(rrd)]) == 2
     assert not rrd.exists()
+
+
+def test_top_of_the_ten_box_stack_is_removed():
+    # 0.8 m above the table, at the edge of the reach: the skill lifts less and transits by movej
+    rig = Rig.build("stack", 1000)
+    out = rig.remove(rig.top_object(), "physical")
+    assert out.success, f"{out.outcome} ({out.message})"
+    assert out.moved == 0
