@@ -84,8 +84,9 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
             f"{r['grasp_success_rate']:.0%} | {fails} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n"
         )
     w(
-        "\nPaper numbers: Tables I–II of the ClutterNav paper (PyBullet, deletion removals, ground-truth boxes, "
-        "100 trials). Ours: MuJoCo twin, this run.\n"
+        "\nPaper numbers: Tables I–II (cuboids, 100 trials) and III–IV (YCB, 50 trials; Blue Moon bottle ~ "
+        "mustard_bottle, soap ~ foam_brick) of the ClutterNav paper: PyBullet, deletion removals of any object, "
+        "ground-truth boxes. Ours: MuJoCo twin, this run.\n"
     )
     return out.getvalue()
 
