@@ -128,11 +128,11 @@ def test_lost_object_during_the_lift_is_reported_as_dropped(server, capsys):
     server.call("lose_object_at_next_lift")
     code = main(["run", "--robot", HOST, "--gripper", HOST, "--gripper-port", str(MODBUS), "--state-port",
                  str(STATE), "--camera", "twin", "--policy", "geometric", "--max-steps", "1", "--json"])
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
     import json
 
-    res = json.loads(out)
-    assert code == 0
+    assert code == 0, f"clutternav run failed: {captured.err.strip()}"
+    res = json.loads(captured.out)
     assert res["steps"][0]["outcome"]["outcome"] == "dropped"
     assert server.info()["lost"] == [res["steps"][0]["object"]]
 
