@@ -2,7 +2,7 @@
 pymodbus clients) against the twin served over RTDE/dashboard/script/Modbus, compared with the
 in-process twin of the same seed; Modbus register round trips through the twin-backed server.
 
-Tolerance of the comparison (stated in docs/hardware.md): the same object, outcome and count of
+Tolerance of the comparison (stated in the README, section Hardware): the same object, outcome and count of
 moved objects on the first pick; disturbance within 3 mm (the emulated cell's physics keeps
 running between commands, and gripper polling shifts timings by a few ms).
 """
