@@ -29,6 +29,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from hardware.emulate.dashboard import TcpService
+
 log = logging.getLogger(__name__)
 
 HEADER = struct.Struct(">HB")
@@ -88,33 +90,24 @@ class _Session:
             self.sock.sendall(HEADER.pack(HEADER.size + len(payload), ptype) + payload)
 
 
-class RTDEServer:
+class RTDEServer(TcpService):
     """Serves the RTDE protocol on ``(host, port)`` for any number of clients, each in its own
-    thread; input registers claimed by one connection are ``IN_USE`` for the others."""
+    thread; input registers claimed by one connection are ``IN_USE`` for the others. The accept
+    loop, connection refusal and dropping are `TcpService`'s."""
+
+    name = "rtde-accept"
 
     def __init__(self, bus: RegisterBus, host: str = "127.0.0.1", port: int = 30004) -> None:
-        self.bus, self.host, self.port = bus, host, port
+        super().__init__(host, port)
+        self.bus = bus
         self._sessions: list[_Session] = []
         self._owners: dict[str, _Session] = {}
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._listener: socket.socket | None = None
-        self._threads: list[threading.Thread] = []
-        self.refuse_until = 0.0  # perf_counter time; connections before it are closed at once
+        self._threads: list[threading.Thread] = []  # streaming threads
         self.accepted_versions: tuple[int, ...] = (1, 2)  # RTDE protocol versions answered "accepted"
 
     # lifecycle --------------------------------------------------------------------------
-    def start(self) -> None:
-        self._listener = socket.create_server((self.host, self.port), reuse_port=False)
-        self._listener.settimeout(0.1)
-        self.port = self._listener.getsockname()[1]
-        self._spawn(self._accept_loop, "rtde-accept")
-
     def close(self) -> None:
-        self._stop.set()
-        self.drop_clients()
-        if self._listener is not None:
-            self._listener.close()
+        super().close()
         for t in self._threads:
             t.join(timeout=2.0)
 
@@ -124,11 +117,7 @@ class RTDEServer:
             sessions = list(self._sessions)
         for s in sessions:
             s.closed.set()
-            try:
-                s.sock.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            s.sock.close()
+        super().drop_clients()
 
     @property
     def sessions(self) -> list[_Session]:
@@ -140,26 +129,16 @@ class RTDEServer:
         t.start()
         self._threads = [x for x in self._threads if x.is_alive()] + [t]
 
-    def _accept_loop(self) -> None:
-        assert self._listener is not None
-        while not self._stop.is_set():
-            try:
-                conn, addr = self._listener.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            if time.perf_counter() < self.refuse_until:
-                conn.close()
-                continue
-            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            session = _Session(conn, f"{addr[0]}:{addr[1]}")
-            with self._lock:
-                self._sessions.append(session)
-            self._spawn(self._serve, "rtde-session", session)
+    def handle(self, conn: socket.socket) -> None:
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        host, port = conn.getpeername()[:2]
+        session = _Session(conn, f"{host}:{port}")
+        with self._lock:
+            self._sessions.append(session)
+        self._serve_session(session)
 
     # one connection ---------------------------------------------------------------------
-    def _serve(self, s: _Session) -> None:
+    def _serve_session(self, s: _Session) -> None:
         try:
             while not self._stop.is_set() and not s.closed.is_set():
                 header = _recv_exact(s.sock, HEADER.size)
