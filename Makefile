@@ -6,7 +6,7 @@ export MUJOCO_GL ?= egl
 $(VENV)/.installed: pyproject.toml scripts/setup.sh
 	./scripts/setup.sh
 
-.PHONY: setup demo test test-slow lint bench
+.PHONY: setup demo test test-slow test-loaded lint bench
 setup: $(VENV)/.installed
 
 demo: $(VENV)/.installed
@@ -19,6 +19,10 @@ test: $(VENV)/.installed
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
+
+# The default suite while two CPU-bound processes keep both cores busy (RUNS=5 repeats it).
+test-loaded: $(VENV)/.installed
+	./scripts/test_loaded.sh
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from polling import until
 from pymodbus.client import ModbusTcpClient
 
 from hardware.emulate.kinematic_gripper import KinematicGripperConfig, KinematicGripperEmulator
@@ -227,8 +228,7 @@ def test_injected_fault_is_reported_and_cleared_by_reactivation(rig: Rig) -> Non
     g = rig.gripper
     g.activate()
     rig.server.inject_fault(FaultCode.MODE_CHANGE_FAULT)
-    time.sleep(0.03)  # > two 100 Hz status updates
-    assert g.status().fault == FaultCode.MODE_CHANGE_FAULT
+    assert until(lambda: g.status().fault == FaultCode.MODE_CHANGE_FAULT)  # next 100 Hz status update
     t0 = time.monotonic()
     with pytest.raises(GripperFaultError, match="MODE_CHANGE_FAULT") as err:
         g.move(255, timeout_s=2.0)

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from polling import until
 
 from hardware.emulate.dashboard import DashboardServer
 from hardware.emulate.kinematic_arm import KinematicArmEmulator, trapezoid
@@ -45,11 +46,6 @@ def clients(emu):
     r.disconnect()
 
 
-def _settled(r, n: int = 5) -> None:
-    """Let the receive stream (a separate connection) catch up with the control stream."""
-    time.sleep(n * 0.002)
-
-
 def test_clients_connect_and_report_modes(emu, clients):
     c, r = clients
     assert c.isProgramRunning()
@@ -67,9 +63,8 @@ def test_movej_lands_on_target(clients):
     q0 = np.array(r.getActualQ())
     target = q0 + np.array([0.25, -0.1, 0.15, 0.0, 0.1, -0.2])
     assert c.moveJ(target.tolist(), 2.0, 6.0)
-    _settled(r)
-    np.testing.assert_allclose(r.getActualQ(), target, atol=1e-6)
-    assert np.allclose(r.getActualQd(), 0.0)
+    # the receive stream is a separate connection: it shows the end of the motion a few cycles late
+    assert until(lambda: np.allclose(r.getActualQ(), target, atol=1e-6) and np.allclose(r.getActualQd(), 0.0))
 
 
 def test_movel_lands_on_target_on_a_straight_line(clients):
@@ -82,7 +77,7 @@ def test_movel_lands_on_target_on_a_straight_line(clients):
     while c.getAsyncOperationProgressEx().isAsyncOperationRunning():
         samples.append(np.array(r.getActualTCPPose()[:3]))
         time.sleep(0.005)
-    _settled(r)
+    assert until(lambda: np.allclose(r.getActualTCPPose()[:3], target[:3], atol=1e-5))
     final = np.array(r.getActualTCPPose())
     np.testing.assert_allclose(final[:3], target[:3], atol=1e-5)
     np.testing.assert_allclose(pose_to_T(final)[:3, :3], pose_to_T(target)[:3, :3], atol=1e-5)
@@ -105,7 +100,7 @@ def test_stop_halts_an_async_move_short_of_target(clients, kind):
         assert c.moveJ(goal.tolist(), 0.5, 2.0, True)
     time.sleep(0.3)
     getattr(c, kind)(5.0)
-    time.sleep(0.1)
+    assert until(lambda: np.allclose(r.getActualQd(), 0.0))  # halted (seen on the receive stream)
     moved_q = np.array(r.getActualQ())
     assert np.max(np.abs(moved_q - q0)) > 0.01  # it did move ...
     if kind == "stopL":
@@ -143,7 +138,9 @@ def test_protective_stop_fails_the_motion_then_recovers(emu, clients):
     t0 = time.perf_counter()
     assert not c.moveJ(goal.tolist(), 0.5, 2.0)
     assert time.perf_counter() - t0 < 3.0  # bounded (generous: CI shares two cores)
-    assert r.isProtectiveStopped() and r.getSafetyMode() == 3
+    # moveJ returns when the control script stops; the receive stream shows the stop a few
+    # cycles later on a busy machine
+    assert until(lambda: r.isProtectiveStopped() and r.getSafetyMode() == 3)
     assert not c.isProgramRunning()
     dash = dashboard_client.DashboardClient(HOST)
     dash.connect()
@@ -152,10 +149,7 @@ def test_protective_stop_fails_the_motion_then_recovers(emu, clients):
     assert "NORMAL" in dash.safetystatus()
     dash.disconnect()
     c.reuploadScript()
-    deadline = time.perf_counter() + 10.0
-    while not c.isProgramRunning() and time.perf_counter() < deadline:
-        time.sleep(0.01)
-    assert c.isProgramRunning() and r.getSafetyMode() == 1
+    assert until(lambda: c.isProgramRunning() and r.getSafetyMode() == 1)
     assert c.moveJ(q0.tolist(), 2.0, 6.0)
 
 
