@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.interface import FloatArray, GripperMode, GripperStatus, MotionResult
+from twin.interface import FloatArray, GripperMode, GripperStatus, MotionResult, check_contact_force
 from twin.rig import Rig
 from twin.ur_kinematics import fk_dh
 
@@ -109,6 +109,7 @@ class PredictedArm:
         self.real, self.twin, self.tracking = real, twin, tracking
         self.time_scale, self.sample_hz, self.on_motion = time_scale, sample_hz, on_motion
         self._samples: list[tuple[float, FloatArray]] = []
+        self._force = 15.0
         twin.scene.controllers.append(self._sample_twin)
         self._recording = False
 
@@ -142,7 +143,7 @@ class PredictedArm:
         self._samples = [(t0, arm.actual_q())]
         self._recording = True
         try:
-            res = (arm.move_j if kind == "move_j" else arm.move_l)(target, speed, accel)
+            res = self._command(arm, kind)(target, speed, accel)
         except Exception:  # a refused prediction is reported by the hardware side as well
             res = MotionResult(False)
         finally:
@@ -178,13 +179,18 @@ class PredictedArm:
         ts = np.array([s[0] for s in samples]) * self.time_scale
         return res, ts, np.array([s[1] for s in samples]).reshape(-1, 6)
 
+    def _command(self, arm: Any, kind: str) -> Callable[..., MotionResult]:
+        if kind == "move_until_contact":
+            return lambda p, v, a: arm.move_until_contact(p, v, a, self._force)
+        return arm.move_j if kind == "move_j" else arm.move_l
+
     def _move(self, kind: str, target: FloatArray | list[float], speed: float, accel: float) -> MotionResult:
         target = np.asarray(target, float)
         t0_sim = self.twin.scene.time
-        send = self.real.move_j if kind == "move_j" else self.real.move_l
+        send = self._command(self.real, kind)
         # the envelope check runs first: a refused command is neither predicted nor sent
         check = getattr(self.real, "envelope", None)
-        if check is not None and kind == "move_l":
+        if check is not None and kind != "move_j":
             check.check_move_l(target, speed, accel)
         pred, pt, pq = self._predict(kind, target, speed, accel)
         res, mt, mq = self._measure(lambda: send(target, speed, accel))
@@ -199,6 +205,12 @@ class PredictedArm:
 
     def move_l(self, pose: FloatArray | list[float], speed: float = 0.25, accel: float = 1.2) -> MotionResult:
         return self._move("move_l", pose, speed, accel)
+
+    def move_until_contact(self, pose: FloatArray | list[float], speed: float = 0.25, accel: float = 1.2,
+                           force: float = 15.0) -> MotionResult:
+        check_contact_force(force)
+        self._force = force
+        return self._move("move_until_contact", pose, speed, accel)
 
     def stop(self) -> None:
         self.real.stop()

@@ -107,6 +107,10 @@ class TwinArm:
     def actual_tcp_pose(self) -> FloatArray:
         return self.sim.actual_tcp_pose()
 
+    def actual_tcp_force(self) -> FloatArray:
+        """The contact wrench on the gripper (N, base frame), the controller's TCP force."""
+        return self.sim.actual_tcp_force()
+
     def stop(self) -> None:
         self._stop.set()
 
@@ -117,6 +121,11 @@ class TwinArm:
     def move_l(self, pose: FloatArray | list[float], speed: float = 0.25, accel: float = 1.2) -> MotionResult:
         goal = pose_to_T(np.asarray(pose, float))[:3, 3]
         return self._run(lambda: self.sim.move_l(pose, speed, accel), goal)
+
+    def move_until_contact(self, pose: FloatArray | list[float], speed: float = 0.25, accel: float = 1.2,
+                           force: float = 15.0) -> MotionResult:
+        goal = pose_to_T(np.asarray(pose, float))[:3, 3]
+        return self._run(lambda: self.sim.move_until_contact(pose, speed, accel, force), goal)
 
     def _grasped(self, goal: FloatArray | None) -> set[str]:
         tcp = self.sim.T_base_tcp()[:3, 3]

@@ -12,7 +12,9 @@ has a deadline of our own and ``stop()`` from another thread can interrupt them:
   advancing for ``stale_s``, or the motion outlives ``2 T + motion_margin_s`` (``T`` the
   trapezoid duration of the move); the arm is then sent ``stopL``/``stopJ`` if still reachable;
 * `MotionFailure.STOPPED` after ``stop()``; `MotionFailure.UNREACHABLE` when the controller's
-  program ended (runtime error, e.g. no IK solution) or the arm halted short of the target.
+  program ended (runtime error, e.g. no IK solution) or the arm halted short of the target;
+* ``move_until_contact``: the same watch plus the TCP force (`Guard`); at the threshold
+  ``stopL``, then back to where the contact began (``MotionResult.contact``).
 
 ``dry_run=True`` opens no connection: each motion is checked, planned (duration from the UR
 trapezoid, joint angles from DH + damped least squares) and appended to ``planned`` and to
@@ -37,6 +39,7 @@ import numpy as np
 from hardware.emulate.kinematic_arm import HOME_Q, ik_dls, trapezoid
 from hardware.envelope import SafetyEnvelope, tcp_transform
 from twin.interface import (
+    DEFAULT_CONTACT_FORCE,
     DEFAULT_JOINT_ACCEL,
     DEFAULT_JOINT_SPEED,
     DEFAULT_TOOL_ACCEL,
@@ -44,6 +47,7 @@ from twin.interface import (
     FloatArray,
     MotionFailure,
     MotionResult,
+    check_contact_force,
 )
 from twin.transforms import T_to_pose, pose_to_T
 from twin.ur_kinematics import fk_dh
@@ -66,6 +70,33 @@ class URArmConfig:
     stop_decel: float = 4.0  # m/s^2 (stopL) and rad/s^2 (stopJ)
     joint_tol: float = 1e-3  # rad
     position_tol: float = 1e-3  # m
+
+
+@dataclass
+class Guard:
+    """The contact watch of a guarded move: the resisting force −F·d̂ along the unit motion
+    direction ``d``; a contact episode starts above ``floor_share`` of the threshold (its TCP pose
+    is kept) and ends below it; ``update`` is True once the threshold is reached."""
+
+    direction: FloatArray
+    force: float
+    floor_share: float = 0.15
+    contact_pose: FloatArray | None = None
+    peak_n: float = 0.0
+    _first: FloatArray | None = None
+
+    def update(self, wrench: FloatArray, tcp_pose: list[float]) -> bool:
+        f = float(-np.asarray(wrench)[:3] @ self.direction)
+        self.peak_n = max(self.peak_n, f)
+        if f > max(self.floor_share * self.force, 0.5):
+            if self._first is None:
+                self._first = np.array(tcp_pose, dtype=np.float64)
+        else:
+            self._first = None
+        if f >= self.force:
+            self.contact_pose = self._first if self._first is not None else np.array(tcp_pose, dtype=np.float64)
+            return True
+        return False
 
 
 @dataclass
@@ -213,6 +244,38 @@ class URArm:
             return self._plan("move_l", p1, speed, accel, duration, q_end)
         return self._execute("move_l", p1, speed, accel, duration)
 
+    def move_until_contact(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
+                           accel: float = DEFAULT_TOOL_ACCEL, force: float = DEFAULT_CONTACT_FORCE) -> MotionResult:
+        """A guarded ``moveL`` (the same contract as `twin.guarded`): the TCP force sensor is
+        zeroed (``zeroFtSensor``), the line is sent asynchronously, and while it runs the part of
+        ``getActualTCPForce()`` opposing the motion is watched; at ``force`` N the arm is halted
+        (``stopL``) and moved back to where that contact began. A dry run plans it as a
+        ``move_l`` (no contact)."""
+        check_contact_force(force)
+        p1 = np.asarray(pose, dtype=np.float64)
+        start = self.actual_tcp_pose()
+        self.envelope.check_move_l(p1, speed, accel, start_pose=start)
+        duration, _ = trapezoid(float(np.linalg.norm(p1[:3] - start[:3])), speed, accel)
+        if self.dry_run:
+            q_end = ik_dls(pose_to_T(p1), self._q, self.T_flange_tcp)
+            if q_end is None:
+                return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK for {p1.tolist()}")
+            return self._plan("move_until_contact", p1, speed, accel, duration, q_end)
+        d = p1[:3] - start[:3]
+        if np.linalg.norm(d) < 1e-9:
+            return MotionResult.success(0.0)
+        self._control().zeroFtSensor()
+        guard = Guard(d / np.linalg.norm(d), float(force))
+        res = self._execute("move_l", p1, speed, accel, duration, guard)
+        if guard.contact_pose is None:
+            return res
+        back = self._execute("move_l", guard.contact_pose, min(speed, 0.05), accel,
+                             trapezoid(float(np.linalg.norm(guard.contact_pose[:3] - self.actual_tcp_pose()[:3])),
+                                       min(speed, 0.05), accel)[0])
+        msg = f"contact at {guard.peak_n:.1f} N"
+        return MotionResult(True, None, res.duration_s + back.duration_s,
+                            msg if back.ok else f"{msg}; {back.message}", contact=True)
+
     def stop(self) -> None:
         """Interrupt the running motion (it returns STOPPED); outside a motion, stopL now."""
         self._stop.set()
@@ -231,7 +294,7 @@ class URArm:
         return MotionResult.success(duration)
 
     def _execute(self, kind: str, target: FloatArray, speed: float, accel: float,
-                 duration: float) -> MotionResult:
+                 duration: float, guard: Guard | None = None) -> MotionResult:
         c, r, cfg = self._control(), self._receive(), self.config
         if self.link_lost:
             return MotionResult.failed(MotionFailure.CONNECTION, "link to the controller lost")
@@ -270,12 +333,22 @@ class URArm:
                 if self._stop.is_set():
                     self._halt(kind)
                     return MotionResult.failed(MotionFailure.STOPPED, "stop() called", now - t0)
+                if guard is not None and guard.update(np.array(r.getActualTCPForce()), r.getActualTCPPose()):
+                    self._halt(kind)
+                    self._wait_halted(c)
+                    return MotionResult(True, None, time.perf_counter() - t0, "contact", contact=True)
                 status = c.getAsyncOperationProgressEx()
                 if not status.isAsyncOperationRunning() and status.operationId() != op_before:
                     break  # our operation (a new id) has finished
             return self._check_arrival(kind, target, time.perf_counter() - t0)
         finally:
             self._moving = False
+
+    def _wait_halted(self, c: Any) -> None:
+        """After stopL: until the async operation has ended (bounded by ``stale_s``)."""
+        t_end = time.perf_counter() + self.config.stale_s
+        while c.getAsyncOperationProgressEx().isAsyncOperationRunning() and time.perf_counter() < t_end:
+            time.sleep(POLL_S)
 
     def _link_alive(self) -> bool:
         """Before sending anything: both clients connected and the state stream still advancing

@@ -30,7 +30,8 @@ def test_single_cuboid_is_picked_and_dropped_in_the_bin(side):
     assert out.success, f"{side * 1000:.0f} mm cuboid: {out.outcome} ({out.message})"
     assert "box_00" in rig.scene.removed
     assert rig.last_skill is not None and rig.last_skill.grasp is not None
-    assert rig.last_skill.grasp.width == pytest.approx(side * 0.95, abs=1e-6)  # the narrow side
+    # pads on a pair of vertical faces: the width is one of the horizontal sides
+    assert min(abs(rig.last_skill.grasp.width - w) for w in (side, side * 0.95)) < 1e-6
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

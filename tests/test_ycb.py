@@ -13,7 +13,8 @@ import pytest
 
 from twin import physics, ycb
 from twin.errors import UsageError
-from twin.grasp import GraspParams, plan_grasp
+from twin.grasp import GraspParams
+from twin.grasp_rank import plan_grasp
 from twin.interface import Box
 from twin.scenarios import SCENARIOS, layout, make_scenario
 from twin.scene import Scene
@@ -178,7 +179,9 @@ def test_shape_grasp_takes_the_handle_and_avoids_neighbours(tmp_path):
     assert g.open_gap <= PINCH_GAP_OPEN_M
     assert g.T_base_tcp[2, 3] - 0.5 * params.pad_height >= physics.TABLE_TOP_Z  # pads above the table
     # without points the same box is planned as a solid cuboid: across its 80 mm side, at its centre
-    g_box, _ = plan_grasp(Box("tee", box.pos, box.size, box.quat), [], params)
+    # (raised 3 cm: the tee is 2 cm thin, and the finger tips reach 18 mm past the pads, so a solid
+    # cuboid that flat cannot be pinched on the table)
+    g_box, _ = plan_grasp(Box("tee", box.pos + np.array([0.0, 0.0, 0.03]), box.size, box.quat), [], params)
     assert g_box is not None and g_box.width == pytest.approx(0.08, abs=1e-6)
     # a neighbour standing where the first grasp's finger A goes forces another slice (or none)
     p_a = g.fingers[0].centre.copy()

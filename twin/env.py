@@ -24,9 +24,11 @@ import numpy as np
 from twin.errors import UsageError
 from twin.features import FEATURE_NAMES, N_FEATURES, N_MAX
 from twin.interface import Box
-from twin.observe import SOURCES, Observation, Observer
+from twin.observe import SOURCES, Observation, Observer, obstacle_points
+from twin.predict import PredictParams
 from twin.removal import MODES, RemovalOutcome, remove_delete
 from twin.scenarios import ALL_SCENARIOS, Scenario, make_scenario
+from twin.skill import SkillParams
 
 ENV_ID = "ClutterNav/Removal-v0"
 
@@ -46,6 +48,8 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         failure_penalty: float = 1.0,
         noise: bool = False,
         scenario_options: dict[str, Any] | None = None,
+        skill: SkillParams | None = None,
+        predict: PredictParams | None = None,
     ) -> None:
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
@@ -59,6 +63,7 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         self.mode, self.source, self.scenarios, self.objects = mode, source, tuple(scenarios), objects
         self.max_steps, self.n_max, self.noise = max_steps, n_max, noise
         self.moved_threshold, self.failure_penalty = moved_threshold, failure_penalty
+        self.skill, self.predict = skill, predict  # physical removals: skill parameters, predict-before-act
         self.scenario_options = dict(scenario_options or {})  # e.g. {"ycb_dir": ...} for the ycb scenario
         self.removal_mode, self.feature_names = mode, FEATURE_NAMES  # read by policies.sac for metadata
         self.observation_space = gym.spaces.Box(0.0, 1.0, (n_max, N_FEATURES + 1), np.float32)
@@ -142,8 +147,26 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.mode == "delete":
             return remove_delete(scene, name, self.moved_threshold)
         box = self.last.boxes[slot]
+        assert box is not None
         others: list[Box] = [b for i, b in enumerate(self.last.boxes) if b is not None and i != slot]
-        return self.rig.remove(name, "physical", box=box, others=others, moved_threshold=self.moved_threshold)
+        cloud = self.last.extras.get("cloud")
+        obstacles = obstacle_points(np.asarray(cloud), box) if cloud is not None else None
+        return self.rig.remove(name, "physical", box=box, others=others, params=self.skill,
+                               moved_threshold=self.moved_threshold, predict=self.predict, cloud=obstacles,
+                               reobserve=self._reobserver(box))
+
+    def _reobserver(self, box: Box) -> Any:
+        """What the skill calls after a push: observe again (same source) and return the
+        detection nearest the pushed-at object, and the rest."""
+        def again() -> tuple[Box, list[Box]]:
+            assert self.observer is not None and self.scenario is not None
+            boxes = [b for b in self.observer.observe(self.scenario.target).boxes if b is not None]
+            if not boxes:
+                return box, []
+            k = int(np.argmin([np.linalg.norm(b.pos[:2] - box.pos[:2]) for b in boxes]))
+            return boxes[k], boxes[:k] + boxes[k + 1:]
+
+        return again
 
     def snapshot(self) -> Any:
         """Physics and controller state, for lookahead (`restore` puts it back)."""

@@ -1,9 +1,11 @@
-"""Episode runner: observe → features → policy → removal, until the target is out or a cap.
+"""Episode runner: observe → features → policy → removal, until the target is out, the pile is
+empty, the episode is stuck, or a cap.
 
 The policy is a plain callable ``policy(observation, feasible, rng) -> slot`` (`Observation`
-from `twin.observe`; ``feasible`` the slots the removal skill can grasp: a top-down pinch whose
-finger volumes are free, `twin.grasp.plan_grasp`), so the twin needs no knowledge of critics.
-``on_step`` (optional) sees every step for logging.
+from `twin.observe`; ``feasible`` the slots offered, `twin.offer`: what the removal skill can
+grasp, else what a push would make graspable, never an object that failed while nothing around
+it changed), so the twin needs no knowledge of critics. When nothing can be offered the episode
+ends as ``stuck`` with the reason. ``on_step`` (optional) sees every step for logging.
 
 Counts: ``removals`` is the number of objects taken out until the target is (the target
 included: the paper's "removals to reach the target"); failed attempts are counted apart.
@@ -20,28 +22,19 @@ from typing import Any
 import numpy as np
 
 from twin.env import RemovalEnv
-from twin.grasp import GraspParams, plan_grasp
+from twin.grasp import GraspParams
 from twin.observe import Observation
+from twin.offer import FailureMemory, Feasibility, offer
+from twin.push import PushParams
 
 Policy = Callable[[Observation, np.ndarray, np.random.Generator], int]
+ENDS = ("target", "empty", "stuck", "cap")
 
 
-def feasible_slots(obs: Observation, params: GraspParams | None = None) -> np.ndarray:
+def feasible_slots(obs: Observation, params: GraspParams | None = None,
+                   cache: Feasibility | None = None) -> np.ndarray:
     """Slots whose object the removal skill could grasp now (bool, (n_max,))."""
-    valid = obs.valid
-    out = np.zeros(len(valid), bool)
-    boxes = obs.boxes
-    for i in np.flatnonzero(valid):
-        box = boxes[i]
-        if box is None:
-            continue
-        near = [
-            b
-            for j, b in enumerate(boxes)
-            if b is not None and j != i and float(np.linalg.norm(b.pos[:2] - box.pos[:2])) < 0.25
-        ]
-        out[i] = plan_grasp(box, near, params)[0] is not None
-    return out
+    return (cache or Feasibility(params)).graspable(obs) & obs.valid
 
 
 @dataclass
@@ -72,6 +65,8 @@ class EpisodeResult:
     wall_time_s: float
     steps: list[StepRecord] = field(default_factory=list)
     error: str = ""
+    end: str = ""  # target, empty, stuck, cap
+    stuck_reason: str = ""
 
     def to_json(self, with_steps: bool = False) -> dict[str, Any]:
         out = asdict(self)
@@ -112,12 +107,17 @@ def run_episode(
                         success=False, removals=0, attempts=0, failures={}, disturbance_m=0.0, moved=0,
                         sim_time_s=0.0, wall_time_s=0.0)
     sim0 = env.scenario.scene.time
+    skill = env.skill
+    judge = Feasibility(skill.grasp if skill else None, (skill.push if skill else PushParams())
+                        if env.mode == "physical" else None)
+    memory = FailureMemory()
     done = False
     while not done:
         obs = env.last
-        feas = feasible_slots(obs) & obs.valid if feasibility else obs.valid.copy()
-        if not feas.any():
-            feas = obs.valid.copy()  # nothing graspable: let the policy choose, the skill will report why
+        feas, stuck = offer(obs, judge, memory, env.mode, feasibility)
+        if stuck:
+            res.end, res.stuck_reason = "stuck", stuck
+            break
         slot = int(policy(obs, feas, rng))
         decision = decision_info() if decision_info else {}
         if before_step is not None:
@@ -133,12 +133,15 @@ def run_episode(
             res.removals += 1
         else:
             res.failures[out["outcome"]] = res.failures.get(out["outcome"], 0) + 1
+            memory.add(obs, slot)
         res.disturbance_m += float(out["disturbance_m"])
         res.moved += int(out["moved"])
         if on_step is not None:
             on_step(env, rec)
         done = term or trunc
         res.success = bool(info["target_removed"])
+        if done:
+            res.end = "target" if res.success else ("empty" if term else "cap")
     res.sim_time_s = env.scenario.scene.time - sim0
     res.wall_time_s = time.perf_counter() - t0
     return res

@@ -1,39 +1,43 @@
-"""Top-down pinch grasps from an object's box, and the finger-volume check (pure functions).
+"""Pinch grasp candidates from an object's box (pure functions).
 
 Frames: boxes and grasps are in the base frame (m). A grasp is the TCP pose ``T_base_tcp`` at
-the pinch: TCP z points down (approach), TCP x is the closing axis (finger A on +x, B/C on -x).
+the pinch: TCP z is the approach (pointing into the object), TCP x the closing axis (finger A on
++x, B and C on −x), y = z × x; the pads' centres lie on the TCP.
 
-For a box with rotation ``R`` (columns = box axes) the axis most aligned with world z is "up";
-each of the two others is a candidate closing axis with width = the box's extent along it.
-Candidates whose width fits ``max_width`` are tried narrowest first; the TCP sits on the box's
-vertical centre line, ``depth`` below its top face. Each finger (A; B+C side by side) is
-modelled as an oriented box from the pad's bottom up to ``corridor`` above the top face, at
-``width/2 + open_margin`` beside the object (the pinch is pre-opened only that far), plus the
-space between the fingers above the top face: another object intersecting one of these
-volumes makes the candidate infeasible (separating-axis test on oriented boxes).
+Cuboids (`cuboid_candidates`). For a box with rotation ``R`` (columns = box axes) every axis
+``a`` whose extent (the grasp width) fits ``max_width`` and that lies within ``max_tilt`` of
+horizontal is a closing axis, taken with both signs (finger A on either face). The pads stay
+parallel to the two faces normal to ``a``, so the approach z must be ⟂ a: ``z0`` = world down
+projected on the plane ⟂ a (the most vertical choice), then rotated about x by each of
+``approach_tilts`` and by the angles that align z with the object's own axes (a tilted box is
+approached along its own up axis), keeping tilts from vertical ≤ ``max_tilt``. Along the face
+the TCP is shifted by ``shifts`` (m, along y; the pad must stay on the face); along the approach
+it sits ``depth`` below the point where the line through the (shifted) face centre enters the box,
+for each of ``depths`` (at most half the face's extent along the approach, for flat objects).
 
-Non-cuboids (a box with ``points``, its surface in the box frame): for each horizontal closing
-axis x (narrow side first) and TCP y = z_down × x, the object is sliced every ``slice_step``
-along y. At slice s the pad centre sits ``depth`` below the slice's top (half way down a thinner
-slice, never lower than ``table_clearance`` above the table for the pad bottom); finger A closes
-to c_A = max x·p over the object's points within finger A's width of s and above the pad bottom,
-B/C to c_B = min x·p within their width. The grasp is centred between them, its width c_A − c_B
-must fit ``max_width``, and the pad band itself must hold material spanning ``solid_fraction`` of
-that width ("solid there"). Slices are tried nearest the points' centroid first (in 2 cm bins,
-narrowest first within a bin), and only within
-``max_lever`` of it: a pinch holds little torque about its closing axis (one contact per pad on
-a mesh, torsional friction only), so a long lever lets the object swing down. Neighbours with
-``points`` collide with a finger volume when one of their points lies inside it.
+Non-cuboids (a box with ``points``, its surface in the box frame; `shape_candidates`): a vertical
+approach, and for each horizontal closing axis the object is sliced every ``slice_step`` along y;
+at slice s the pad centre sits ``depth`` below the slice's top (half way down a thinner slice,
+never lower than ``table_clearance`` above the table for the finger tips); finger A closes to
+c_A = max x·p over the points within finger A's width of s and above the pad bottom, B/C to
+c_B = min x·p within their width; the width c_A − c_B must fit ``max_width`` and the pad band
+must hold material spanning ``solid_fraction`` of it. Slices are tried nearest the centroid
+first, only within ``max_lever`` of it: a pinch resists little torque about its closing axis.
+
+Which candidate to take is decided by `twin.grasp_rank` (clearance, displacement of neighbours).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
 from twin.interface import Box
+from twin.obb import OBB
 from twin.physics import TABLE_TOP_Z
+from twin.pinch_model import volumes_for_gap
 from twin.transforms import quat_to_matrix
 
 Z_DOWN = np.array([0.0, 0.0, -1.0])
@@ -41,66 +45,71 @@ Z_DOWN = np.array([0.0, 0.0, -1.0])
 
 @dataclass(frozen=True)
 class GraspParams:
-    max_width: float = 0.105  # m, widest box side that the open pinch takes with margin
+    max_width: float = 0.105  # m, widest side the open pinch (124.7 mm) takes with margin
+    min_width: float = 0.008  # m, thinnest material worth pinching
     open_margin: float = 0.008  # m, pad-to-object gap on each side during the approach
-    depth: float = 0.025  # m, TCP (pad centre) below the top face
-    pad_height: float = 0.03  # m, pad extent along the approach
-    finger_thickness: float = 0.024  # m, finger extent along the closing axis (22 mm distal + pad)
-    finger_width_a: float = 0.045  # m, finger A extent across the closing axis
-    finger_width_bc: float = 0.11  # m, fingers B + C side by side
-    corridor: float = 0.12  # m, how far above the top face the finger volumes extend
-    clearance: float = 0.002  # m, extra gap required between fingers and neighbours
+    depths: tuple[float, ...] = (0.025,)  # m, planned pad depths below the top (ranking retreats from them)
+    min_depth: float = 0.004  # m, shallowest pinch accepted after a retreat (pad still 20 mm on the face)
+    pad_half: tuple[float, float] = (0.014, 0.016)  # m, pad half extents along TCP y and z
+    min_pad_contact: float = 0.6  # share of the pad area that must lie on the face
+    max_tilt: float = np.radians(45.0)  # rad, approach away from vertical (UR5e wrist over the cell)
+    approach_tilts: tuple[float, ...] = tuple(np.radians(a) for a in (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0))
+    # rad, about the closing axis
+    shifts: tuple[float, ...] = (0.0, 0.012, -0.012, 0.024, -0.024)  # m, along the face (TCP y)
+    clearance: float = 0.002  # m, finger-to-neighbour gap that counts as free
+    max_push: float = 0.012  # m, how far a finger may shove a neighbour that can yield
+    yield_tilt: float = np.radians(30.0)  # rad, a neighbour this slanted to the approach slides away
+    table_clearance: float = 0.004  # m, finger tips above the table
+    table_z: float = TABLE_TOP_Z  # m
     # non-cuboid (shape) grasps only:
+    depth: float = 0.025  # m, pad centre below the slice top
+    pad_height: float = 0.03  # m, pad extent along the approach
+    finger_width_a: float = 0.045  # m, finger A extent across the closing axis (slice test)
+    finger_width_bc: float = 0.11  # m, fingers B + C side by side (slice test)
     slice_step: float = 0.005  # m, spacing of the slices along the grasp's y axis
     pad_half_width: float = 0.014  # m, half the pad's extent along the grasp's y axis
-    min_width: float = 0.008  # m, thinnest material worth pinching
     solid_fraction: float = 0.6  # material in the pad band must span this share of the width
-    max_lever: float = 0.06  # m, horizontal distance grasp point – centroid (the pinch resists little torque)
-    table_z: float = TABLE_TOP_Z  # m
-    table_clearance: float = 0.004  # m, pad bottom above the table
+    max_lever: float = 0.06  # m, horizontal distance grasp point – centroid
 
 
-@dataclass(frozen=True)
-class OBB:
-    """Oriented box: centre (3,), rotation (3, 3) with the box axes as columns, half extents (3,)."""
-
-    centre: np.ndarray
-    R: np.ndarray
-    half: np.ndarray
-
-
-@dataclass(frozen=True)
+@dataclass
 class Grasp:
+    """One pinch candidate and, once ranked, its verdict. ``depth`` is the planned pad depth
+    below the object's top along the approach; ranking may make it shallower (``retreat``)."""
+
     T_base_tcp: np.ndarray  # 4x4 pinch pose
     width: float  # m, object extent along the closing axis
     axis: int  # index of the box axis used as closing axis
     top_z: float  # m, the top of the object
-    fingers: tuple[OBB, ...]  # finger volumes checked at this grasp
-    open_gap: float = 0.125  # m, pad gap to open to before descending
+    open_gap: float  # m, pad gap to open to before descending
+    depth: float = 0.025  # m
+    tilt: float = 0.0  # rad, approach away from vertical
+    shift: float = 0.0  # m, along the face
+    shaped: bool = False
+    fingers: tuple[OBB, ...] = ()  # finger volumes (base frame) at the final pose, once ranked
+    feasible: bool = True
+    reason: str = ""  # why not feasible: covered, blocked, palm, table
+    cost: float = 0.0  # lower is better (twin.grasp_rank)
+    retreat: float = 0.0  # m the pose was moved back along the approach to clear landing fingers
+    pushes: dict[str, float] = field(default_factory=dict)  # neighbour -> how far a finger shoves it (m)
+    clearance: float = 0.0  # m, smallest gap to an untouched neighbour (capped)
+
+    @property
+    def approach(self) -> np.ndarray:
+        return self.T_base_tcp[:3, 2]
 
 
-def box_obb(box: Box, inflate: float = 0.0) -> OBB:
-    return OBB(np.asarray(box.pos, float), quat_to_matrix(box.quat), 0.5 * np.asarray(box.size, float) + inflate)
+@lru_cache(maxsize=1)
+def deepest_tip() -> float:
+    """How far the finger tips reach past the TCP along the approach at the deepest opening (m)."""
+    return max(volumes_for_gap(float(w)).tip_z for w in np.linspace(0.02, 0.1247, 12))
 
 
-def obb_overlap(a: OBB, b: OBB) -> bool:
-    """Separating-axis test: True when the two oriented boxes intersect."""
-    t = b.centre - a.centre
-    axes = [a.R[:, i] for i in range(3)] + [b.R[:, i] for i in range(3)]
-    axes += [np.cross(a.R[:, i], b.R[:, j]) for i in range(3) for j in range(3)]
-    for u in axes:
-        n = np.linalg.norm(u)
-        if n < 1e-9:
-            continue
-        u = u / n
-        ra = np.sum(a.half * np.abs(a.R.T @ u))
-        rb = np.sum(b.half * np.abs(b.R.T @ u))
-        if abs(t @ u) > ra + rb:
-            return False
-    return True
+def box_rotation(box: Box) -> np.ndarray:
+    return quat_to_matrix(box.quat)
 
 
-def _up_axis(R: np.ndarray) -> int:
+def up_axis(R: np.ndarray) -> int:
     return int(np.argmax(np.abs(R[2, :])))
 
 
@@ -110,44 +119,87 @@ def top_z(box: Box) -> float:
     return float(box.pos[2] + np.sum(0.5 * np.asarray(box.size) * np.abs(R[2, :])))
 
 
-def grasp_candidates(box: Box, params: GraspParams, ref_yaw: float = 0.0) -> list[Grasp]:
-    """Top-down pinch candidates across the box's horizontal axes, narrowest first; TCP x yaw
-    chosen within ±90° of ``ref_yaw`` (less wrist rotation)."""
-    R = quat_to_matrix(box.quat)
-    size = np.asarray(box.size, float)
-    up = _up_axis(R)
-    top = top_z(box)
-    out = []
-    for ax in sorted((i for i in range(3) if i != up), key=lambda i: size[i]):
+def _about(axis: np.ndarray, v: np.ndarray, theta: float) -> np.ndarray:
+    """``v`` (⟂ axis) rotated by ``theta`` about the unit ``axis``."""
+    return np.cos(theta) * v + np.sin(theta) * np.cross(axis, v)
+
+
+def _entry(c: np.ndarray, R: np.ndarray, half: np.ndarray, p: np.ndarray, up: np.ndarray) -> float:
+    """Distance from ``p`` (inside the box) along ``up`` to the box surface."""
+    local_p, local_u = R.T @ (p - c), R.T @ up
+    with np.errstate(divide="ignore"):
+        t = np.where(local_u > 1e-9, (half - local_p) / local_u,
+                     np.where(local_u < -1e-9, (-half - local_p) / local_u, np.inf))
+    return float(np.min(t))
+
+
+def pad_contact(c: np.ndarray, R: np.ndarray, half: np.ndarray, axis: int, T: np.ndarray,
+                pad_half: tuple[float, float], n: int = 5) -> np.ndarray:
+    """Share of the pad rectangle (TCP y–z plane, ``pad_half`` m) lying on the faces ⟂ ``axis``,
+    for one pose ``T`` (4, 4) or a stack of poses (K, 4, 4)."""
+    T = np.asarray(T, float).reshape(-1, 4, 4)
+    u = np.linspace(-pad_half[0], pad_half[0], n)
+    v = np.linspace(-pad_half[1], pad_half[1], n)
+    uu, vv = (g.reshape(1, -1, 1) for g in np.meshgrid(u, v))
+    pts = T[:, None, :3, 3] + uu * T[:, None, :3, 1] + vv * T[:, None, :3, 2]  # (K, n*n, 3)
+    local = (pts - c) @ R
+    others = [k for k in range(3) if k != axis]
+    return np.mean(np.all(np.abs(local[..., others]) <= half[others] + 1e-9, axis=-1), axis=-1)
+
+
+def cuboid_candidates(box: Box, params: GraspParams) -> list[Grasp]:
+    """Every cuboid pinch candidate of ``box`` (see the module docstring), unranked."""
+    R = box_rotation(box)
+    c, size = np.asarray(box.pos, float), np.asarray(box.size, float)
+    half, top = 0.5 * size, top_z(box)
+    out: list[Grasp] = []
+    for ax in range(3):
         width = float(size[ax])
-        if width > params.max_width:
+        if not params.min_width <= width <= params.max_width or abs(R[2, ax]) > np.sin(params.max_tilt):
             continue
-        x = R[:, ax].copy()
-        x[2] = 0.0
-        x /= np.linalg.norm(x)
-        yaw = np.arctan2(x[1], x[0])
-        if np.cos(yaw - ref_yaw) < 0:
-            x = -x
-        z = Z_DOWN
-        y = np.cross(z, x)
-        T = np.eye(4)
-        T[:3, :3] = np.column_stack([x, y, z])
-        T[:3, 3] = [box.pos[0], box.pos[1], top - min(params.depth, 0.5 * float(size[up]))]
-        gap = width + 2 * params.open_margin
-        out.append(Grasp(T, width, ax, top, finger_volumes(T, gap, top, params), gap))
+        poses, meta = [], []
+        for sign in (1.0, -1.0):
+            x = sign * R[:, ax]
+            z0 = Z_DOWN - (Z_DOWN @ x) * x
+            z0 /= np.linalg.norm(z0)
+            own = [float(np.arctan2(s * R[:, k] @ np.cross(x, z0), s * R[:, k] @ z0))
+                   for k in range(3) if k != ax for s in (1.0, -1.0)]
+            thetas = sorted({round(float(t), 6) for t in [*params.approach_tilts, *own]}, key=abs)
+            for theta in thetas:
+                z = _about(x, z0, theta)
+                tilt = float(np.arccos(np.clip(z @ Z_DOWN, -1.0, 1.0)))
+                if tilt > params.max_tilt + 1e-6:
+                    continue
+                y = np.cross(z, x)
+                for shift in params.shifts:
+                    p0 = c + shift * y
+                    if np.any(np.abs(R.T @ (p0 - c)) > half + 1e-9):
+                        continue
+                    lam = _entry(c, R, half, p0, -z)
+                    span = lam + _entry(c, R, half, p0, z)  # the face's extent along the approach
+                    for depth in sorted({min(d, 0.5 * span) for d in params.depths}, reverse=True):
+                        T = np.eye(4)
+                        T[:3, :3] = np.column_stack([x, y, z])
+                        T[:3, 3] = p0 - (lam - depth) * z
+                        poses.append(T)
+                        meta.append((depth, tilt, shift))
+        if not poses:
+            continue
+        on_face = pad_contact(c, R, half, ax, np.array(poses), params.pad_half) >= params.min_pad_contact
+        out += [Grasp(T, width, ax, top, width + 2 * params.open_margin, d, t, s)
+                for T, (d, t, s), ok in zip(poses, meta, on_face, strict=True) if ok]
     return out
 
 
-def shape_candidates(box: Box, params: GraspParams, ref_yaw: float = 0.0) -> list[Grasp]:
-    """Top-down pinch candidates for a box with ``points`` (see the module docstring): closing
-    axes narrow side first, slices nearest the centroid first."""
+def shape_candidates(box: Box, params: GraspParams) -> list[Grasp]:
+    """Vertical pinch candidates for a box with ``points`` (see the module docstring)."""
     assert box.points is not None
     R = quat_to_matrix(box.quat)
     pos = np.asarray(box.pos, float)
     rel = np.asarray(box.points, float) @ R.T  # world offsets from the box centre
     z = pos[2] + rel[:, 2]
     size = np.asarray(box.size, float)
-    up = _up_axis(R)
+    up = up_axis(R)
     centroid = rel.mean(axis=0)
     out: list[Grasp] = []
     for ax in sorted((i for i in range(3) if i != up), key=lambda i: size[i]):
@@ -156,16 +208,17 @@ def shape_candidates(box: Box, params: GraspParams, ref_yaw: float = 0.0) -> lis
         if np.linalg.norm(x) < 1e-6:
             continue
         x /= np.linalg.norm(x)
-        if np.cos(np.arctan2(x[1], x[0]) - ref_yaw) < 0:
-            x = -x
-        y = np.cross(Z_DOWN, x)
-        c, ly = rel @ x, rel @ y
-        found = []
-        for s in np.arange(ly.min(), ly.max() + 1e-9, params.slice_step):
-            g = _slice_grasp(pos, x, y, c, ly, z, float(s), ax, params)
-            if g is not None and abs(s - centroid @ y) <= params.max_lever:
-                found.append((abs(s - centroid @ y), g.width, g))
-        out += [g for _, _, g in sorted(found, key=lambda t: (round(t[0] / 0.02), t[1]))]
+        for sign in (1.0, -1.0):
+            xs = sign * x
+            y = np.cross(Z_DOWN, xs)
+            cc, ly = rel @ xs, rel @ y
+            found = []
+            for s in np.arange(ly.min(), ly.max() + 1e-9, params.slice_step):
+                g = _slice_grasp(pos, xs, y, cc, ly, z, float(s), ax, params)
+                if g is not None and abs(s - centroid @ y) <= params.max_lever:
+                    g.shift = float(s - centroid @ y)
+                    found.append((abs(g.shift), g.width, g))
+            out += [g for _, _, g in sorted(found, key=lambda t: (round(t[0] / 0.02), t[1]))]
     return out
 
 
@@ -175,7 +228,8 @@ def _slice_grasp(pos: np.ndarray, x: np.ndarray, y: np.ndarray, c: np.ndarray, l
     if not pad.any():
         return None
     t, b = float(z[pad].max()), float(z[pad].min())
-    zg = max(t - min(params.depth, 0.5 * (t - b)), params.table_z + 0.5 * params.pad_height + params.table_clearance)
+    tip = deepest_tip()  # finger tips below the TCP, whatever the opening
+    zg = max(t - min(params.depth, 0.5 * (t - b)), params.table_z + tip + params.table_clearance)
     above = z >= zg - 0.5 * params.pad_height
     side_a = above & (np.abs(ly - s) <= 0.5 * params.finger_width_a)
     side_bc = above & (np.abs(ly - s) <= 0.5 * params.finger_width_bc)
@@ -193,74 +247,13 @@ def _slice_grasp(pos: np.ndarray, x: np.ndarray, y: np.ndarray, c: np.ndarray, l
     T[:3, 3] = pos + 0.5 * (c_a + c_b) * x + s * y
     T[2, 3] = zg
     top = float(z[side_bc].max())
-    gap = width + 2 * params.open_margin
-    return Grasp(T, width, ax, top, finger_volumes(T, gap, top, params), gap)
-
-
-def _hits(finger: OBB, other: Box, other_obb: OBB) -> bool:
-    """Finger volume against a neighbour: its box, then (when known) its surface points."""
-    if not obb_overlap(finger, other_obb):
-        return False
-    if other.points is None:
-        return True
-    p = (np.asarray(other.points) @ other_obb.R.T + other_obb.centre - finger.centre) @ finger.R
-    return bool(np.any(np.all(np.abs(p) <= finger.half, axis=1)))
-
-
-def finger_volumes(T_base_tcp: np.ndarray, gap: float, top: float, params: GraspParams) -> tuple[OBB, ...]:
-    """Finger A, fingers B+C (boxes beside the pinch point for a pad gap ``gap``) and the space
-    between them above the object's top (``top`` .. ``top + corridor``)."""
-    R = T_base_tcp[:3, :3]
-    p = T_base_tcp[:3, 3]
-    bottom = p[2] - 0.5 * params.pad_height
-    height = (top + params.corridor) - bottom
-    zc = bottom + 0.5 * height
-    off = 0.5 * gap + 0.5 * params.finger_thickness
-    vols = []
-    for side, width in ((+1.0, params.finger_width_a), (-1.0, params.finger_width_bc)):
-        c = p + side * off * R[:, 0]
-        c[2] = zc
-        c_ = params.clearance
-        half = np.array([0.5 * params.finger_thickness + c_, 0.5 * width + c_, 0.5 * height])
-        vols.append(OBB(c, R, half))
-    # The space between the fingers above the object (the palm comes down into it).
-    over_lo, over_hi = top + params.clearance, top + params.corridor
-    c = p.copy()
-    c[2] = 0.5 * (over_lo + over_hi)
-    half = np.array([0.5 * gap + params.finger_thickness, 0.5 * params.finger_width_bc, 0.5 * (over_hi - over_lo)])
-    vols.append(OBB(c, R, half))
-    return tuple(vols)
-
-
-def plan_grasp(box: Box, others: list[Box], params: GraspParams | None = None,
-               ref_yaw: float = 0.0) -> tuple[Grasp | None, str]:
-    """The first candidate whose finger volumes are free of ``others``; (None, reason) if none.
-
-    Boxes with ``points`` are planned by `shape_candidates`, plain boxes by `grasp_candidates`.
-    Reasons: ``"too_wide"`` (no side / slice fits the opening), ``"blocked"`` (every candidate's
-    finger volumes intersect another object)."""
-    params = params or GraspParams()
-    shaped = box.points is not None
-    cands = shape_candidates(box, params, ref_yaw) if shaped else grasp_candidates(box, params, ref_yaw)
-    if not cands:
-        return None, "too_wide"
-    if not shaped:
-        obbs = [box_obb(o) for o in others]
-        for g in cands:
-            if not any(obb_overlap(f, o) for f in g.fingers for o in obbs):
-                return g, ""
-        return None, "blocked"
-    near = [(o, box_obb(o)) for o in others
-            if np.linalg.norm(np.asarray(o.pos) - np.asarray(box.pos)) < 0.5 * (np.linalg.norm(o.size)
-                                                                                + np.linalg.norm(box.size)) + 0.3]
-    for g in cands:
-        if not any(_hits(f, o, ob) for f in g.fingers for o, ob in near):
-            return g, ""
-    return None, "blocked"
+    return Grasp(T, width, ax, top, width + 2 * params.open_margin, top - zg, 0.0, 0.0, shaped=True)
 
 
 def covering(box: Box, others: list[Box], margin: float = 0.005) -> list[str]:
     """Names of objects that lie above ``box`` and overlap its footprint (they cover it)."""
+    from twin.obb import box_obb, overlap
+
     me = box_obb(box)
     column = OBB(me.centre + np.array([0, 0, 0.5]), me.R, me.half + np.array([-margin, -margin, 0.5]))
-    return [o.name for o in others if o.pos[2] > box.pos[2] and obb_overlap(column, box_obb(o))]
+    return [o.name for o in others if o.pos[2] > box.pos[2] and overlap(column, box_obb(o))]

@@ -5,7 +5,8 @@ degrees of freedom, the gripper is rigid and open (its collision envelope), the 
 mocap boxes moved to the scene's current poses before each plan. Each tick solves
 
     min_v  ‖J_tcp v − e_tcp/dt‖²_W + ‖v − (q_home − q)/dt‖²_w_posture
-    s.t.   joint position limits, |v_i| ≤ v_max_i, distance(tool/forearm, obstacles) ≥ d_min
+    s.t.   joint position limits, |v_i| ≤ v_max_i, distance(tool/forearm, obstacles) ≥ d_min,
+           distance(gripper, shoulder/upper arm/forearm) ≥ d_min (self-collision)
 
 (mink's `FrameTask`, `PostureTask`, `ConfigurationLimit`, `VelocityLimit`,
 `CollisionAvoidanceLimit`, solved with daqp) and integrates ``q += v dt``. Frames: the target is
@@ -27,6 +28,7 @@ from twin.ur_kinematics import JOINT_VEL_LIMIT
 
 STATIC_OBSTACLES = ("table_top", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin_wall_py", "bin_wall_ny")
 MOVING_LINKS = ("upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+SELF_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link")  # the gripper must keep clear of these
 FINGER_GEOM_KEYS = ("finger_", "pad_")
 
 
@@ -71,6 +73,12 @@ class ArmIK:
                             if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] != 0
                             and not any(k in m.geom(g).name for k in FINGER_GEOM_KEYS)]
         self.static_geoms = [m.geom(n).id for n in STATIC_OBSTACLES]
+        # self-collision: the gripper (open, rigid) folding back onto the shoulder / upper arm / forearm
+        arm_near_base = {m.body(ARM_PREFIX + b).id for b in SELF_LINKS}
+        self.self_pairs = ([g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_near_base and m.geom_contype[g]],
+                           [g for g in range(m.ngeom) if m.geom_contype[g] and (
+                               m.body(int(m.geom_bodyid[g])).name.startswith(GRIPPER_PREFIX)
+                               or m.geom_bodyid[g] == grip_root)])
         self.min_distance, self.detection_distance = min_distance, detection_distance
         self._ignore: frozenset[str] = frozenset()
         self._present: list[str] = [o.name for o in objects]
@@ -82,7 +90,7 @@ class ArmIK:
             if name not in self._ignore:
                 obstacles += self._object_geoms[name]
         collision = mink.CollisionAvoidanceLimit(
-            self.model, [(self.robot_geoms, obstacles)],
+            self.model, [(self.robot_geoms, obstacles), self.self_pairs],
             minimum_distance_from_collisions=self.min_distance,
             collision_detection_distance=self.detection_distance)
         return [self.joint_limits, self.velocity, collision]
@@ -123,9 +131,10 @@ class ArmIK:
                 obstacles += self._object_geoms[name]
         best = self.detection_distance
         fromto = np.zeros(6)
-        for g1 in self.robot_geoms:
-            for g2 in obstacles:
-                best = min(best, mujoco.mj_geomDistance(m, d, g1, g2, self.detection_distance, fromto))
+        for group_a, group_b in ((self.robot_geoms, obstacles), self.self_pairs):
+            for g1 in group_a:
+                for g2 in group_b:
+                    best = min(best, mujoco.mj_geomDistance(m, d, g1, g2, self.detection_distance, fromto))
         return float(best)
 
     def solve(self, T_target: np.ndarray, q0: np.ndarray, iters: int = 400, dt: float = 0.02,

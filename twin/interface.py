@@ -9,7 +9,9 @@ Arm conventions (Universal Robots'):
     * pose ``[x, y, z, rx, ry, rz]``: the TCP in the robot *base* frame, metres, and an axis-angle
       rotation vector (rad) — what the controller's ``get_actual_tcp_pose()`` reports;
     * ``move_l``: straight TCP line with a trapezoidal speed profile, defaults 0.25 m/s, 1.2 m/s²;
-    * ``move_j``: joint-space interpolation, defaults 1.05 rad/s, 1.4 rad/s².
+    * ``move_j``: joint-space interpolation, defaults 1.05 rad/s, 1.4 rad/s²;
+    * ``move_until_contact``: a ``move_l`` guarded by the external TCP force (UR's
+      ``moveUntilContact`` with a threshold in N).
 
 Gripper conventions (Robotiq 3-Finger, Modbus register semantics):
     * ``position``, ``speed``, ``force``: integers 0–255 (0 = open, 255 = closed; speed 0–255 ≈
@@ -37,6 +39,7 @@ MAX_JOINT_SPEED = 3.14  # rad/s (pi on every UR5e joint)
 MAX_JOINT_ACCEL = 40.0  # rad/s^2 (ur_rtde's accepted maximum; UR publishes none)
 MAX_TOOL_SPEED = 3.0  # m/s (ur_rtde's accepted maximum for moveL)
 MAX_TOOL_ACCEL = 80.0  # m/s^2 (ur_rtde's accepted maximum for moveL)
+DEFAULT_CONTACT_FORCE = 15.0  # N, resisting force that ends a guarded move (ours; UR's tool_contact has its own)
 
 JOINT_NAMES: tuple[str, ...] = (
     "shoulder_pan_joint",
@@ -65,13 +68,15 @@ class MotionResult:
     """Outcome of one `move_j` / `move_l`. ``ok`` is True iff the target was reached.
 
     ``duration_s`` is the motion's duration in robot time (simulated or real), ``message`` says
-    what happened in words when it failed.
+    what happened in words when it failed. ``contact`` is True when a guarded move
+    (``move_until_contact``) was ended by contact rather than by reaching its goal.
     """
 
     ok: bool
     failure: MotionFailure | None = None
     duration_s: float = 0.0
     message: str = ""
+    contact: bool = False
 
     @staticmethod
     def success(duration_s: float) -> MotionResult:
@@ -84,6 +89,12 @@ class MotionResult:
 
 class MotionRejected(ValueError):
     """A command was refused before anything moved (bad argument, outside the envelope)."""
+
+
+def check_contact_force(force: float) -> None:
+    """The guarded move's threshold must be a positive, finite force (N)."""
+    if not (isinstance(force, int | float | np.floating) and np.isfinite(force) and force > 0):
+        raise MotionRejected(f"contact force threshold must be a positive number of newtons, got {force!r}")
 
 
 @runtime_checkable
@@ -104,6 +115,18 @@ class Arm(Protocol):
         speed: float = DEFAULT_TOOL_SPEED,
         accel: float = DEFAULT_TOOL_ACCEL,
     ) -> MotionResult: ...
+
+    def move_until_contact(
+        self,
+        pose: FloatArray | list[float],
+        speed: float = DEFAULT_TOOL_SPEED,
+        accel: float = DEFAULT_TOOL_ACCEL,
+        force: float = DEFAULT_CONTACT_FORCE,
+    ) -> MotionResult:
+        """A ``move_l`` toward ``pose`` that ends early when the external force on the tool
+        opposing the motion reaches ``force`` (N, > 0); the arm then returns to the point where
+        that contact began (UR's ``moveUntilContact``). ``ok`` either way; ``contact`` says which."""
+        ...
 
     def stop(self) -> None: ...
 

@@ -7,7 +7,9 @@ episode; removed objects are empty slots.
 visible objects' boxes, slots are the detections in the pipeline's order (re-assigned at every
 observation: detections carry no identity). Only what the camera sees exists. Each detection is
 linked to the nearest present true object (within ``match_gate``) — used only to tell the twin
-which object a removal took, and to measure. The target's position is known to the operator:
+which object a removal took, and to measure. The observation carries the segmented cloud (the
+non-table points above the table, base frame) in ``extras["cloud"]``, which grasp planning uses
+as obstacles. The target's position is known to the operator:
 when the camera does not see it, its true box is appended as an extra row (documented choice,
 so a buried target still attracts the planner).
 """
@@ -25,6 +27,20 @@ from twin.interface import Box
 from twin.scene import Scene
 
 SOURCES = ("truth", "perception")
+CLOUD_ABOVE_TABLE = 0.005  # m; cloud points lower than this are table
+OWN_MARGIN = 0.02  # m around an object's estimated box whose points count as the object's own
+
+
+def obstacle_points(cloud: np.ndarray, box: Box, margin: float = OWN_MARGIN) -> np.ndarray:
+    """The cloud's points that are not the object's own: outside its box grown by ``margin``
+    (perceived boxes are partial, so its own points may stick out a little)."""
+    from twin.transforms import quat_to_matrix
+
+    if len(cloud) == 0:
+        return cloud
+    local = (cloud - np.asarray(box.pos)) @ quat_to_matrix(box.quat)
+    inside = np.all(np.abs(local) <= 0.5 * np.asarray(box.size) + margin, axis=1)
+    return cloud[~inside]
 
 
 @dataclass
@@ -122,7 +138,9 @@ class Observer:
         boxes: list[Box | None] = list(dets) + [None] * (self.n_max - len(dets))
         names += [None] * (self.n_max - len(names))
         t = names.index(target) if target in names else None
-        return Observation(observation(feats, mask), boxes, names, t)
+        pts = result.points.reshape(-1, 3)
+        cloud = pts[np.isfinite(pts).all(axis=1) & (pts[:, 2] > physics.TABLE_TOP_Z + CLOUD_ABOVE_TABLE)]
+        return Observation(observation(feats, mask), boxes, names, t, {"cloud": cloud})
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from twin.env import RemovalEnv
-from twin.grasp import covering, plan_grasp
+from twin.grasp import covering
+from twin.grasp_rank import plan_grasp
 from twin.interface import Box
 from twin.observe import Observation
 

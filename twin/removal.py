@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
+from twin.grasp import Grasp
 from twin.interface import Box
 from twin.scene import Scene
-from twin.skill import SkillParams, SkillResult, remove_object
+from twin.skill import Predictor, Reobserve, SkillParams, SkillResult, remove_object
 
 MODES = ("physical", "delete")
 REWARD_DISTURBANCE_WEIGHT = 0.1
@@ -45,6 +46,9 @@ class RemovalOutcome:
     wall_time_s: float = 0.0
     message: str = ""
     measured: str = "ground-truth centroids of the other objects before the removal and after they settle again"
+    attempts: int = 0  # grasp candidates the skill tried (physical)
+    pushed: bool = False  # the skill pushed something first
+    prediction: dict[str, Any] | None = None  # what predict-before-act said, and whether it matched
 
     @property
     def reward(self) -> float:
@@ -89,9 +93,12 @@ def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle
 
 def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | None = None,
                     others: list[Box] | None = None, params: SkillParams | None = None,
-                    moved_threshold: float = 0.01, settle_s: float = 3.0) -> tuple[RemovalOutcome, SkillResult]:
+                    moved_threshold: float = 0.01, settle_s: float = 3.0, cloud: Any = None,
+                    predictor: Predictor | None = None, reobserve: Reobserve | None = None,
+                    candidates: list[Grasp] | None = None) -> tuple[RemovalOutcome, SkillResult]:
     """Run the removal skill on the twin. ``box``/``others`` are the estimates the skill plans
-    with (ground truth when omitted)."""
+    with (ground truth when omitted); ``cloud``, ``predictor``, ``reobserve`` and ``candidates``
+    go to `twin.skill.remove_object`."""
     scene.check_object(name)
     t_wall, t_sim = time.perf_counter(), scene.time
     box = box if box is not None else scene.true_boxes([name])[0]
@@ -99,7 +106,8 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | 
     before = {n: scene.pos(n) for n in scene.present if n != name}
     arm.ignore = {name}
     try:
-        res = remove_object(arm, gripper, box, others, params, track=lambda: scene.pos(name))
+        res = remove_object(arm, gripper, box, others, params, track=lambda: scene.pos(name), cloud=cloud,
+                            predictor=predictor, reobserve=reobserve, candidates=candidates)
     finally:
         arm.ignore = set()
     if res.success:  # released over the bin: it must land in it

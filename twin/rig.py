@@ -10,12 +10,13 @@ import numpy as np
 from twin.errors import UsageError
 from twin.grasp import top_z
 from twin.interface import Box, GripperCommand, GripperMode
+from twin.predict import PredictParams, TwinPredictor, shadow_rig
 from twin.removal import MODES, RemovalOutcome, remove_delete, remove_physical
 from twin.scenarios import Scenario, make_scenario
 from twin.scene import Scene
 from twin.sim_arm import SimArm
 from twin.sim_gripper import SimGripper
-from twin.skill import SkillParams, SkillResult
+from twin.skill import Reobserve, SkillParams, SkillResult
 
 
 @dataclass
@@ -69,12 +70,34 @@ class Rig:
         return self.remove(self.top_object(), mode)
 
     def remove(self, name: str, mode: str = "physical", box: Box | None = None, others: list[Box] | None = None,
-               params: SkillParams | None = None, moved_threshold: float = 0.01) -> RemovalOutcome:
-        """Remove ``name`` in ``mode`` (``physical`` or ``delete``) and report the outcome."""
+               params: SkillParams | None = None, moved_threshold: float = 0.01, predict: PredictParams | None = None,
+               cloud: np.ndarray | None = None, reobserve: Reobserve | None = None) -> RemovalOutcome:
+        """Remove ``name`` in ``mode`` (``physical`` or ``delete``) and report the outcome.
+        ``box``/``others``: the estimates the skill plans with (ground truth when omitted);
+        ``predict``: try the best candidates on a twin first (`twin.predict`)."""
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
         if mode == "delete":
             return remove_delete(self.scene, name, moved_threshold)
+        box = box if box is not None else self.scene.true_boxes([name])[0]
+        others = others if others is not None else self.scene.true_boxes([n for n in self.scene.present if n != name])
+        predictor = None
+        if predict is not None:
+            twin, target = (self, name) if predict.mode == "snapshot" else (
+                shadow_rig([box, *others], self.arm.actual_q()), box.name)
+            predictor = TwinPredictor(twin, target, box, others, params or SkillParams(), predict, moved_threshold)
         outcome, self.last_skill = remove_physical(self.scene, self.arm, self.gripper, name, box, others, params,
-                                                   moved_threshold)
+                                                   moved_threshold, cloud=cloud, predictor=predictor,
+                                                   reobserve=reobserve)
+        skill = self.last_skill
+        outcome.attempts = len(skill.attempts)
+        outcome.pushed = skill.push is not None
+        if skill.prediction is not None:
+            pred = dict(skill.prediction)
+            pred.pop("wall_s", None)  # outcome records stay deterministic; the wall time is in last_skill
+            guess = pred.get("predicted") or {}
+            pred["match"] = bool(guess) and guess.get("success") == outcome.success
+            pred["disturbance_error_m"] = (abs(guess["disturbance_m"] - outcome.disturbance_m)
+                                           if guess and outcome.success and guess.get("success") else None)
+            outcome.prediction = pred
         return outcome

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twin import interface as itf
+from twin.contact import tool_geoms
 from twin.ik import ArmIK
 from twin.interface import MotionFailure, MotionRejected, MotionResult
 from twin.profiles import joint_trajectory, trapezoid
@@ -80,6 +81,7 @@ class SimArm:
         self.last_plan: Plan | None = None
         self.executed: list[tuple[float, Plan]] = []  # (start sim time, plan) of every motion run
         self.ik_time_s = 0.0  # wall time spent planning (for benchmarks)
+        self.tool = tool_geoms(scene.model, scene.gripper_prefix)  # geoms whose contacts load the TCP
         scene.controllers.append(self.update)
 
     # ---- state ----------------------------------------------------------------------------
@@ -121,7 +123,7 @@ class SimArm:
         qs = np.array([q_at(k * duration / n) for k in range(n + 1)])
         plan = Plan(duration / n if duration > 0 else self.control_dt, qs)
         plan.tcp_path = np.array([self.ik.tcp(x)[:3, 3] for x in qs[:: max(1, n // 50)]])
-        return self._execute(plan, self.ik.tcp(q))
+        return self.execute(plan, self.ik.tcp(q))
 
     def move_j_pose(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_JOINT_SPEED,
                     accel: float = itf.DEFAULT_JOINT_ACCEL) -> MotionResult:
@@ -150,7 +152,7 @@ class SimArm:
         plan_or_fail = self.plan_line(pose_to_T(pose), speed, accel)
         if isinstance(plan_or_fail, MotionResult):
             return plan_or_fail
-        return self._execute(plan_or_fail, pose_to_T(pose))
+        return self.execute(plan_or_fail, pose_to_T(pose))
 
     def plan_line(self, T_goal: np.ndarray, speed: float, accel: float) -> Plan | MotionResult:
         """Kinematic plan of a straight TCP line from the commanded pose to ``T_goal``."""
@@ -196,27 +198,66 @@ class SimArm:
         finally:
             self.ik_time_s += time.perf_counter() - t_wall
 
-    def _execute(self, plan: Plan, T_goal: np.ndarray) -> MotionResult:
-        sc = self.scene
+    def move_until_contact(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_TOOL_SPEED,
+                           accel: float = itf.DEFAULT_TOOL_ACCEL, force: float = itf.DEFAULT_CONTACT_FORCE
+                           ) -> MotionResult:
+        """A straight line that stops on contact (`twin.guarded`): ``ok`` when the goal or a
+        resisting force of ``force`` N ended it; ``contact`` says which."""
+        from twin.guarded import guarded_line
+
+        pose = np.asarray(pose, float)
+        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            raise MotionRejected(f"move_until_contact needs a pose [x, y, z, rx, ry, rz], got {pose.tolist()}")
+        _check_speed(speed, accel, itf.MAX_TOOL_SPEED, itf.MAX_TOOL_ACCEL, "m")
+        itf.check_contact_force(force)
+        return guarded_line(self, pose, speed, accel, force)
+
+    def actual_tcp_force(self) -> np.ndarray:
+        """External wrench on the tool ``[Fx, Fy, Fz, 0, 0, 0]`` (N, base frame; torques not
+        modelled), as the controller's ``actual_TCP_force``."""
+        from twin.contact import external_force
+
+        return np.concatenate([external_force(self.scene.model, self.scene.data, self.tool), np.zeros(3)])
+
+    # ---- execution ------------------------------------------------------------------------
+    def begin(self, plan: Plan) -> None:
+        """Start streaming ``plan`` to the servos (the physics is stepped by the caller)."""
         self.last_plan = plan
-        t_start = sc.time
-        self.executed.append((t_start, plan))
-        self._plan, self._t0 = plan, sc.time
-        steps = int(np.ceil(plan.duration / sc.model.opt.timestep))
-        sc.step(steps)
+        self.executed.append((self.scene.time, plan))
+        self._plan, self._t0 = plan, self.scene.time
+
+    def hold(self) -> None:
+        """Stop streaming and hold the measured joints (after a contact)."""
+        self._plan = None
+        self.q_cmd = self.actual_q()
+
+    def end(self, plan: Plan) -> None:
         self._plan = None
         self.q_cmd = plan.q[-1].copy()
-        # Wait for the servos to converge on the goal (bounded).
+
+    def converged(self, T_goal: np.ndarray) -> bool:
+        gap = float(np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3]))
+        return gap < self.settle_tol and float(np.max(np.abs(self.scene.data.qvel[self.scene.arm_dofadr]))) < 0.01
+
+    def finish(self, T_goal: np.ndarray, t_start: float) -> MotionResult:
+        """Wait (bounded) for the servos to converge on the goal, then judge the motion."""
+        sc = self.scene
         t_end = sc.time + self.settle_max_s
-        while sc.time < t_end:
-            gap = float(np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3]))
-            if gap < self.settle_tol and np.max(np.abs(sc.data.qvel[sc.arm_dofadr])) < 0.01:
-                break
+        while sc.time < t_end and not self.converged(T_goal):
             sc.step(5)
         err = float(np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3]))
         rot = orientation_error(self.T_base_tcp()[:3, :3], T_goal[:3, :3])
         duration = sc.time - t_start
         if err > 0.005 or rot > np.radians(2.0):
+            self.hold()  # as a UR after a protective stop: the target becomes where the arm is
             msg = f"TCP blocked {err * 1000:.1f} mm / {np.degrees(rot):.1f}° from the goal"
             return MotionResult.failed(MotionFailure.COLLISION, msg, duration)
         return MotionResult.success(duration)
+
+    def execute(self, plan: Plan, T_goal: np.ndarray) -> MotionResult:
+        sc = self.scene
+        t_start = sc.time
+        self.begin(plan)
+        sc.step(int(np.ceil(plan.duration / sc.model.opt.timestep)))
+        self.end(plan)
+        return self.finish(T_goal, t_start)

@@ -1,50 +1,56 @@
 """The removal skill, written once against the action interface (`Arm`, `Gripper`).
 
-Sequence (all poses ``[x, y, z, rx, ry, rz]`` in the base frame):
+1. **Rank** the object's pinch candidates from what the robot knows — its estimated box, the
+   other boxes and, when given, the point cloud (`twin.grasp_rank.rank_grasps`): fingers may
+   shove neighbours that yield, a candidate retreats to a shallower pinch where a finger would
+   land on something, covered objects have none.
+2. **Push** when none is feasible (``push`` params set): a short straight shove of a neighbour
+   or of the object with closed fingers, chosen to open the most clearance (`twin.push`), then
+   the boxes are observed again (``reobserve``; else the pushed box is assumed to have moved by
+   the push) and the candidates re-ranked. Nothing feasible after that: ``infeasible``.
+3. **Predict** (``predictor`` given): the best few candidates are tried on a copy of the world
+   and ordered by the predicted outcome (success first, then least disturbance); the skill
+   then executes in that order (`twin.predict`).
+4. **Try** the candidates in order (`twin.pick.try_pick`), at most ``max_attempts`` that reach
+   the object: a descent stopped by contact backs out and moves on to the next candidate, an
+   unreachable pre-grasp is skipped; anything else ends the removal with its reason.
+5. **Carry** the held object to the bin and release it (`twin.pick.carry_to_bin`).
 
-1. plan a top-down pinch from the object's estimated box (`twin.grasp.plan_grasp`), checking
-   the finger volumes against the other boxes — ``infeasible`` without any motion if none fits;
-2. open the pinch to the object's width plus a margin per side (not wider: the fingers must fit
-   into the gaps between neighbours), rise to the pre-grasp height if below it, ``move_l`` across
-   to the pre-grasp ``approach`` above the object, descend;
-3. close with ``force``; the gripper's own object detection must report contact (else
-   ``grasp_missed``);
-4. lift ``lift`` straight up (halved down to 5 cm when out of reach, e.g. the top of a tall
-   stack); the object must still be held (gripper status, and the optional
-   ``track`` callable — ground truth in the twin — must see it rise with the TCP, else
-   ``dropped``);
-5. carry over the bin, open, and return to the pre-grasp height above the bin.
-
-Transits (to the pre-grasp, over the bin) fall back to ``move_j_pose`` — UR's movej with a pose
-target — when the arm offers it and the straight line cannot be followed.
-
-A motion that fails returns ``unreachable`` / ``collision`` with the arm's message. The same
-function runs on `SimArm`/`SimGripper` and on `URArm`/`Robotiq3F`.
+The same function runs on `SimArm`/`SimGripper` and on `URArm`/`Robotiq3F`; everything it
+tried is in the `SkillResult`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from twin.grasp import Grasp, GraspParams, plan_grasp
-from twin.interface import Arm, Box, Gripper, GripperMode, MotionFailure, MotionResult
+from twin.errors import UsageError
+from twin.grasp import Grasp, GraspParams, top_z
+from twin.grasp_rank import RankWeights, rank_grasps
+from twin.interface import DEFAULT_CONTACT_FORCE, Arm, Box, Gripper, GripperMode
+from twin.pick import BLOCKED, PICKED, SKIPPED, carry_to_bin, try_pick
+from twin.push import PushParams, apply_push, execute_push, plan_push
 from twin.sim_gripper import pinch_gap_to_position
-from twin.transforms import T_to_pose
+from twin.transforms import T_to_pose, rotvec_to_matrix
 
-MIN_LIFT = 0.05  # m; the shortest lift tried when the full one is out of reach
-CARRY_MAX_Z = 0.35  # m (base frame); the bin is not reachable higher up (0.65 m above the table)
+MAX_SKIPPED = 8  # unreachable candidates passed over before the removal gives up
+PILE_RADIUS = 0.5  # m; objects this close (horizontally) count for the transit height
 
 
 @dataclass(frozen=True)
 class SkillParams:
-    approach: float = 0.10  # m above the grasp for the pre-grasp
+    approach: float = 0.10  # m back along the approach for the pre-grasp
     lift: float = 0.20  # m straight up after closing
     speed: float = 0.25  # m/s (UR default)
     accel: float = 1.2  # m/s^2 (UR default)
-    approach_speed: float = 0.10  # m/s for the last descent and the first lift
+    approach_speed: float = 0.10  # m/s for the guarded descent and the first lift
+    contact_force: float = DEFAULT_CONTACT_FORCE  # N that stops the descent
+    clearance_z: float = 0.03  # m, finger tips (and a lifted object) above the pile during transits
+    max_attempts: int = 3  # candidates that may reach the object in one removal
     close_speed: int = 128  # 0..255
     close_force: int = 100  # 0..255 (~33 N)
     open_position: int = 0  # fully open, for the release
@@ -52,125 +58,116 @@ class SkillParams:
     rise_tol: float = 0.02  # m; the object must follow the TCP's lift within this
     drop_pose: tuple[float, ...] = (0.08, -0.60, 0.05, np.pi, 0.0, 0.0)  # TCP over the bin
     grasp: GraspParams = field(default_factory=GraspParams)
+    weights: RankWeights = field(default_factory=RankWeights)
+    push: PushParams | None = field(default_factory=PushParams)  # None: never push
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.contact_force) and self.contact_force > 0):
+            raise UsageError(f"contact force must be > 0 N, got {self.contact_force!r}")
+        if self.max_attempts < 1:
+            raise UsageError(f"max_attempts must be at least 1, got {self.max_attempts}")
 
 
 @dataclass
 class SkillResult:
     success: bool
-    reason: str = ""  # "", infeasible, unreachable, grasp_missed, dropped, collision
+    reason: str = ""  # "", infeasible, unreachable, descent_blocked, grasp_missed, dropped, collision
     message: str = ""
-    grasp: Grasp | None = None
+    grasp: Grasp | None = None  # the candidate that was executed last
     tcp_waypoints: list[np.ndarray] = field(default_factory=list)
+    attempts: list[dict[str, Any]] = field(default_factory=list)  # per candidate tried: rank, status, reason
+    candidates: int = 0  # feasible candidates after ranking
+    push: dict[str, Any] | None = None  # the push executed, if any
+    prediction: dict[str, Any] | None = None  # what the predictor said (twin.predict)
 
 
-def _fail_reason(res: MotionResult) -> str:
-    if res.failure in (MotionFailure.COLLISION, MotionFailure.PROTECTIVE_STOP):
-        return "collision"
-    return "unreachable"
+Predictor = Callable[[list[Grasp]], tuple[list[Grasp], dict[str, Any]]]
+Reobserve = Callable[[], tuple[Box, list[Box]]]
+
+
+def tcp_yaw(pose: np.ndarray) -> float:
+    R = rotvec_to_matrix(pose[3:])
+    return float(np.arctan2(R[1, 0], R[0, 0]))
 
 
 def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], params: SkillParams | None = None,
-                  track: Callable[[], np.ndarray] | None = None,
-                  on_phase: Callable[[str], None] | None = None) -> SkillResult:
-    """Pick ``box`` out of the pile and drop it in the bin (see the module docstring)."""
+                  track: Callable[[], np.ndarray] | None = None, on_phase: Callable[[str], None] | None = None,
+                  cloud: np.ndarray | None = None, predictor: Predictor | None = None,
+                  reobserve: Reobserve | None = None, candidates: list[Grasp] | None = None) -> SkillResult:
+    """Pick ``box`` out of the pile and drop it in the bin (see the module docstring).
+    ``candidates`` (ranked, feasible) replaces step 1: the skill tries exactly those."""
     p = params or SkillParams()
-    tcp_now = arm.actual_tcp_pose()
-    grasp, why = plan_grasp(box, others, p.grasp, ref_yaw=_tcp_yaw(tcp_now))
-    if grasp is None:
-        return SkillResult(False, "infeasible", f"no pinch grasp: {why}")
-    result = SkillResult(False, grasp=grasp)
-    T = grasp.T_base_tcp
-    pre = T.copy()
-    pre[2, 3] += p.approach
-    lifted = T.copy()
-    lifted[2, 3] += p.lift
-    result.tcp_waypoints = [T_to_pose(x) for x in (pre, T, lifted)]
 
     def phase(name: str) -> None:
         if on_phase is not None:
             on_phase(name)
 
-    def move(T_target: np.ndarray, speed: float) -> MotionResult:
-        return arm.move_l(T_to_pose(T_target), speed, p.accel)
+    if candidates is not None:
+        ranked = list(candidates)
+    else:
+        ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
+    feasible = [g for g in ranked if g.feasible]
+    result = SkillResult(False, candidates=len(feasible))
+    if not feasible and p.push is not None:
+        push = plan_push(box, others, p.push, p.grasp)
+        if push is not None:
+            _ready(gripper)
+            phase("push")
+            res = execute_push(arm, gripper, push, p)
+            result.push = push.to_json() | {"ok": res.ok, "message": res.message}
+            if not res.ok:
+                return _failed(result, "push_failed", res.message)
+            box, others = reobserve() if reobserve is not None else apply_push(push, box, others)
+            ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
+            feasible = [g for g in ranked if g.feasible]
+            result.candidates = len(feasible)
+    if not feasible:
+        why = ranked[0].reason if ranked else "too_wide"
+        pushed = " after a push" if result.push else ""
+        return _failed(result, "infeasible", f"no pinch grasp{pushed}: {why}")
+    if predictor is not None:
+        feasible, result.prediction = predictor(feasible)
+    _ready(gripper)
+    pile_top = max((top_z(o) for o in others if np.linalg.norm(np.asarray(o.pos)[:2] - box.pos[:2]) < PILE_RADIUS),
+                   default=p.grasp.table_z)
+    bottom = float(box.pos[2]) - (top_z(box) - float(box.pos[2]))
+    skipped = reached = 0
+    for rank, g in enumerate(feasible):
+        if reached >= p.max_attempts or skipped >= MAX_SKIPPED:
+            break
+        result.grasp = g
+        status, reason, message = try_pick(arm, gripper, g, p, track, phase, pile_top,
+                                           float(g.T_base_tcp[2, 3]) - bottom)
+        result.attempts.append({"rank": rank, "status": status, "reason": reason, "depth_m": g.depth,
+                                "tilt_deg": float(np.degrees(g.tilt)), "pushes": dict(g.pushes)})
+        if status == SKIPPED:
+            skipped += 1
+            continue
+        reached += 1
+        if status == BLOCKED:
+            continue
+        if status != PICKED:
+            return _failed(result, reason, message)
+        pre = g.T_base_tcp.copy()
+        pre[:3, 3] -= p.approach * g.approach
+        result.tcp_waypoints = [T_to_pose(pre), T_to_pose(g.T_base_tcp)]
+        reason, message = carry_to_bin(arm, gripper, p, phase)
+        if reason:
+            return _failed(result, reason, message)
+        result.success = True
+        return result
+    last = result.attempts[-1] if result.attempts else {"reason": "unreachable"}
+    return _failed(result, str(last["reason"]), f"{len(result.attempts)} candidates tried, none held")
 
+
+def _ready(gripper: Gripper) -> None:
     status = gripper.status()
     if not status.ready:
         gripper.activate()
-    if status.mode != GripperMode.PINCH:
+    if gripper.status().mode != GripperMode.PINCH:
         gripper.set_mode(GripperMode.PINCH)
-    phase("approach")
-    pre_open = p.gap_to_position(grasp.open_gap)
-    gripper.move(pre_open, 255, p.close_force, wait=False)
-    now = np.asarray(arm.actual_tcp_pose(), float)
-    res = MotionResult.success(0.0)
-    if now[2] < pre[2, 3] - 1e-3:  # rise first: a straight line up-and-over could sweep the pile
-        res = arm.move_l([now[0], now[1], pre[2, 3], *now[3:]], p.speed, p.accel)
-    if res.ok:
-        res = move(pre, p.speed)
-    transit = getattr(arm, "move_j_pose", None)  # UR's movej to a pose, where the arm offers it
-    if not res.ok and res.failure == MotionFailure.UNREACHABLE and transit is not None:
-        res = transit(T_to_pose(pre))  # a line that cannot be followed (e.g. near the elbow singularity)
-    if not res.ok:
-        return _failed(result, _fail_reason(res), res.message)
-    gripper.move(pre_open, 255, p.close_force, wait=True)
-    phase("descend")
-    res = move(T, p.approach_speed)
-    if not res.ok:
-        move(pre, p.approach_speed)
-        return _failed(result, _fail_reason(res), res.message)
-    phase("close")
-    st = gripper.move(255, p.close_speed, p.close_force, wait=True)
-    if not st.object_held:
-        gripper.move(p.open_position, 255, p.close_force, wait=True)
-        move(pre, p.approach_speed)
-        return _failed(result, "grasp_missed", f"gripper reports no object (detection {st.detection})")
-    z0 = track()[2] if track is not None else None
-    phase("lift")
-    lift = p.lift
-    res = move(lifted, p.approach_speed)
-    while not res.ok and res.failure == MotionFailure.UNREACHABLE and lift > MIN_LIFT:
-        lift = max(lift / 2, MIN_LIFT)  # near the top of the reach (a tall stack): lift less
-        lifted = T.copy()
-        lifted[2, 3] += lift
-        res = move(lifted, p.approach_speed)
-    if not res.ok:
-        return _failed(result, _fail_reason(res), res.message)
-    result.tcp_waypoints[2] = T_to_pose(lifted)
-    st = gripper.status()
-    if not st.object_held:
-        return _failed(result, "dropped", "gripper lost the object during the lift")
-    if track is not None and z0 is not None:
-        rise = track()[2] - z0
-        if rise < lift - p.rise_tol:
-            return _failed(result, "dropped", f"object rose {rise * 100:.1f} cm of the TCP's {lift * 100:.0f} cm")
-    phase("carry")
-    drop = np.array(p.drop_pose, float)
-    above_drop = drop.copy()
-    above_drop[2] = max(drop[2], min(lifted[2, 3], CARRY_MAX_Z))
-    transit = getattr(arm, "move_j_pose", None)
-    res = arm.move_l(above_drop, p.speed, p.accel)
-    if not res.ok and res.failure == MotionFailure.UNREACHABLE and transit is not None:
-        res = transit(above_drop)
-    if not res.ok:
-        return _failed(result, _fail_reason(res), res.message)
-    res = arm.move_l(drop, p.speed, p.accel)
-    if not res.ok:
-        return _failed(result, _fail_reason(res), res.message)
-    phase("release")
-    gripper.move(p.open_position, 255, p.close_force, wait=True)
-    phase("retreat")
-    arm.move_l(above_drop, p.speed, p.accel)
-    result.success = True
-    return result
 
 
 def _failed(result: SkillResult, reason: str, message: str) -> SkillResult:
     result.success, result.reason, result.message = False, reason, message
     return result
-
-
-def _tcp_yaw(pose: np.ndarray) -> float:
-    from twin.transforms import rotvec_to_matrix
-
-    R = rotvec_to_matrix(pose[3:])
-    return float(np.arctan2(R[1, 0], R[0, 0]))

@@ -30,6 +30,7 @@ import numpy as np
 
 from twin.errors import UsageError
 from twin.interface import (
+    DEFAULT_CONTACT_FORCE,
     DEFAULT_JOINT_ACCEL,
     DEFAULT_JOINT_SPEED,
     DEFAULT_TOOL_ACCEL,
@@ -37,6 +38,7 @@ from twin.interface import (
     FloatArray,
     MotionFailure,
     MotionResult,
+    check_contact_force,
 )
 from twin.transforms import T_to_pose, matrix_to_rotvec, pose_to_T, rotvec_to_matrix
 from twin.ur_kinematics import JOINT_LOWER, JOINT_UPPER, fk_dh_frames
@@ -184,6 +186,15 @@ class KinematicArmEmulator:
         if self.solve_ik(T1, self._q) is None:
             return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK solution for {pose}")
         return self._run(total, x, length, at)
+
+    def move_until_contact(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
+                           accel: float = DEFAULT_TOOL_ACCEL, force: float = DEFAULT_CONTACT_FORCE) -> MotionResult:
+        """Nothing is ever touched by an arm without physics: a guarded move is a ``move_l``."""
+        check_contact_force(force)
+        return self.move_l(pose, speed, accel)
+
+    def actual_tcp_force(self) -> FloatArray:
+        return np.zeros(6)
 
     def solve_ik(self, T_target: FloatArray, q_seed: FloatArray) -> FloatArray | None:
         """Joint angles reaching ``T_base_tcp = T_target`` near ``q_seed`` (see `ik_dls`)."""

@@ -47,7 +47,8 @@ SYNC_S = 0.002  # one controller cycle
 READY, DONE = 1, 2
 MOVEJ, MOVEJ_IK, MOVEL, MOVEL_FK = 1, 2, 3, 4
 STOPL, STOPJ, STOP_SCRIPT = 33, 34, 255
-NO_OPS = {8, 17, 20, 21, 35}  # zero_ftsensor, set_payload, force damping/gain, set_watchdog
+ZERO_FTSENSOR = 8
+NO_OPS = {17, 20, 21, 35}  # set_payload, force damping/gain, set_watchdog
 _OFFSET = re.compile(r"global reg_offset_(int|float)\s*=\s*(?:#[^\n]*\n)?\s*(\d+)")
 
 
@@ -146,6 +147,8 @@ class ControlScript:
             self._move_cmd(cmd)
         elif cmd in (STOPL, STOPJ):
             self._stop_async_move()
+        elif cmd == ZERO_FTSENSOR:
+            self.c.zero_ft_sensor()
         elif cmd == 29:  # set_tcp
             self.c.set_tcp(self._in_float(0, 6))
         elif cmd == 31:  # protective_stop

@@ -12,7 +12,9 @@ It serves
 
 A sampler thread reads the backend at ``state_rate_hz`` (the controller's 500 Hz cycle)
 under ``lock`` and publishes one consistent snapshot; RTDE streams read that snapshot, so they
-never wait for the backend. Velocities: the backend's ``actual_qd()`` when it has one, else
+never wait for the backend. ``actual_TCP_force`` is the backend's ``actual_tcp_force()`` (the
+twin's contact wrench on the tool; zero for an arm without physics) less the offset taken by
+``zero_ftsensor()``. Velocities: the backend's ``actual_qd()`` when it has one, else
 the finite difference of ``q`` over the sampler period; the TCP speed is the finite
 difference of the TCP pose (linear m/s, angular rad/s as a rotation-vector rate in base).
 
@@ -102,6 +104,7 @@ class URControllerEmulator:
         self.runtime_state = RuntimeState.STOPPED
         self.protective_stop_time = 0.0
         self.payload = 0.0
+        self.ft_offset = np.zeros(6)  # zero_ftsensor(): the wrench subtracted from actual_TCP_force
         self.T_flange_tcp = np.eye(4)
         self.messages: list[str] = []  # textmsg() and runtime errors, in order
         self._regs: dict[str, Any] = {}  # input registers, written by RTDE clients
@@ -188,6 +191,8 @@ class URControllerEmulator:
             pose = np.asarray(self.arm.actual_tcp_pose(), dtype=np.float64)
             qd_fn = getattr(self.arm, "actual_qd", None)
             qd = np.asarray(qd_fn(), dtype=np.float64) if qd_fn else None
+            f_fn = getattr(self.arm, "actual_tcp_force", None)
+            wrench = np.asarray(f_fn(), dtype=np.float64) if f_fn else np.zeros(6)
         prev = self._snapshot
         dt = now - prev["timestamp"] if prev else 0.0
         if qd is None:
@@ -213,6 +218,7 @@ class URControllerEmulator:
             "actual_main_voltage": 48.0, "actual_robot_voltage": 48.0,
             "joint_temperatures": [30.0] * 6, "tool_output_voltage": 24,
             "actual_execution_time": 0.1,
+            "actual_TCP_force": (wrench - self.ft_offset).tolist(),
             **outputs,
         }
 
@@ -228,6 +234,11 @@ class URControllerEmulator:
             return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "protective stop",
                                        result.duration_s)
         return result
+
+    def zero_ft_sensor(self) -> None:
+        """URScript ``zero_ftsensor()``: the wrench now reads zero from here on."""
+        snap = self._snapshot.get("actual_TCP_force")
+        self.ft_offset = self.ft_offset + np.asarray(snap if snap is not None else np.zeros(6), dtype=np.float64)
 
     def set_tcp(self, pose: FloatArray) -> None:
         self.T_flange_tcp = pose_to_T(pose)
