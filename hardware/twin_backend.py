@@ -93,7 +93,7 @@ class TwinArm:
         self.scene: Scene = arm.scene
         self.active = threading.Event()  # a motion owns the physics
         self._stop = threading.Event()
-        self.on_collision: Callable[[], None] | None = None
+        self.on_collision: Callable[[str], None] | None = None  # gets the motion's message
         self.lose_object_at_next_lift = False
         self.lost: list[str] = []  # objects deleted by the fault injection
 
@@ -155,7 +155,7 @@ class TwinArm:
         finally:
             self.active.clear()
         if result.failure == MotionFailure.COLLISION and self.on_collision is not None:
-            self.on_collision()
+            self.on_collision(result.message)
         return result
 
     def _check(self) -> None:

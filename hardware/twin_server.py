@@ -91,7 +91,7 @@ class TwinServer:
                                 script_port=cfg.script_port)
         self.controller = URControllerEmulator(self.arm, self.lock, ctrl)  # type: ignore[arg-type]
         self.controller.rtde.accepted_versions = tuple(cfg.rtde_versions)
-        self.arm.on_collision = self.controller.protective_stop
+        self.arm.on_collision = self._collided
         self.gripper = ModbusGripperServer(self.rig.gripper, cfg.host, cfg.modbus_port, self.lock)
         self.state = TwinStateServer(self._state_request, cfg.host, cfg.state_port)
         self.binned: list[str] = []
@@ -219,6 +219,11 @@ class TwinServer:
 
     def gripper_offline(self, offline: bool = True) -> None:
         self.gripper.set_offline(offline)
+
+    def _collided(self, message: str) -> None:
+        """A motion the twin found blocked: the controller's protective stop, with the reason."""
+        self.controller.messages.append(f"protective stop: {message}")
+        self.controller.protective_stop()
 
     def unlock_protective_stop(self) -> bool:
         return self.controller.unlock_protective_stop()

@@ -97,6 +97,24 @@ class EvalConfig:
     objects: int | None = None
     ycb_dir: str | None = None  # for ``ycb:<target kind>`` scenarios
     feasibility: bool = True  # offer policies only what the removal skill can grasp
+    predict: int = 0  # physical: grasp candidates tried on a twin before acting (0: off)
+    predict_mode: str = "snapshot"  # snapshot (the twin's own physics) or shadow (a twin from the boxes)
+    push: bool = True  # physical: the skill may push when nothing is graspable
+    push_length: float = 0.04  # m
+    contact_force: float = 15.0  # N, guarded descent threshold
+
+    def skill(self) -> Any:
+        """The removal skill's parameters for physical episodes (`twin.skill.SkillParams`)."""
+        from twin.push import PushParams
+        from twin.skill import SkillParams
+
+        return SkillParams(contact_force=self.contact_force,
+                           push=PushParams(length=self.push_length) if self.push else None)
+
+    def predictor(self) -> Any:
+        from twin.predict import PredictParams
+
+        return PredictParams(candidates=self.predict, mode=self.predict_mode) if self.predict > 0 else None
 
 
 @dataclass(frozen=True)
@@ -143,7 +161,7 @@ def run_task(task: Task) -> dict[str, Any]:
         if _WORKER.get("env") is None:
             opts = {"ycb_dir": cfg.ycb_dir} if cfg.ycb_dir else {}
             _WORKER["env"] = RemovalEnv(mode=cfg.mode, source=cfg.source, max_steps=cfg.max_steps,
-                                        scenario_options=opts)
+                                        scenario_options=opts, skill=cfg.skill(), predict=cfg.predictor())
         env = _WORKER["env"]
         needs_critic = task.policy in ("clutternav", "conservative")
         policy = make_policy(task.policy, _critic(cfg) if needs_critic else None, env)
@@ -217,6 +235,14 @@ def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, 
                     "failures": failures,
                     "episode_time_mean_s": _mean_std([r["wall_time_s"] for r in ok])[0],
                     "sim_time_mean_s": _mean_std([r["sim_time_s"] for r in ok])[0],
+                    "moved_far_mean": _mean_std([r.get("moved_far", 0) for r in ok])[0],
+                    "stuck": sum(r.get("end") == "stuck" for r in ok),
+                    "capped": sum(r.get("end") == "cap" for r in ok),
+                    "pushes": sum(r.get("pushes", 0) for r in ok),
+                    "predictions": sum(r.get("predictions", 0) for r in ok),
+                    "prediction_match_rate": (sum(r.get("prediction_matches", 0) for r in ok)
+                                              / max(sum(r.get("predictions", 0) for r in ok), 1)
+                                              if any(r.get("predictions") for r in ok) else math.nan),
                     "seeds": sorted({r["scenario_seed"] for r in rs}),
                 }
             )

@@ -36,7 +36,15 @@ CSV_FIELDS = (
     "grasp_success_rate",
     "episode_time_mean_s",
     "sim_time_mean_s",
+    "moved_far_mean",
+    "stuck",
+    "capped",
+    "pushes",
+    "predictions",
+    "prediction_match_rate",
 )
+# The paper's hardware table (real UR5e + 3F, 5 trials per setting): removals, objects moved > 5 cm.
+PAPER_HARDWARE = {"hw_surface": (1.0, 0.0), "hw_occluded": (6.67, 0.5), "hw_perimeter": (5.25, 0.25)}
 
 
 def _pm(m: float, s: float, digits: int) -> str:
@@ -54,6 +62,12 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
         f"Trials per cell: {cfg.trials}; scenario seeds {cfg.seed0}..{cfg.seed0 + cfg.trials - 1} (the same for every "
         f"policy); step cap {cfg.max_steps}; crashed trials: {failed}.\n\n"
     )
+    if cfg.mode == "physical":
+        push = f"pushes of {cfg.push_length * 100:g} cm when nothing is graspable" if cfg.push else "no pushes"
+        pred = (f"predict-before-act on the {cfg.predict} best candidates ({cfg.predict_mode})" if cfg.predict
+                else "no prediction")
+        w(f"Removal skill: guarded descent stopping at {cfg.contact_force:g} N, {push}, {pred}. "
+          "Episodes end when the target is out, the pile is empty, nothing can be tried (stuck), or at the cap.\n\n")
     for title, key, paper, digits in (
         ("Removals to reach the target (mean ± std over trials that reached it)", "removals", PAPER_REMOVALS, 2),
         ("Disturbance: sum of D_total over the episode, m (mean ± std)", "disturbance", PAPER_DISTURBANCE, 3),
@@ -74,14 +88,29 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
                 cells.append(cell)
             w(f"| {s} | " + " | ".join(cells) + " |\n")
         w("\n")
+    hw = [s for s in cfg.scenarios if s in PAPER_HARDWARE]
+    if hw:
+        w("## The paper's hardware settings: removals and objects moved beyond 5 cm\n\n")
+        w("| scenario | policy | removals | moved > 5 cm | paper (real UR5e + 3F) |\n|---|---|---|---|---|\n")
+        for r in rows:
+            if r["scenario"] in hw:
+                pm, pf = PAPER_HARDWARE[r["scenario"]]
+                w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | "
+                  f"{_pm(r['removals_mean'], r['removals_std'], 2)} | {r.get('moved_far_mean', math.nan):.2f} | "
+                  f"{pm:g} removals, {pf:g} moved |\n")
+        w("\n")
     w("## Success, grasping and time\n\n")
-    w("| scenario | policy | target reached | grasp success | failures | episode wall time, s | simulated, s |\n")
-    w("|---|---|---|---|---|---|---|\n")
+    w("| scenario | policy | target reached | stuck / capped | grasp success | failures | pushes | prediction "
+      "match | episode wall time, s | simulated, s |\n")
+    w("|---|---|---|---|---|---|---|---|---|---|\n")
     for r in rows:
         fails = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "none"
+        match = r.get("prediction_match_rate", math.nan)
+        pred = f"{match:.0%} of {r.get('predictions', 0)}" if math.isfinite(match) else "–"
         w(
             f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {r['success_rate']:.0%} | "
-            f"{r['grasp_success_rate']:.0%} | {fails} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n"
+            f"{r.get('stuck', 0)} / {r.get('capped', 0)} | {r['grasp_success_rate']:.0%} | {fails} | "
+            f"{r.get('pushes', 0)} | {pred} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n"
         )
     w(
         "\nPaper numbers: Tables I–II (cuboids, 100 trials) and III–IV (YCB, 50 trials; Blue Moon bottle ~ "

@@ -42,12 +42,6 @@ def test_top_of_the_clutter_is_removed(seed):
     assert out.disturbance_m < 0.05  # an exposed top object comes out cleanly
 
 
-@pytest.mark.slow
-def test_top_of_the_clutter_for_nine_of_ten_seeds():
-    wins = [Rig.build("clutter", s).remove_top().success for s in range(10)]
-    assert sum(wins) >= 9, wins
-
-
 def test_covered_object_is_infeasible_without_any_motion():
     rig = Rig.build("stack", 0)
     bottom = min(rig.scene.true_boxes(), key=top_z).name

@@ -10,7 +10,8 @@ from twin import physics
 from twin.errors import UsageError
 from twin.scenarios import SCENARIOS, SIDE_RANGE, layout
 
-EXPECTED = {"clutter": 30, "pyramid": 30, "stack": 10, "wall": 30}
+EXPECTED = {"clutter": 30, "pyramid": 30, "stack": 10, "wall": 30, "hw_surface": 12, "hw_occluded": 15,
+            "hw_perimeter": 12}
 WORKSPACE_X, WORKSPACE_Y = (0.0, 1.0), (-0.55, 0.55)  # on the table, inside the camera view
 
 
@@ -74,3 +75,32 @@ def test_wall_target_is_embedded(scenario_factory):
     t = boxes[sc.target]
     above = [b for b in boxes.values() if b.pos[2] > t.pos[2] + 0.04 and np.hypot(*(b.pos[:2] - t.pos[:2])) < 0.05]
     assert above, "the wall's target must have a box on top of it"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_hardware_settings_put_the_target_where_the_paper_says(scenario_factory, seed):
+    from twin.grasp import covering
+    from twin.grasp_rank import plan_grasp
+
+    def split(name: str) -> tuple[object, list]:
+        sc = scenario_factory(name, seed)
+        boxes = sc.scene.true_boxes()
+        target = next(b for b in boxes if b.name == sc.target)
+        return target, [b for b in boxes if b.name != sc.target]
+
+    # surface: on top at the rim of the pile, nothing on it, graspable at once
+    t, rest = split("hw_surface")
+    centre = np.mean([b.pos[:2] for b in rest], axis=0)
+    assert not covering(t, rest)
+    assert np.linalg.norm(t.pos[:2] - centre) > 0.06
+    assert plan_grasp(t, rest)[0] is not None
+    # occluded: on the table under several layers
+    t, rest = split("hw_occluded")
+    assert t.pos[2] < physics.TABLE_TOP_Z + 0.05 and len(covering(t, rest)) >= 2
+    assert plan_grasp(t, rest)[0] is None
+    # perimeter: one layer, three neighbours closer than a finger, the fourth side open
+    t, rest = split("hw_perimeter")
+    assert all(b.pos[2] < physics.TABLE_TOP_Z + 0.05 for b in rest)
+    gaps = sorted(float(np.max(np.abs(b.pos[:2] - t.pos[:2]) - 0.5 * (b.size[:2] + t.size[:2]))) for b in rest)
+    assert gaps[2] < 0.02 < gaps[3]  # 3 neighbours within 2 cm (a finger is 22 mm), then open space
+    assert plan_grasp(t, rest)[0] is None

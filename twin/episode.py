@@ -67,6 +67,10 @@ class EpisodeResult:
     error: str = ""
     end: str = ""  # target, empty, stuck, cap
     stuck_reason: str = ""
+    moved_far: int = 0  # objects moved beyond 5 cm, summed over the steps (the paper's hardware metric)
+    pushes: int = 0  # removals that began with a push
+    predictions: int = 0  # removals that predicted before acting
+    prediction_matches: int = 0  # ... whose predicted success matched what happened
 
     def to_json(self, with_steps: bool = False) -> dict[str, Any]:
         out = asdict(self)
@@ -136,6 +140,11 @@ def run_episode(
             memory.add(obs, slot)
         res.disturbance_m += float(out["disturbance_m"])
         res.moved += int(out["moved"])
+        res.moved_far += int(out.get("moved_far", 0))
+        res.pushes += int(bool(out.get("pushed")))
+        if out.get("prediction"):
+            res.predictions += 1
+            res.prediction_matches += int(bool(out["prediction"].get("match")))
         if on_step is not None:
             on_step(env, rec)
         done = term or trunc

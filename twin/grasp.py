@@ -58,7 +58,7 @@ class GraspParams:
     shifts: tuple[float, ...] = (0.0, 0.012, -0.012, 0.024, -0.024)  # m, along the face (TCP y)
     clearance: float = 0.002  # m, finger-to-neighbour gap that counts as free
     max_push: float = 0.012  # m, how far a finger may shove a neighbour that can yield
-    yield_tilt: float = np.radians(30.0)  # rad, a neighbour this slanted to the approach slides away
+    yield_tilt: float = np.radians(35.0)  # rad: a neighbour leaning more (friction angle atan 0.6 = 31°) yields
     table_clearance: float = 0.004  # m, finger tips above the table
     table_z: float = TABLE_TOP_Z  # m
     # non-cuboid (shape) grasps only:
@@ -97,6 +97,12 @@ class Grasp:
     @property
     def approach(self) -> np.ndarray:
         return self.T_base_tcp[:3, 2]
+
+    def pose(self) -> list[float]:
+        """The pinch pose as UR's ``[x, y, z, rx, ry, rz]`` (rounded to 1 µm / 1 µrad: a key)."""
+        from twin.transforms import T_to_pose
+
+        return [round(float(v), 6) for v in T_to_pose(self.T_base_tcp)]
 
 
 @lru_cache(maxsize=1)

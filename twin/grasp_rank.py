@@ -5,10 +5,10 @@ candidate's opening, `twin.pinch_model`, grown by ``clearance``) and the palm ar
 pinch pose and tested against the neighbours' boxes (`twin.obb`, batched):
 
 * a finger that meets a neighbour it can push aside — the neighbour carries nothing (no box
-  rests on it), presents a face slanted by ≥ ``yield_tilt`` to the approach (a finger slides
-  along a slanted face and shoves it; on a flat top it would land), and the overlap is at most
-  ``max_push`` — *yields*: the candidate keeps its depth and the overlap (m) is a displacement
-  cost, the neighbour is named in ``Grasp.pushes``;
+  rests on it), leans by more than ``yield_tilt`` (35°, beyond the friction angle atan 0.6 =
+  31°: it has no flattish top, so a finger slides down its faces and shoves it; on a flat top
+  it would land), and the overlap is at most ``max_push`` — *yields*: the candidate keeps its
+  depth and the overlap (m) is a displacement cost, the neighbour is named in ``Grasp.pushes``;
 * any other overlap *lands*: the finger would stop on that neighbour, so the pose retreats
   along the approach until every landing finger is clear (`twin.obb.retreat`); the same holds
   for the table and, when a point cloud is given, for the obstacle points inside a finger
@@ -126,12 +126,10 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     A = stack(fingers)
     K = len(cands)
     approach = np.repeat(np.array([g.approach for g in cands]), 3, axis=0)
-    slanted = np.zeros((3 * K, len(near)), bool)
-    if near:
-        cosines = np.max(np.abs(np.einsum("kj,mjl->kml", approach, nb[1])), axis=-1)
-        slanted = cosines < np.cos(p.yield_tilt)
+    # a neighbour leaning beyond the friction angle has no flattish top: a finger slides off it
+    leaning = np.max(np.abs(nb[1][:, 2, :]), axis=1) < np.cos(p.yield_tilt) if near else np.zeros(0, bool)
     pen = penetration(A, nb)
-    yields = (pen > 0) & slanted & (load[None, :] == 0) & (pen <= p.max_push)
+    yields = (pen > 0) & leaning[None, :] & (load[None, :] == 0) & (pen <= p.max_push)
     lands = (pen > 0) & ~yields
     back = np.where(lands, retreat(A, nb, -approach), 0.0).reshape(K, 3, -1).max(axis=(1, 2), initial=0.0)
     low = A[0][:, 2] - np.sum(np.abs(A[1][:, 2, :]) * (A[2] - p.clearance), axis=1)  # lowest point of each finger

@@ -9,7 +9,10 @@ mocap boxes moved to the scene's current poses before each plan. Each tick solve
            distance(gripper, shoulder/upper arm/forearm) ≥ d_min (self-collision)
 
 (mink's `FrameTask`, `PostureTask`, `ConfigurationLimit`, `VelocityLimit`,
-`CollisionAvoidanceLimit`, solved with daqp) and integrates ``q += v dt``. Frames: the target is
+`CollisionAvoidanceLimit`, solved with daqp) and integrates ``q += v dt``. The position limits
+are the cell's (`cell_limits`): without them the differential IK can wander into
+configurations (the shoulder folded back, the base wound up) from which nearby poses are out of
+reach. Frames: the target is
 ``T_base_tcp`` (4×4, base = world), the TCP is the gripper's ``tcp`` site.
 """
 
@@ -32,6 +35,14 @@ SELF_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link")  # the gripper 
 FINGER_GEOM_KEYS = ("finger_", "pad_")
 
 
+def cell_limits(home_q: np.ndarray) -> dict[str, tuple[float, float]]:
+    """Joint ranges the planner keeps to in this cell (rad), inside UR's ±2π: the base within half
+    a turn of its home angle (no winding up), the shoulder lifting the upper arm above the
+    shoulder's horizontal plane (the arm never folds down behind or under its pedestal)."""
+    pan = float(home_q[0])
+    return {"shoulder_pan_joint": (pan - np.pi, pan + np.pi), "shoulder_lift_joint": (-np.pi, 0.0)}
+
+
 @dataclass(frozen=True)
 class IKResult:
     q: np.ndarray
@@ -47,8 +58,10 @@ class ArmIK:
     def __init__(self, objects: list[ObjectSpec], home_q: np.ndarray, min_distance: float = 0.004,
                  detection_distance: float = 0.04, posture_cost: float = 1e-3) -> None:
         self.model = compile_model(compose(objects, with_robot=True, obstacles_only=True))
-        self.cfg = mink.Configuration(self.model)
         self.home_q = np.asarray(home_q, float)
+        for joint, (lo, hi) in cell_limits(self.home_q).items():  # the planner's envelope, tighter than UR's
+            self.model.jnt_range[self.model.joint(ARM_PREFIX + joint).id] = (lo, hi)
+        self.cfg = mink.Configuration(self.model)
         self.frame = mink.FrameTask(GRIPPER_PREFIX + "tcp", "site", position_cost=1.0,
                                     orientation_cost=0.5, lm_damping=1e-3)
         self.posture = mink.PostureTask(self.model, cost=posture_cost)
@@ -139,7 +152,27 @@ class ArmIK:
 
     def solve(self, T_target: np.ndarray, q0: np.ndarray, iters: int = 400, dt: float = 0.02,
               pos_tol: float = 5e-4, rot_tol: float = 0.004, collisions: bool = True) -> IKResult:
-        """Iterate `step` to convergence: the reachability check behind move_l / move_j."""
+        """Iterate `step` to convergence from ``q0``; if that fails, from ``q0`` and from home
+        with the last wrist turned by the yaw still missing (a large wrist rotation otherwise
+        drags the whole arm round into the cell limits). The reachability check behind move_l /
+        move_j_pose."""
+        first = self._solve(T_target, q0, iters, dt, pos_tol, rot_tol, collisions)
+        if first.ok:
+            return first
+        for seed in (np.asarray(q0, float), self.home_q):
+            T_seed = self.tcp(seed)
+            yaw = np.arctan2(T_target[1, 0], T_target[0, 0]) - np.arctan2(T_seed[1, 0], T_seed[0, 0])
+            yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
+            for sign in (1.0, -1.0):  # the TCP's yaw turns with or against wrist_3 as it points down or up
+                turned = seed.copy()
+                turned[5] += sign * yaw
+                res = self._solve(T_target, turned, iters, dt, pos_tol, rot_tol, collisions)
+                if res.ok:
+                    return res
+        return first
+
+    def _solve(self, T_target: np.ndarray, q0: np.ndarray, iters: int, dt: float, pos_tol: float,
+               rot_tol: float, collisions: bool) -> IKResult:
         q = np.asarray(q0, float).copy()
         pe = re = np.inf
         for k in range(iters):

@@ -88,7 +88,7 @@ class TwinPredictor:
                                  self.others, p, self.moved_threshold, settle_s=self.params.settle_s,
                                  candidates=[g])
         return {"success": out.success, "outcome": out.outcome, "disturbance_m": out.disturbance_m,
-                "moved": out.moved}
+                "moved": out.moved, "pose": g.pose()}
 
     def __call__(self, feasible: list[Grasp]) -> tuple[list[Grasp], dict[str, Any]]:
         t0 = time.perf_counter()

@@ -28,6 +28,7 @@ from twin.skill import Predictor, Reobserve, SkillParams, SkillResult, remove_ob
 
 MODES = ("physical", "delete")
 REWARD_DISTURBANCE_WEIGHT = 0.1
+FAR_THRESHOLD = 0.05  # m; the paper's hardware table counts objects moved beyond 5 cm
 BIN_WAIT_S = 1.5  # s to wait for a released object to come to rest in the bin
 KEEP_AWAKE_S = 0.3  # s after a removal during which objects are kept from sleeping (see Scene.settle)
 
@@ -46,6 +47,7 @@ class RemovalOutcome:
     wall_time_s: float = 0.0
     message: str = ""
     measured: str = "ground-truth centroids of the other objects before the removal and after they settle again"
+    moved_far: int = 0  # objects displaced by more than FAR_THRESHOLD (5 cm)
     attempts: int = 0  # grasp candidates the skill tried (physical)
     pushed: bool = False  # the skill pushed something first
     prediction: dict[str, Any] | None = None  # what predict-before-act said, and whether it matched
@@ -66,10 +68,10 @@ def settle_until(scene: Scene, done: Callable[[], bool], max_s: float, chunk: in
         scene.step(chunk)
 
 
-def measure(scene: Scene, before: dict[str, np.ndarray], threshold: float) -> tuple[float, list[str]]:
-    """Sum of centroid displacements of the objects in ``before`` (still present) and the names
-    of those displaced by more than ``threshold``."""
-    total, moved = 0.0, []
+def measure(scene: Scene, before: dict[str, np.ndarray], threshold: float) -> tuple[float, list[str], int]:
+    """Sum of centroid displacements of the objects in ``before`` (still present), the names of
+    those displaced by more than ``threshold``, and how many moved more than `FAR_THRESHOLD`."""
+    total, moved, far = 0.0, [], 0
     for name, p0 in before.items():
         if name in scene.removed:
             continue
@@ -77,7 +79,8 @@ def measure(scene: Scene, before: dict[str, np.ndarray], threshold: float) -> tu
         total += d
         if d > threshold:
             moved.append(name)
-    return total, moved
+        far += d > FAR_THRESHOLD
+    return total, moved, far
 
 
 def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle_s: float = 3.0) -> RemovalOutcome:
@@ -86,9 +89,9 @@ def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle
     before = {n: scene.pos(n) for n in scene.present if n != name}
     scene.delete(name)
     settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
-    total, moved = measure(scene, before, moved_threshold)
+    total, moved, far = measure(scene, before, moved_threshold)
     return RemovalOutcome(name, "delete", True, "success", total, len(moved), moved, settled,
-                          scene.time - t_sim, time.perf_counter() - t_wall)
+                          scene.time - t_sim, time.perf_counter() - t_wall, moved_far=far)
 
 
 def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | None = None,
@@ -117,8 +120,8 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | 
     if res.success:
         scene.delete(name)  # out of the cell (the bin never overflows); wakes the pile
     settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
-    total, moved = measure(scene, before, moved_threshold)
+    total, moved, far = measure(scene, before, moved_threshold)
     outcome = RemovalOutcome(name, "physical", res.success, "success" if res.success else res.reason, total,
                              len(moved), moved, settled, scene.time - t_sim, time.perf_counter() - t_wall,
-                             res.message)
+                             res.message, moved_far=far)
     return outcome, res

@@ -8,7 +8,10 @@ the time limit. Cuboid sides are drawn from U(70, 90) mm, density 140 kg/m³ (pa
 * ``pyramid`` — 4×4 + 3×3 + 2×2 + 1 = 30 cuboids at a 12 cm pitch, each upper box on the
   corners of four below (the gaps leave room for the pinch fingers);
 * ``stack`` — a single column (default 10);
-* ``wall`` — 5 wide × 2 deep × 3 high = 30, target embedded (not on top, not at the ends);
+* ``wall`` — 6 columns × 5 courses, one brick thick, target embedded (not on top, not at the ends);
+* ``hw_surface``, ``hw_occluded``, ``hw_perimeter`` — the paper's three hardware-validation
+  settings (`twin.hw_scenarios`): target on the surface at the pile's edge, under several
+  layers, confined at the perimeter of a less dense single layer;
 * ``ycb`` — layered drop of N YCB objects (default 30; `twin.ycb.ycb_pile`). It needs data (the
   YCB models) and takes keyword options (``ycb_dir``, ``objects``, ``density``), so it is listed
   in `DATA_SCENARIOS`, not in `SCENARIOS` (the self-contained cuboid scenarios).
@@ -88,14 +91,21 @@ def clutter(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[in
     """Layered drop: layers of up to 8 boxes at rejection-sampled positions in a disc of radius
     0.15 m, random yaw and up to 17° tilt, each layer dropped from 6 cm above the settled pile
     below it (physics settles every layer, boxes alone, before the next is spawned)."""
-    cx, cy = physics.PILE_CENTER
-    specs: list[ObjectSpec] = []
-    layer_size, radius, min_sep = 8, 0.15, 0.128
-    top = physics.TABLE_TOP_Z
-    while len(specs) < n:
+    return drop_layers(rng, [], n), list(range(n))
+
+
+def drop_layers(rng: np.random.Generator, specs: list[ObjectSpec], count: int, radius: float = 0.15,
+                min_sep: float = 0.128, centre: tuple[float, float] = physics.PILE_CENTER,
+                layer_size: int = 8) -> list[ObjectSpec]:
+    """``specs`` plus ``count`` boxes dropped in settled layers over a disc (see `clutter`)."""
+    cx, cy = centre
+    specs = list(specs)
+    goal = len(specs) + count
+    top = max([physics.TABLE_TOP_Z, *(s.pos[2] + 0.5 * max(s.size) for s in specs)])
+    while len(specs) < goal:
         placed: list[np.ndarray] = []
         layer: list[ObjectSpec] = []
-        for _ in range(min(layer_size, n - len(specs))):
+        for _ in range(min(layer_size, goal - len(specs))):
             for _ in range(500):
                 r, a = radius * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
                 p = np.array([cx + r * np.cos(a), cy + r * np.sin(a)])
@@ -108,12 +118,17 @@ def clutter(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[in
             quat = _yaw_quat(float(rng.uniform(0, 2 * np.pi)), tilt)
             z = top + 0.04 + 0.065
             layer.append(_spec(len(specs) + len(layer), _sides(rng), (float(p[0]), float(p[1]), z), quat, rng))
-        scene = Scene.build(specs + layer, with_robot=False)
-        scene.settle(max_time=3.0)
-        specs = [ObjectSpec(o.name, o.size, _vec3(scene.pos(o.name)), _vec4(scene.quat(o.name)), rgba=o.rgba)
-                 for o in specs + layer]
-        top = max(float(scene.positions()[:, 2].max()) + 0.045, physics.TABLE_TOP_Z)
-    return specs, list(range(n))
+        specs = _settled(specs + layer)
+        top = max(float(max(o.pos[2] for o in specs)) + 0.045, physics.TABLE_TOP_Z)
+    return specs
+
+
+def _settled(specs: list[ObjectSpec], max_time: float = 3.0) -> list[ObjectSpec]:
+    """The specs at their poses after settling on the table (boxes alone)."""
+    scene = Scene.build(specs, with_robot=False)
+    scene.settle(max_time=max_time)
+    return [ObjectSpec(o.name, o.size, _vec3(scene.pos(o.name)), _vec4(scene.quat(o.name)), rgba=o.rgba)
+            for o in specs]
 
 
 def _grid_layer(rng: np.random.Generator, k: int, pitch: float, z_floor: np.ndarray | None,
@@ -191,12 +206,22 @@ def wall(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]
     return specs, embedded
 
 
+def _hardware_scenarios() -> dict[str, ScenarioInfo]:
+    from twin.hw_scenarios import hw_occluded, hw_perimeter, hw_surface
+
+    return {"hw_surface": ScenarioInfo(hw_surface, 12, (4, 20)),
+            "hw_occluded": ScenarioInfo(hw_occluded, 15, (6, 20)),
+            "hw_perimeter": ScenarioInfo(hw_perimeter, 12, (12, 12))}
+
+
 SCENARIOS: dict[str, ScenarioInfo] = {
     "clutter": ScenarioInfo(clutter, 30, (1, 40)),
     "pyramid": ScenarioInfo(pyramid, 30, (30, 30)),
     "stack": ScenarioInfo(stack, 10, (1, 12)),
     "wall": ScenarioInfo(wall, 30, (30, 30)),
+    **_hardware_scenarios(),
 }
+PAPER_SCENARIOS = ("clutter", "pyramid", "stack", "wall")  # the paper's simulation settings
 
 
 def _data_scenarios() -> dict[str, ScenarioInfo]:

@@ -127,17 +127,20 @@ class SimArm:
 
     def move_j_pose(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_JOINT_SPEED,
                     accel: float = itf.DEFAULT_JOINT_ACCEL) -> MotionResult:
-        """UR's ``movej`` with a pose target: joint-space motion to the IK solution nearest the
-        commanded joints (for transits, where the TCP's path does not matter). The joint path is
-        checked for collisions at 20 samples before anything moves."""
+        """UR's ``movej`` with a pose target: joint-space motion to an IK solution — the nearer to
+        the commanded joints of those found from them and from home — for transits, where the
+        TCP's path does not matter. The joint path is checked for collisions at 20 samples
+        before anything moves."""
         pose = np.asarray(pose, float)
         if pose.shape != (6,) or not np.all(np.isfinite(pose)):
             raise MotionRejected(f"move_j_pose needs a pose [x, y, z, rx, ry, rz], got {pose.tolist()}")
         _check_speed(speed, accel, itf.MAX_JOINT_SPEED, itf.MAX_JOINT_ACCEL, "rad")
         self.ik.set_obstacles({n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}, self.ignore)
-        res = self.ik.solve(pose_to_T(pose), self.q_cmd, collisions=False)
-        if not res.ok:
+        found = [r for r in (self.ik.solve(pose_to_T(pose), seed, collisions=False)
+                             for seed in (self.q_cmd, self.ik.home_q)) if r.ok]
+        if not found:
             return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK solution for {np.round(pose, 3).tolist()}")
+        res = min(found, key=lambda r: float(np.max(np.abs(r.q - self.q_cmd))))  # the nearest solution
         for a in np.linspace(0.0, 1.0, 20):
             if self.ik.clearance((1 - a) * self.q_cmd + a * res.q) < 0.0:
                 return MotionResult.failed(MotionFailure.COLLISION, f"joint path collides at {a:.0%} of the way")

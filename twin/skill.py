@@ -136,9 +136,10 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         if reached >= p.max_attempts or skipped >= MAX_SKIPPED:
             break
         result.grasp = g
-        status, reason, message = try_pick(arm, gripper, g, p, track, phase, pile_top,
-                                           float(g.T_base_tcp[2, 3]) - bottom)
-        result.attempts.append({"rank": rank, "status": status, "reason": reason, "depth_m": g.depth,
+        attempt = try_pick(arm, gripper, g, p, track, phase, pile_top, float(g.T_base_tcp[2, 3]) - bottom)
+        status, reason, message = attempt.status, attempt.reason, attempt.message
+        result.attempts.append({"rank": rank, "status": status, "reason": reason, "message": message,
+                                "pose": g.pose(), "depth_m": g.depth,
                                 "tilt_deg": float(np.degrees(g.tilt)), "pushes": dict(g.pushes)})
         if status == SKIPPED:
             skipped += 1
@@ -151,7 +152,7 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         pre = g.T_base_tcp.copy()
         pre[:3, 3] -= p.approach * g.approach
         result.tcp_waypoints = [T_to_pose(pre), T_to_pose(g.T_base_tcp)]
-        reason, message = carry_to_bin(arm, gripper, p, phase)
+        reason, message = carry_to_bin(arm, gripper, p, phase, put_back=attempt.lift_from)
         if reason:
             return _failed(result, reason, message)
         result.success = True

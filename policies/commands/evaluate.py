@@ -32,6 +32,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out")
     p.add_argument("--json", action="store_true")
+    from twin.commands.skill_args import add_skill_args
+
+    add_skill_args(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -54,6 +57,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("give at least one scenario and one policy")
     if args.trials < 1:
         raise UsageError(f"--trials must be >= 1, got {args.trials}")
+    if args.max_steps < 1:
+        raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
+    from twin.commands.skill_args import skill_from_args
+
+    skill_from_args(args)  # validates the skill's options before any trial
     cores = os.cpu_count() or 1
     if not 1 <= args.workers <= cores:
         raise UsageError(f"--workers must be within 1..{cores} (the cores of this machine), got {args.workers}")
@@ -74,7 +82,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
         ycb_dir = str(resolve_dir(ycb_dir))  # a clear error when there is no YCB folder
     cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, args.weights,
-                     ycb_dir=ycb_dir, feasibility=not args.any_object)
+                     ycb_dir=ycb_dir, feasibility=not args.any_object, predict=args.predict,
+                     predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
+                     contact_force=args.contact_force)
     records = run_all(cfg, args.workers, progress=not args.json)
     rows = aggregate(records, cfg)
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])

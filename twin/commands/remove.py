@@ -26,17 +26,21 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
     p.add_argument("--rrd", default=None, help="Rerun recording of the whole motion")
     from twin.commands.scene import add_ycb_args
+    from twin.commands.skill_args import add_skill_args
 
     add_ycb_args(p)
+    add_skill_args(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.commands.scene import ycb_options
+    from twin.commands.skill_args import skill_from_args
     from twin.errors import UsageError
     from twin.io import check_writable
     from twin.rig import Rig
     from twin.scenarios import make_scenario
 
+    skill, predict = skill_from_args(args)
     rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
     if not args.moved_threshold > 0:
         raise UsageError(f"--moved-threshold must be > 0 m, got {args.moved_threshold}")
@@ -46,7 +50,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     rig.scene.check_object(name)
     t0 = time.perf_counter()
     if rrd is None:
-        outcome = rig.remove(name, args.mode, moved_threshold=args.moved_threshold)
+        outcome = rig.remove(name, args.mode, params=skill, moved_threshold=args.moved_threshold, predict=predict)
     else:
         from twin.recording import SceneRecording
         from twin.viz import log_boxes, log_path
@@ -54,25 +58,29 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         with SceneRecording(rig.scene, rrd) as rec:
             t_start = rig.scene.time
             log_boxes(rec.stream, "twin/truth/removed", rig.scene.true_boxes([name]), color=(230, 40, 40))
-            outcome = rig.remove(name, args.mode, moved_threshold=args.moved_threshold)
-            skill = rig.last_skill
+            outcome = rig.remove(name, args.mode, params=skill, moved_threshold=args.moved_threshold,
+                                 predict=predict)
+            done = rig.last_skill
             rec.stream.set_time("sim_time", duration=t_start)
-            if skill is not None and skill.grasp is not None:
-                from twin.grasp import OBB
+            if done is not None and done.grasp is not None:
                 from twin.interface import Box
+                from twin.obb import OBB
                 from twin.transforms import matrix_to_quat
 
                 def as_box(k: int, o: OBB) -> Box:
                     return Box(f"finger_{k}", o.centre, 2 * o.half, matrix_to_quat(o.R))
 
-                log_boxes(rec.stream, "twin/plan/fingers", [as_box(k, o) for k, o in enumerate(skill.grasp.fingers)],
+                log_boxes(rec.stream, "twin/plan/fingers", [as_box(k, o) for k, o in enumerate(done.grasp.fingers)],
                           color=(60, 160, 255))
-                log_path(rec.stream, "twin/plan/waypoints", np.array([w[:3] for w in skill.tcp_waypoints]))
+                log_path(rec.stream, "twin/plan/waypoints", np.array([w[:3] for w in done.tcp_waypoints]))
             paths = [plan.tcp_path for _, plan in rig.arm.executed if len(plan.tcp_path) > 1]
             if paths:
                 log_path(rec.stream, "twin/plan/tcp_path", paths, color=(255, 200, 0))
     out = outcome.to_json()
     out["wall_time_s"] = round(time.perf_counter() - t0, 3)
+    if rig.last_skill is not None:
+        out["skill"] = {"candidates": rig.last_skill.candidates, "tried": rig.last_skill.attempts,
+                        "push": rig.last_skill.push}
     if not args.json:
         print(f"{args.mode} removal of {name}: {out['outcome']}; disturbance {out['disturbance_m'] * 100:.2f} cm, "
               f"{out['moved']} moved; {out['sim_time_s']:.2f} s simulated in {out['wall_time_s']:.2f} s")
