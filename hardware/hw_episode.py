@@ -20,15 +20,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from hardware.world import CameraWorld, LocalWorld, World, observe
-from twin.episode import EpisodeResult, Policy, StepRecord, feasible_slots
+from twin.episode import EpisodeResult, Policy, StepRecord
 from twin.interface import Box, MotionRejected
-from twin.observe import Observation
+from twin.observe import Observation, obstacle_points
+from twin.offer import FailureMemory, Feasibility, offer
+from twin.predict import PredictParams, TwinPredictor, shadow_rig
 from twin.removal import RemovalOutcome
 from twin.skill import SkillParams, SkillResult, remove_object
 
@@ -46,6 +48,7 @@ class EpisodeConfig:
     match_gate: float = 0.05  # m
     recover: bool = False  # unlock a protective stop and go on, instead of stopping
     seed: int = 0  # policy rng: default_rng([seed, scenario_seed]) as run_episode
+    predict: PredictParams | None = None  # try the best candidates on a shadow twin of the observed boxes first
 
 
 def _after_failure(arm: Any, step: int, recover: bool) -> None:
@@ -98,16 +101,20 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
         return {f"det_{k}": b.pos for k, b in enumerate(obs.boxes) if b is not None}
 
     removed_ok: set[str] = set()
+    skill_params = params or SkillParams()
+    judge, memory = Feasibility(skill_params.grasp, skill_params.push), FailureMemory()
     try:
         obs, cloud = observe(world, cfg.source, match_gate=cfg.match_gate)
         if on_observe:
             on_observe(obs, cloud)
         for step in range(cfg.max_steps):
             if not obs.valid.any():
+                res.end = "empty"
                 break
-            feas = feasible_slots(obs) & obs.valid
-            if not feas.any():
-                feas = obs.valid.copy()
+            feas, stuck = offer(obs, judge, memory, "physical")
+            if stuck:
+                res.end, res.stuck_reason = "stuck", stuck
+                break
             slot = int(policy(obs, feas, rng))
             name = obs.names[slot] or f"slot_{slot}"
             box = obs.boxes[slot]
@@ -118,8 +125,23 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
             t_step = time.perf_counter()
             if hasattr(arm, "ignore"):
                 arm.ignore = {name}  # the twin's planner does not avoid the object it picks
+            obstacles = obstacle_points(cloud, box) if cloud is not None else None
+            predictor = None
+            if cfg.predict is not None:  # the shadow twin: built from what the robot observed
+                shadow = shadow_rig([box, *others], np.asarray(arm.actual_q(), float))
+                predictor = TwinPredictor(shadow, box.name, box, others, skill_params,
+                                          replace(cfg.predict, mode="shadow"), cfg.moved_threshold)
+
+            def again(seen: Box = box) -> tuple[Box, list[Box]]:  # after a push: observe afresh
+                o, _ = observe(world, cfg.source, match_gate=cfg.match_gate)
+                bs = [b for b in o.boxes if b is not None]
+                k = int(np.argmin([np.linalg.norm(b.pos[:2] - seen.pos[:2]) for b in bs])) if bs else -1
+                return (bs[k], bs[:k] + bs[k + 1:]) if bs else (seen, [])
+
             try:
-                skill: SkillResult = remove_object(arm, gripper, box, others, params, track=track, on_phase=on_phase)
+                skill: SkillResult = remove_object(arm, gripper, box, others, skill_params, track=track,
+                                                   on_phase=on_phase, cloud=obstacles, predictor=predictor,
+                                                   reobserve=again)
             except MotionRejected as exc:
                 raise HardwareFault(f"step {step}: command refused before sending: {exc}") from exc
             except (ConnectionError, TimeoutError) as exc:
@@ -141,6 +163,11 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
                                      total, len(moved), moved, settled, 0.0, time.perf_counter() - t_step,
                                      skill.message, "true centroids from the twin" if not isinstance(world, CameraWorld)
                                      else "perceived centroids")
+            outcome.attempts, outcome.pushed = len(skill.attempts), skill.push is not None
+            if skill.prediction is not None:
+                guess = skill.prediction.get("predicted") or {}
+                outcome.prediction = {k: v for k, v in skill.prediction.items() if k != "wall_s"} | {
+                    "match": bool(guess) and guess.get("success") == skill.success}
             out = outcome.to_json()
             out.pop("wall_time_s")
             rec = StepRecord(slot, name, obs.target_slot, out, int(feas.sum()))
@@ -149,12 +176,18 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
             res.removals += int(skill.success)
             if not skill.success:
                 res.failures[skill.reason] = res.failures.get(skill.reason, 0) + 1
+                memory.add(obs, slot)
+            res.pushes += int(skill.push is not None)
+            if outcome.prediction is not None:
+                res.predictions += 1
+                res.prediction_matches += int(outcome.prediction["match"])
             res.disturbance_m += total
             res.moved += len(moved)
             if on_step:
                 on_step(rec)
             res.success = bool(target) and target in removed_ok
             if res.success:
+                res.end = "target"
                 break
             obs, cloud = observe(world, cfg.source, match_gate=cfg.match_gate)
             if on_observe:
@@ -164,5 +197,6 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
         res.wall_time_s = time.perf_counter() - t0
         exc.result = res  # type: ignore[attr-defined]
         raise
+    res.end = res.end or "cap"
     res.wall_time_s = time.perf_counter() - t0
     return res

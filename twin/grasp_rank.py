@@ -15,8 +15,9 @@ pinch pose and tested against the neighbours' boxes (`twin.obb`, batched):
   (the third-deepest point counts, so a few stray points do not decide). A candidate whose
   pad depth after the retreat is below ``min_depth``, or whose pad no longer lies on the face,
   is infeasible (``blocked``);
-* a neighbour between the fingers above the object (it covers it, ``covered``) or in the palm
-  (``palm``) makes the candidate infeasible.
+* an object that carries another (a box rests on it, `resting`) is not lifted at all
+  (``covered``), and a neighbour between the fingers above the object or in the palm
+  (``covered``, ``palm``) makes the candidate infeasible.
 
 Feasible candidates are ordered by the cost (dimensionless, lower first)
 
@@ -110,6 +111,11 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         return []
     c0 = np.asarray(box.pos, float)
     near = [o for o in others if float(np.linalg.norm(np.asarray(o.pos) - c0)) < NEAR]
+    # something rests on it: lifting it would tip that over (meshes: their box is too loose a footprint)
+    if near and box.points is None and resting([box, *near])[0].any():
+        for g in cands:
+            g.feasible, g.reason = False, "covered"
+        return cands
     load = loads(near)
     nb = stack([box_obb(o) for o in near])
     pts = [np.asarray(cloud, float).reshape(-1, 3)] if cloud is not None else []

@@ -41,6 +41,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", default=None, help="Rerun recording: real/ and twin/ side by side")
     p.add_argument("--timeout", type=float, default=3.0, help="s; connection timeouts")
     p.add_argument("--json", action="store_true")
+    from twin.commands.skill_args import add_skill_args
+
+    add_skill_args(p)
 
 
 class _EchoGripper:
@@ -120,6 +123,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
     if not 0.1 <= args.timeout <= 60:
         raise UsageError(f"--timeout must be in [0.1, 60] s, got {args.timeout}")
+    from twin.commands.skill_args import skill_from_args
+
+    skill_params, predict = skill_from_args(args)
+    if predict is not None and predict.mode != "shadow":
+        raise UsageError("--predict on hardware runs on a shadow twin of the observed boxes: use --predict-mode shadow")
     rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
     policy = _policy(args)
     cleanup: list[Any] = []
@@ -191,10 +199,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             log.event("episode start", robot=args.robot, camera=args.camera, dry_run=args.dry_run)
         arm = PredictedArm(ur, twin, tracking, time_scale=world.time_scale, on_motion=log.motion if log else None)
         gripper = PredictedGripper(grip, twin, tracking, on_status=log.gripper if log else None)
-        cfg = EpisodeConfig(source=source, max_steps=args.max_steps, recover=args.recover)
+        cfg = EpisodeConfig(source=source, max_steps=args.max_steps, recover=args.recover, predict=predict)
         try:
             result = run_hardware_episode(
-                arm, gripper, world, policy, args.policy, cfg,
+                arm, gripper, world, policy, args.policy, cfg, skill_params,
                 on_observe=log.observation if log else None,
                 on_step=(lambda r: log.event(f"step: {r.object} {r.outcome['outcome']}")) if log else None,  # type: ignore[union-attr]
                 on_phase=(lambda ph: log.event(f"phase {ph}")) if log else None)  # type: ignore[union-attr]
