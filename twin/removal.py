@@ -107,12 +107,13 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | 
     box = box if box is not None else scene.true_boxes([name])[0]
     others = others if others is not None else scene.true_boxes([n for n in scene.present if n != name])
     before = {n: scene.pos(n) for n in scene.present if n != name}
-    arm.ignore = {name}
+    ignored = set(arm.ignore)
+    arm.ignore = ignored | {name}
     try:
         res = remove_object(arm, gripper, box, others, params, track=lambda: scene.pos(name), cloud=cloud,
                             predictor=predictor, reobserve=reobserve, candidates=candidates)
     finally:
-        arm.ignore = set()
+        arm.ignore = ignored  # as it was (a prediction runs inside the removal it predicts)
     if res.success:  # released over the bin: it must land in it
         settle_until(scene, lambda: scene.in_bin(name) and scene.at_rest(names=[name]), BIN_WAIT_S)
         if not scene.in_bin(name):

@@ -227,10 +227,15 @@ class Scene:
         return Snapshot(state, frozenset(self.removed))
 
     def restore(self, snap: Snapshot) -> None:
+        """Put the physics back to ``snap``. MuJoCo's sleep countdown is not part of its state
+        vector (it would carry over from whatever ran before), so every object is woken: a
+        restored state always continues the same way (a settled pile falls asleep again within
+        a few steps)."""
         mujoco.mj_setState(self.model, self.data, snap.state, mujoco.mjtState.mjSTATE_INTEGRATION)
         self.removed = set(snap.removed)
         self._apply_removed()
         mujoco.mj_setState(self.model, self.data, snap.state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.wake()
         mujoco.mj_forward(self.model, self.data)
 
     # ---- robot ----------------------------------------------------------------------------

@@ -3,7 +3,8 @@
 * ``scene`` — physics steps per second and real-time factor of the 30-cuboid clutter with the
   arm and gripper present, next to the boxes alone, with sleeping on and off (one core).
 * ``removal`` — a physical removal of the top object of the 30-cuboid clutter (median over
-  seeds): wall time, real-time factor, the share of wall time in IK planning versus physics;
+  seeds): wall time, real-time factor, the share of wall time in IK planning and in grasp
+  ranking; the same with predict-before-act on (``--predict K`` candidates, snapshot mode);
   and a deletion removal's wall time next to the paper code's 155 ms median (FACTS.md).
 """
 
@@ -23,6 +24,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("which", choices=("scene", "removal"))
     p.add_argument("--seeds", type=int, default=5, help="scenes to average over")
     p.add_argument("--steps", type=int, default=2000, help="physics steps per scene measurement")
+    p.add_argument("--predict", type=int, default=3, metavar="K",
+                   help="removal: candidates tried before acting in the second pass (0: skip that pass)")
     p.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     p.add_argument("--json", action="store_true")
 
@@ -57,54 +60,67 @@ def bench_scene(seeds: int, steps: int) -> dict[str, Any]:
     return out
 
 
-def bench_removal(seeds: int) -> dict[str, Any]:
-    from twin.removal import remove_delete
+def _physical(seed: int, predict: int) -> dict[str, Any]:
+    import twin.skill as skill_module
+    from twin.predict import PredictParams
     from twin.rig import Rig
+
+    rig = Rig.build("clutter", seed)
+    name = rig.top_object()
+    ranking = [0.0]
+    rank = skill_module.rank_grasps
+
+    def timed(*a: Any, **k: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return rank(*a, **k)
+        finally:
+            ranking[0] += time.perf_counter() - t0
+
+    skill_module.rank_grasps = timed  # type: ignore[assignment]
+    try:
+        ik0, t = rig.arm.ik_time_s, time.perf_counter()
+        out = rig.remove(name, "physical", predict=PredictParams(candidates=predict) if predict else None)
+        wall = time.perf_counter() - t
+    finally:
+        skill_module.rank_grasps = rank  # type: ignore[assignment]
+    return {"seed": seed, "object": name, "outcome": out.outcome, "wall_s": wall, "sim_s": out.sim_time_s,
+            "rtf": out.sim_time_s / wall, "ik_share": (rig.arm.ik_time_s - ik0) / wall,
+            "ranking_share": ranking[0] / wall, "disturbance_m": out.disturbance_m}
+
+
+def _summary(phys: list[dict[str, Any]]) -> dict[str, Any]:
+    def med(key: str) -> float:
+        return float(statistics.median(float(p[key]) for p in phys))
+
+    return {"median_wall_s": round(med("wall_s"), 3), "median_sim_s": round(med("sim_s"), 2),
+            "median_real_time_factor": round(med("rtf"), 2), "median_ik_share": round(med("ik_share"), 3),
+            "median_ranking_share": round(med("ranking_share"), 3),
+            "successes": sum(p["outcome"] == "success" for p in phys), "runs": phys}
+
+
+def bench_removal(seeds: int, predict: int = 3) -> dict[str, Any]:
+    from twin.removal import remove_delete
     from twin.scenarios import make_scenario
 
-    phys: list[dict[str, Any]] = []
+    phys = [_physical(seed, 0) for seed in range(seeds)]
+    pred = [_physical(seed, predict) for seed in range(seeds)] if predict else []
     deletes: list[float] = []
     for seed in range(seeds):
-        rig = Rig.build("clutter", seed)
-        name = rig.top_object()
-        snap = rig.scene.snapshot()
-        physics0 = rig.arm.ik_time_s
-        t = time.perf_counter()
-        out = rig.remove(name, "physical")
-        wall = time.perf_counter() - t
-        ik = rig.arm.ik_time_s - physics0
-        phys.append(
-            {
-                "seed": seed,
-                "object": name,
-                "outcome": out.outcome,
-                "wall_s": wall,
-                "sim_s": out.sim_time_s,
-                "rtf": out.sim_time_s / wall,
-                "ik_share": ik / wall,
-                "disturbance_m": out.disturbance_m,
-            }
-        )
         sc = make_scenario("clutter", seed, with_robot=False)
-        del snap
         for victim in sc.scene.present[::6]:
             s2 = sc.scene.snapshot()
             deletes.append(remove_delete(sc.scene, victim).wall_time_s)
             sc.scene.restore(s2)
-
-    def med(key: str) -> float:
-        return float(statistics.median(float(p[key]) for p in phys))
-
     d_med = statistics.median(deletes)
+    extra: dict[str, Any] = {}
+    if pred:
+        off, on = _summary(phys), _summary(pred)
+        extra["physical_predict"] = {**on, "candidates": predict,
+                                     "wall_ratio_to_off": round(on["median_wall_s"] / off["median_wall_s"], 2)}
     return {
-        "physical": {
-            "median_wall_s": round(med("wall_s"), 3),
-            "median_sim_s": round(med("sim_s"), 2),
-            "median_real_time_factor": round(med("rtf"), 2),
-            "median_ik_share": round(med("ik_share"), 3),
-            "successes": sum(p["outcome"] == "success" for p in phys),
-            "runs": phys,
-        },
+        "physical": _summary(phys),
+        **extra,
         "delete": {
             "median_wall_s": round(d_med, 4),
             "removals": len(deletes),
@@ -115,9 +131,18 @@ def bench_removal(seeds: int) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from twin.errors import UsageError
+
+    if not 1 <= args.seeds <= 100:
+        raise UsageError(f"--seeds must be in 1..100, got {args.seeds}")
+    if not 1 <= args.steps <= 10**7:
+        raise UsageError(f"--steps must be in 1..10000000, got {args.steps}")
+    if not 0 <= args.predict <= 20:
+        raise UsageError(f"--predict must be in 0..20 candidates, got {args.predict}")
     if not args.all_cores:
         _pin()
-    result = bench_scene(args.seeds, args.steps) if args.which == "scene" else bench_removal(args.seeds)
+    result = (bench_scene(args.seeds, args.steps) if args.which == "scene"
+              else bench_removal(args.seeds, args.predict))
     if not args.json:
         import json
 
