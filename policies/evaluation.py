@@ -10,14 +10,15 @@ the episode, m), success rate (target removed within the cap), grasp failures by
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
 import os
 import traceback
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from policies.stats import bootstrap_ci, paired_test
 
 # The paper's Tables I and II (100 trials each), for the side-by-side columns.
 PAPER_REMOVALS = {
@@ -102,6 +103,7 @@ class EvalConfig:
     push: bool = True  # physical: the skill may push when nothing is graspable
     push_length: float = 0.04  # m
     contact_force: float = 15.0  # N, guarded descent threshold
+    fault_kill_once: str = ""  # test hook "scenario|policy|trial": that trial's first start kills its process
 
     def skill(self) -> Any:
         """The removal skill's parameters for physical episodes (`twin.skill.SkillParams`)."""
@@ -149,7 +151,7 @@ def _critic(cfg: EvalConfig) -> Any:
     return _WORKER["critic"]
 
 
-def run_task(task: Task) -> dict[str, Any]:
+def run_task(task: Task, attempt: int = 1) -> dict[str, Any]:
     """One trial (in a worker). Never raises: errors become a record with ``error``."""
     from policies.registry import make_policy
     from twin.env import RemovalEnv
@@ -157,6 +159,8 @@ def run_task(task: Task) -> dict[str, Any]:
 
     cfg: EvalConfig = _WORKER["cfg"]
     base = {"scenario": task.scenario, "policy": task.policy, "trial": task.trial, "scenario_seed": task.scenario_seed}
+    if cfg.fault_kill_once == f"{task.scenario}|{task.policy}|{task.trial}" and attempt == 1:
+        os._exit(17)  # fault injection (tests): the worker process dies in the middle of this trial
     try:
         if _WORKER.get("env") is None:
             opts = {"ycb_dir": cfg.ycb_dir} if cfg.ycb_dir else {}
@@ -174,28 +178,33 @@ def run_task(task: Task) -> dict[str, Any]:
         return {**base, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=3)}
 
 
-def run_all(cfg: EvalConfig, workers: int, progress: bool = True) -> list[dict[str, Any]]:
-    """Run every task on ``workers`` processes (1: in this process), in a fixed order."""
-    todo = tasks(cfg)
+def run_all(cfg: EvalConfig, workers: int, progress: bool = True, backend: Any = None,
+            done: dict[Any, dict[str, Any]] | None = None,
+            on_record: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Run every task not in ``done`` (records of an earlier, interrupted run) on ``backend``
+    (default: `LocalBackend` with ``workers``), handing each new record to ``on_record`` (the
+    trial log) as it arrives; returns all records in task order."""
     from tqdm import tqdm
 
-    bar = tqdm(total=len(todo), desc="eval", unit="trial", disable=not progress)
-    results: list[dict[str, Any]] = []
+    from policies.backends import LocalBackend
 
-    def collect(it: Iterator[dict[str, Any]]) -> None:
-        for r in it:
-            results.append(r)
-            bar.update(1)
+    done = dict(done or {})
+    every = tasks(cfg)
+    todo = [t for t in every if (t.scenario, t.policy, t.trial) not in done]
+    bar = tqdm(total=len(every), initial=len(every) - len(todo), desc="eval", unit="trial", disable=not progress)
+    results = list(done.values())
 
-    if workers <= 1:
-        _init_worker(cfg)
-        collect(run_task(t) for t in todo)
-    else:
-        ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg,)) as pool:
-            collect(pool.imap_unordered(run_task, todo, chunksize=1))
-    bar.close()
-    key = {(t.scenario, t.policy, t.trial): i for i, t in enumerate(todo)}
+    def collect(r: dict[str, Any]) -> None:
+        results.append(r)
+        if on_record is not None:
+            on_record(r)
+        bar.update(1)
+
+    try:
+        (backend or LocalBackend(workers)).run(cfg, todo, collect)
+    finally:
+        bar.close()
+    key = {(t.scenario, t.policy, t.trial): i for i, t in enumerate(every)}
     return sorted(results, key=lambda r: key[(r["scenario"], r["policy"], r["trial"])])
 
 
@@ -244,9 +253,31 @@ def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, 
                                               / max(sum(r.get("predictions", 0) for r in ok), 1)
                                               if any(r.get("predictions") for r in ok) else math.nan),
                     "seeds": sorted({r["scenario_seed"] for r in rs}),
+                    "retried": sum(int(r.get("starts", 1)) > 1 for r in rs),
+                    "removals_ci95": bootstrap_ci([r["removals"] for r in reached]),
+                    "disturbance_ci95": bootstrap_ci([r["disturbance_m"] for r in ok]),
                 }
             )
+    _paired(rows, records)
     return rows
+
+
+def _paired(rows: list[dict[str, Any]], records: list[dict[str, Any]], reference: str = "clutternav") -> None:
+    """Each row of another policy gets ``vs_<reference>``: paired Wilcoxon tests on the same
+    seeds for removals (both reached the target) and disturbance (both finished)."""
+    def by_seed(s: str, p: str, key: str, reached: bool) -> dict[int, float]:
+        return {int(r["scenario_seed"]): float(r[key]) for r in records
+                if r["scenario"] == s and r["policy"] == p and not r.get("error") and (r["success"] or not reached)}
+
+    for row in rows:
+        s, p = row["scenario"], row["policy"]
+        if p == reference or not any(r["policy"] == reference for r in records):
+            continue
+        row[f"vs_{reference}"] = {
+            "removals": paired_test(by_seed(s, p, "removals", True), by_seed(s, reference, "removals", True)),
+            "disturbance": paired_test(by_seed(s, p, "disturbance_m", False),
+                                       by_seed(s, reference, "disturbance_m", False)),
+        }
 
 
 PAPER_DISTURBANCE.update({

@@ -51,6 +51,13 @@ def _pm(m: float, s: float, digits: int) -> str:
     return "–" if not math.isfinite(m) else f"{m:.{digits}f} ± {s:.{digits}f}"
 
 
+def _ci(m: float, ci: Any, digits: int) -> str:
+    if not math.isfinite(m):
+        return "–"
+    lo, hi = ci
+    return f"{m:.{digits}f}" + (f" [{lo:.{digits}f}, {hi:.{digits}f}]" if math.isfinite(lo) else "")
+
+
 def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: int) -> str:
     out = io.StringIO()
     w = out.write
@@ -99,6 +106,23 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
                   f"{_pm(r['removals_mean'], r['removals_std'], 2)} | {r.get('moved_far_mean', math.nan):.2f} | "
                   f"{pm:g} removals, {pf:g} moved |\n")
         w("\n")
+    w("## Intervals and paired tests\n\n")
+    w("Means with 95 % bootstrap intervals (2 000 resamples, seeded); p: two-sided Wilcoxon signed-rank test "
+      "of the policy against ClutterNav on the same scenario seeds (removals where both reached the target, "
+      "disturbance on every seed), – below 6 pairs.\n\n")
+    w("| scenario | policy | removals [95 % CI] | p vs ClutterNav | disturbance, m [95 % CI] | p vs ClutterNav |\n")
+    w("|---|---|---|---|---|---|\n")
+    for r in rows:
+        vs = r.get("vs_clutternav", {})
+
+        def p_of(k: str, vs: dict[str, Any] = vs) -> str:
+            v = vs.get(k, {}).get("p_value", math.nan)
+            return f"{v:.3g} ({vs[k]['pairs']} pairs)" if math.isfinite(v) else "–"
+
+        rc, dc = r.get("removals_ci95", (math.nan, math.nan)), r.get("disturbance_ci95", (math.nan, math.nan))
+        w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {_ci(r['removals_mean'], rc, 2)} | "
+          f"{p_of('removals')} | {_ci(r['disturbance_mean_m'], dc, 3)} | {p_of('disturbance')} |\n")
+    w("\n")
     w("## Success, grasping and time\n\n")
     w("| scenario | policy | target reached | stuck / capped | grasp success | failures | pushes | prediction "
       "match | episode wall time, s | simulated, s |\n")

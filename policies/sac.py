@@ -27,6 +27,7 @@ losses to ``log_dir/progress*.csv``, shows a tqdm bar and exports the first crit
 
 from __future__ import annotations
 
+import functools
 import re
 import shlex
 import sys
@@ -186,12 +187,23 @@ def _env_attr(vec: VecEnv, name: str, default: Any) -> Any:
         return default
 
 
-def make_vec_env(env_fn: Callable[[], gym.Env], n_envs: int, start_method: str | None) -> VecEnv:
-    """DummyVecEnv for one env, SubprocVecEnv (one process each) for more; Monitor-wrapped."""
+def make_vec_env(env_fn: Callable[[], gym.Env], n_envs: int, start_method: str | None,
+                 backend: str = "local") -> VecEnv:
+    """Monitor-wrapped vector envs: ``local`` — DummyVecEnv for one env, SubprocVecEnv (one
+    process each) for more; ``ray`` — `policies.ray_vec_env.RayVecEnv` (one Ray actor each; Ray
+    must be initialised)."""
     if n_envs < 1:
         raise UsageError(f"n_envs must be >= 1, got {n_envs}")
-    fns: list[Callable[[], gym.Env]] = [lambda: Monitor(env_fn()) for _ in range(n_envs)]
+    fns: list[Callable[[], gym.Env]] = [functools.partial(_monitored, env_fn) for _ in range(n_envs)]
+    if backend == "ray":
+        from policies.ray_vec_env import RayVecEnv
+
+        return RayVecEnv(fns)
     return DummyVecEnv(fns) if n_envs == 1 else SubprocVecEnv(fns, start_method=start_method)
+
+
+def _monitored(env_fn: Callable[[], gym.Env]) -> gym.Env:
+    return Monitor(env_fn())
 
 
 def resume(checkpoint: str | Path, vec: VecEnv) -> tuple[RemovalSAC, str]:
@@ -238,6 +250,7 @@ def train(
     start_method: str | None = None,
     torch_threads: int = 1,
     init_critic: str | Path | None = None,
+    backend: str = "local",
 ) -> Path:
     """Train SAC for ``steps`` env steps in total (a resumed run continues to that total) and
     write the critic to ``out`` (.pt + .json). Returns ``out``. ``init_critic`` warm-starts the Q
@@ -248,7 +261,7 @@ def train(
     log_dir = Path(log_dir)
     ckpt_dir = log_dir / "checkpoints"
     ckpt_dir.mkdir(parents=True, exist_ok=True)
-    vec = make_vec_env(env_fn, n_envs, start_method)
+    vec = make_vec_env(env_fn, n_envs, start_method, backend)
     space = vec.observation_space
     if not isinstance(space, gym.spaces.Box) or space.shape is None or len(space.shape) != 2:
         raise UsageError(f"observation space must be Box(n_max, F+1), got {space}")
@@ -290,7 +303,7 @@ def train(
         command=command or " ".join(shlex.quote(a) for a in sys.argv),
         seed=seed, removal_mode=removal_mode or str(_env_attr(vec, "removal_mode", "unknown")),
         gamma=float(model.gamma), steps=int(model.num_timesteps),
-        extra={"n_envs": n_envs, "tau_softmax": tau_softmax, "batch_size": batch_size},
+        extra={"n_envs": n_envs, "tau_softmax": tau_softmax, "batch_size": batch_size, "backend": backend},
     )
     vec.close()
     return save_critic(out, critic, meta)

@@ -35,7 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.grasp import Grasp, GraspParams, cuboid_candidates, shape_candidates
+from twin.grasp import Grasp, GraspParams, cuboid_candidates
+from twin.grasp_shapes import shape_candidates
 from twin.interface import Box
 from twin.obb import OBB, box_obb, penetration, retreat, stack
 from twin.pinch_model import PinchVolumes, volumes_for_gap

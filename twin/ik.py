@@ -129,7 +129,10 @@ class ArmIK:
         self.cfg.update(q)
         self.frame.set_target(mink.SE3.from_matrix(T_target))
         limits = self._limits if collisions else self._limits[:2]
-        v = mink.solve_ik(self.cfg, [self.frame, self.posture], dt, "daqp", damping=1e-6, limits=limits)
+        try:
+            v = mink.solve_ik(self.cfg, [self.frame, self.posture], dt, "daqp", damping=1e-6, limits=limits)
+        except mink.exceptions.NoSolutionFound:  # the constraints cannot all hold (e.g. already too close)
+            return np.asarray(q, float).copy()  # no motion: the caller's path check refuses the plan
         self.cfg.integrate_inplace(v, dt)
         return self.cfg.q.copy()
 

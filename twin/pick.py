@@ -95,7 +95,7 @@ def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], n
     res = MotionResult.success(0.0)
     if now[2] < hover[2, 3] - 1e-3:  # rise first: a straight line up-and-over could sweep the pile
         res = arm.move_l([now[0], now[1], hover[2, 3], *now[3:]], p.speed, p.accel)
-        if not res.ok:
+        if not res.ok and not refused(res):  # refused (e.g. at the edge of the reach): movej instead
             return Attempt(FAILED, fail_reason(res), f"rise: {res.message}")
     res = _transit(arm, T_to_pose(hover), p.speed, p.accel)
     step = "transit"

@@ -29,8 +29,13 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="offer every object, graspable or not (the paper's deletion setting)")
     p.add_argument("--ycb-dir", default=None,
                    help="YCB models for ycb:<target> scenarios, e.g. ycb:hammer (or $CLUTTERNAV_YCB_DIR)")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local worker processes, or Ray tasks (an embedded instance unless --address)")
+    p.add_argument("--address", default=None, help="HOST:PORT of a running Ray cluster's head (--backend ray)")
+    p.add_argument("--out", default=None, help="output folder (config.json, trials.jsonl, results.*)")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out (else it resumes)")
+    p.add_argument("--report", default=None, metavar="DIR",
+                   help="only regenerate the results files of DIR from its trials.jsonl")
     p.add_argument("--json", action="store_true")
     from twin.commands.skill_args import add_skill_args
 
@@ -41,9 +46,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from policies.evaluation import EvalConfig, aggregate, run_all, split_scenario
     from policies.registry import POLICIES
     from policies.report import write_all
+    from policies.trial_log import TrialLog, prepare
     from twin.errors import UsageError
     from twin.scenarios import SCENARIOS
 
+    if args.report:
+        return _report(Path(args.report), args.json)
+    if not args.out:
+        raise UsageError("--out is required (or --report DIR to regenerate a report)")
     scenarios, policies = _names(args.scenarios), _names(args.policies)
     for s in scenarios:
         base, target = split_scenario(s)
@@ -55,21 +65,26 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"unknown policy {pol!r}; allowed: {', '.join(POLICIES)}")
     if not scenarios or not policies:
         raise UsageError("give at least one scenario and one policy")
-    if args.trials < 1:
-        raise UsageError(f"--trials must be >= 1, got {args.trials}")
+    if not 1 <= args.trials <= 10000:
+        raise UsageError(f"--trials must be in 1..10000, got {args.trials}")
     if args.max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
     from twin.commands.skill_args import skill_from_args
 
     skill_from_args(args)  # validates the skill's options before any trial
     cores = os.cpu_count() or 1
-    if not 1 <= args.workers <= cores:
+    if args.backend == "local" and not 1 <= args.workers <= cores:
         raise UsageError(f"--workers must be within 1..{cores} (the cores of this machine), got {args.workers}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} is a file, expected a folder")
-    if (out / "results.json").exists() and not args.overwrite:
-        raise UsageError(f"{out} holds an earlier run (results.json); pass --overwrite to replace it")
+    if args.backend == "ray" and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1 (the embedded Ray instance's CPUs), got {args.workers}")
+    if args.address and args.backend != "ray":
+        raise UsageError("--address needs --backend ray")
+    if args.backend == "ray":
+        from policies.ray_cluster import import_ray, parse_address
+
+        import_ray()  # says how to install Ray when it is missing
+        if args.address:
+            parse_address(args.address)
     if args.weights and not Path(args.weights).is_file():
         raise UsageError(f"critic weights {args.weights} do not exist")
     if any(p in ("clutternav", "conservative") for p in policies):
@@ -85,24 +100,54 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                      ycb_dir=ycb_dir, feasibility=not args.any_object, predict=args.predict,
                      predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
                      contact_force=args.contact_force)
-    records = run_all(cfg, args.workers, progress=not args.json)
-    rows = aggregate(records, cfg)
+    out = Path(args.out)
+    done = prepare(out, cfg, args.overwrite)  # refuses a folder holding another configuration
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    from policies.backends import make_backend
+
+    backend = make_backend(args.backend, args.workers, args.address)
+    with TrialLog(out) as log:
+        records = run_all(cfg, args.workers, progress=not args.json, backend=backend, done=done,
+                          on_record=log.append)
+    rows = aggregate(records, cfg)
     files = write_all(out, records, rows, cfg, command)
+    return _summary(records, rows, files, args.json, resumed=len(done))
+
+
+def _report(folder: Path, as_json: bool) -> dict[str, Any]:
+    """Regenerate results.* from ``folder``'s config.json and trials.jsonl."""
+    import json
+
+    from policies.evaluation import EvalConfig, aggregate, tasks
+    from policies.report import write_all
+    from policies.trial_log import CONFIG, read_trials
+    from twin.errors import UsageError
+
+    if not (folder / CONFIG).is_file():
+        raise UsageError(f"{folder} holds no evaluation run ({CONFIG} missing)")
+    raw: dict[str, Any] = json.loads((folder / CONFIG).read_text())
+    cfg = EvalConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})  # type: ignore[arg-type]
+    done = read_trials(folder)
+    order = {(t.scenario, t.policy, t.trial): i for i, t in enumerate(tasks(cfg))}
+    records = sorted((r for k, r in done.items() if k in order), key=lambda r: order[(r["scenario"], r["policy"],
+                                                                                        r["trial"])])
+    if not records:
+        raise UsageError(f"{folder}/trials.jsonl holds no finished trial")
+    rows = aggregate(records, cfg)
+    files = write_all(folder, records, rows, cfg, f"clutternav eval --report {folder}"
+                      + (f" ({len(records)} of {len(order)} trials)" if len(records) < len(order) else ""))
+    return _summary(records, rows, files, as_json, resumed=0)
+
+
+def _summary(records: list[dict[str, Any]], rows: list[dict[str, Any]], files: dict[str, str], as_json: bool,
+             resumed: int) -> dict[str, Any]:
     failed = sum(1 for r in records if r.get("error"))
-    keys = (
-        "scenario",
-        "policy",
-        "trials",
-        "removals_mean",
-        "removals_std",
-        "disturbance_mean_m",
-        "disturbance_std_m",
-        "success_rate",
-    )
+    keys = ("scenario", "policy", "trials", "removals_mean", "removals_std", "disturbance_mean_m",
+            "disturbance_std_m", "success_rate")
     summary = [{k: r[k] for k in keys} for r in rows]
-    if not args.json:
+    if not as_json:
         print(Path(files["md"]).read_text())
-        print(f"{failed} of {len(records)} trials crashed" if failed else f"all {len(records)} trials ran")
+        print(f"{failed} of {len(records)} trials crashed" if failed else f"all {len(records)} trials ran"
+              + (f" ({resumed} from an earlier, interrupted run)" if resumed else ""))
         print("written: " + ", ".join(files.values()))
-    return {"results": summary, "crashed": failed, "files": files}
+    return {"results": summary, "crashed": failed, "resumed": resumed, "files": files}

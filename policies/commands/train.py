@@ -30,7 +30,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
         default="clutter",
         help="training scenarios, comma-separated (clutter draws 10-35 objects per episode)",
     )
-    p.add_argument("--envs", type=int, default=1, help="parallel environments (processes)")
+    p.add_argument("--envs", type=int, default=1, help="parallel environments (processes, or Ray actors)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="where the environments run: local processes or Ray actors (embedded unless --address)")
+    p.add_argument("--address", default=None, help="HOST:PORT of a running Ray cluster's head (--backend ray)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="critic weights file (.pt)")
     p.add_argument("--log-dir", default=None, help="checkpoints and progress.csv (default: runs/train_<mode>)")
@@ -44,7 +47,6 @@ def add_args(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from policies.sac import train
     from twin.env import RemovalEnv
     from twin.errors import UsageError
     from twin.io import check_writable
@@ -53,8 +55,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.steps < 1:
         raise UsageError(f"--steps must be >= 1, got {args.steps}")
     cores = os.cpu_count() or 1
-    if not 1 <= args.envs <= cores:
+    if args.backend == "local" and not 1 <= args.envs <= cores:
         raise UsageError(f"--envs must be within 1..{cores} (the cores of this machine), got {args.envs}")
+    if args.backend == "ray" and not 1 <= args.envs <= 256:
+        raise UsageError(f"--envs must be within 1..256 Ray actors, got {args.envs}")
+    if args.address and args.backend != "ray":
+        raise UsageError("--address needs --backend ray")
+    if args.backend == "ray":
+        from policies.ray_cluster import import_ray, parse_address
+
+        import_ray()
+        if args.address:
+            parse_address(args.address)
     if args.init_critic and not Path(args.init_critic).is_file():
         raise UsageError(f"--init-critic {args.init_critic} does not exist")
     if args.resume and not Path(args.resume).is_file():
@@ -68,6 +80,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "clutternav train"
     if args.algo == "her":
         return _run_her(args, out, command)
+    if args.backend == "ray":
+        from policies.ray_cluster import connect
+
+        with connect(args.address, args.envs):
+            return _train(args, env_fn, out, log_dir, command)
+    return _train(args, env_fn, out, log_dir, command)
+
+
+def _train(args: argparse.Namespace, env_fn: Any, out: Path, log_dir: Path, command: str) -> dict[str, Any]:
+    from policies.sac import train
+    from twin.io import check_writable
+
     path = train(
         env_fn,
         args.steps,
@@ -82,6 +106,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         command=command,
         learning_starts=args.learning_starts,
         init_critic=args.init_critic,
+        backend=args.backend,
     )
     result: dict[str, Any] = {
         "weights": str(path),
@@ -89,6 +114,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "mode": args.mode,
         "steps": args.steps,
         "seed": args.seed,
+        "backend": args.backend,
     }
     if args.plot:
         from policies.plots import plot_training

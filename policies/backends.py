@@ -1,0 +1,101 @@
+"""Where evaluation trials run: local worker processes, or Ray tasks on a cluster.
+
+A trial is `policies.evaluation.run_task(task)`: scenario seed + policy → one episode record
+(it never raises; an error becomes a record). Both backends run the same function on the same
+tasks, so the same configuration gives the same records whichever runs it; they differ only in
+who calls it:
+
+* `LocalBackend` — a ``multiprocessing`` pool of ``workers`` processes (forkserver), or this
+  process when ``workers == 1``;
+* `RayBackend` — one Ray task per trial (``num_cpus=1``), on an embedded local instance or a
+  cluster (`policies.ray_cluster`). A worker process that dies mid-trial is retried by Ray
+  (``max_retries``); every start of a trial is counted by a small Ray actor, and the record
+  carries ``starts`` (1 when it ran once) so a retry is visible in the results.
+
+Each backend hands every finished record to ``on_result`` as it arrives (the trial log appends
+it, the progress bar advances).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from policies.ray_cluster import connect
+
+OnResult = Callable[[dict[str, Any]], None]
+BACKENDS = ("local", "ray")
+
+
+@dataclass
+class LocalBackend:
+    workers: int = 1
+
+    def run(self, cfg: Any, todo: list[Any], on_result: OnResult) -> None:
+        from policies.evaluation import _init_worker, run_task
+
+        if self.workers <= 1:
+            _init_worker(cfg)
+            for t in todo:
+                on_result(run_task(t))
+            return
+        ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
+        with ctx.Pool(self.workers, initializer=_init_worker, initargs=(cfg,)) as pool:
+            for r in pool.imap_unordered(run_task, todo, chunksize=1):
+                on_result(r)
+
+
+class _Ledger:
+    """Counts the starts of each trial (a Ray actor): a count above 1 is a retry."""
+
+    def __init__(self) -> None:
+        self.starts: dict[str, int] = {}
+
+    def start(self, key: str) -> int:
+        self.starts[key] = self.starts.get(key, 0) + 1
+        return self.starts[key]
+
+
+def _ray_trial(cfg: Any, task: Any, ledger: Any) -> dict[str, Any]:
+    import ray
+
+    from policies.evaluation import _WORKER, _init_worker, run_task
+
+    attempt = ray.get(ledger.start.remote(f"{task.scenario}|{task.policy}|{task.trial}"))
+    if _WORKER.get("cfg") != cfg:
+        _init_worker(cfg)
+    return {**run_task(task, attempt=attempt), "starts": attempt}
+
+
+@dataclass
+class RayBackend:
+    address: str | None = None
+    workers: int = 2  # CPUs of the embedded instance (a cluster brings its own)
+    retries: int = 2
+    connect_timeout_s: float = 10.0
+
+    def run(self, cfg: Any, todo: list[Any], on_result: OnResult) -> None:
+        if not todo:
+            return
+        with connect(self.address, self.workers, self.connect_timeout_s) as conn:
+            ray = conn.ray
+            ledger = ray.remote(num_cpus=0)(_Ledger).remote()
+            trial = ray.remote(num_cpus=1, max_retries=self.retries, retry_exceptions=False)(_ray_trial)
+            refs = {trial.remote(cfg, t, ledger): t for t in todo}
+            pending = list(refs)
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                try:
+                    on_result(ray.get(done[0]))
+                except ray.exceptions.RayError as exc:  # retries used up: recorded, the run goes on
+                    t = refs[done[0]]
+                    on_result({"scenario": t.scenario, "policy": t.policy, "trial": t.trial,
+                               "scenario_seed": t.scenario_seed, "starts": self.retries + 1,
+                               "error": f"{type(exc).__name__}: {str(exc).splitlines()[0]}"})
+
+
+def make_backend(name: str, workers: int, address: str | None) -> LocalBackend | RayBackend:
+    return RayBackend(address, workers) if name == "ray" else LocalBackend(workers)

@@ -1,0 +1,165 @@
+"""Ray as the execution backend, on a two-node cluster kept on loopback inside the test: an
+evaluation gives the same per-trial records as the local backend, a worker killed mid-trial is
+retried and recorded once, an interrupted run resumes to the same records, and the Ray-backed
+VecEnv steps exactly like SB3's local vector env and trains and resumes."""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from policies.evaluation import EvalConfig, run_all
+from twin.cli import main
+
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # Ray on 127.0.0.1 only (FACTS.md)
+ray = pytest.importorskip("ray")
+VOLATILE = {"wall_time_s", "starts", "traceback"}  # machine timing, and who ran it
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from ray.cluster_utils import Cluster
+
+    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    c.add_node(num_cpus=1)
+    c.wait_for_nodes()
+    yield c
+    c.shutdown()
+
+
+def _stable(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in records]
+
+
+def _eval(out: Path, *extra: str) -> int:
+    return main(["eval", "--scenarios", "stack,clutter", "--policies", "random,geometric", "--trials", "1",
+                 "--mode", "delete", "--seed", "1000", "--out", str(out), "--json", *extra])
+
+
+def _trials(out: Path) -> list[dict]:
+    return json.loads((out / "results.json").read_text())["trials"]
+
+
+def test_two_node_cluster_gives_the_local_backend_records(cluster, tmp_path, capsys):
+    assert _eval(tmp_path / "local") == 0
+    assert _eval(tmp_path / "ray", "--backend", "ray", "--address", cluster.address) == 0
+    capsys.readouterr()
+    local, remote = _trials(tmp_path / "local"), _trials(tmp_path / "ray")
+    assert len(local) == len(remote) == 4 and not any(r.get("error") for r in local + remote)
+    assert _stable(local) == _stable(remote)
+    assert all(r["starts"] == 1 for r in remote)
+    nodes = [n for n in ray.nodes() if n["Alive"]] if ray.is_initialized() else None
+    assert nodes is None or len(nodes) == 2
+
+
+def test_a_worker_killed_mid_trial_is_retried_and_recorded_once(cluster):
+    from policies.backends import RayBackend
+
+    cfg = EvalConfig(("stack",), ("random",), 2, mode="delete", fault_kill_once="stack|random|1")
+    records = run_all(cfg, 1, progress=False, backend=RayBackend(cluster.address))
+    assert [r["trial"] for r in records] == [0, 1] and not any(r.get("error") for r in records)
+    assert [r["starts"] for r in records] == [1, 2]  # the killed trial ran again, once more
+    clean = run_all(EvalConfig(("stack",), ("random",), 2, mode="delete"), 1, progress=False)
+    assert _stable(records) == _stable(clean)
+
+
+def test_an_interrupted_run_resumes_to_the_records_of_an_uninterrupted_one(tmp_path):
+    args = [sys.executable, "-m", "twin.cli", "eval", "--scenarios", "stack", "--policies", "random,geometric",
+            "--trials", "3", "--mode", "delete", "--seed", "1000", "--json"]
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen([*args, "--out", str(out)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    log = out / "trials.jsonl"
+    for _ in range(6000):  # until two trials are in the log (bounded: 6000 polls)
+        if log.exists() and len(log.read_text().splitlines()) >= 2:
+            break
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode in (130, 0), err  # interrupted (or it had just finished)
+    partial = len(log.read_text().splitlines())
+    assert partial >= 2 and not (proc.returncode == 130 and (out / "results.json").exists())
+    again = subprocess.run([*args, "--out", str(out)], env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    whole = subprocess.run([*args, "--out", str(tmp_path / "whole")], env=env, capture_output=True, text=True,
+                           timeout=600)
+    assert whole.returncode == 0, whole.stderr
+    assert json.loads(again.stdout)["resumed"] == partial
+    assert _stable(_trials(out)) == _stable(_trials(tmp_path / "whole"))
+    assert len(log.read_text().splitlines()) == 6  # every trial once
+
+
+def test_a_different_configuration_in_the_same_folder_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["eval", "--scenarios", "stack", "--policies", "random", "--trials", "1", "--mode", "delete",
+                 "--out", str(out), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["eval", "--scenarios", "stack", "--policies", "random", "--trials", "2", "--mode", "delete",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "different configuration" in err and "trials: 1 there, 2 now" in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_unreachable_address_fails_fast_with_one_line(capsys, tmp_path):
+    t0 = time.perf_counter()
+    code = main(["eval", "--scenarios", "stack", "--policies", "random", "--trials", "1", "--mode", "delete",
+                 "--backend", "ray", "--address", "127.0.0.1:1", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "127.0.0.1:1 unreachable" in err and len(err.splitlines()) == 1
+    assert time.perf_counter() - t0 < 30  # the connect timeout is 10 s
+
+
+def test_ray_vec_env_steps_like_the_local_vector_env_and_trains(cluster, tmp_path):
+    from stable_baselines3.common.monitor import Monitor
+
+    from policies.ray_cluster import connect
+    from policies.sac import make_vec_env, train
+    from twin.env import RemovalEnv
+
+    env_fn = functools.partial(RemovalEnv, mode="delete", scenarios=("stack",), max_steps=6)
+    with connect(cluster.address, 2):
+        ray_vec = make_vec_env(env_fn, 2, None, backend="ray")
+        local = make_vec_env(env_fn, 2, None)
+        try:
+            for vec in (ray_vec, local):
+                vec.seed(7)
+            o_r, o_l = ray_vec.reset(), local.reset()
+            np.testing.assert_array_equal(o_r, o_l)
+            rng = np.random.default_rng(0)
+            ends = 0
+            for _ in range(14):
+                act = rng.uniform(-1, 1, (2, *ray_vec.action_space.shape)).astype(np.float32)
+                (o_r, r_r, d_r, i_r), (o_l, r_l, d_l, i_l) = ray_vec.step(act), local.step(act)
+                np.testing.assert_array_equal(o_r, o_l)
+                np.testing.assert_array_equal(r_r, r_l)
+                np.testing.assert_array_equal(d_r, d_l)
+                for a, b in zip(i_r, i_l, strict=True):
+                    assert a["slot"] == b["slot"] and ("terminal_observation" in a) == ("terminal_observation" in b)
+                ends += int(d_r.sum())
+            assert ends > 0  # auto-reset exercised
+            assert ray_vec.get_attr("mode") == ["delete", "delete"]
+            assert ray_vec.env_is_wrapped(Monitor) == [True, True]
+            assert ray_vec.env_method("choose", np.ones(40, np.float32), indices=[0])[0] >= 0
+        finally:
+            ray_vec.close()
+            local.close()
+        out = tmp_path / "c.pt"
+        train(env_fn, 24, n_envs=2, out=out, checkpoint_every=12, log_dir=tmp_path / "log", progress=False,
+              learning_starts=8, batch_size=8, backend="ray")
+        ckpt = tmp_path / "log" / "checkpoints" / "sac_24_steps.zip"
+        assert out.is_file() and ckpt.is_file() and (tmp_path / "log" / "progress.csv").is_file()
+        train(env_fn, 32, n_envs=2, out=out, checkpoint_every=12, log_dir=tmp_path / "log", progress=False,
+              learning_starts=8, batch_size=8, backend="ray", resume_from=ckpt)
+        assert (tmp_path / "log" / "checkpoints" / "sac_32_steps.zip").is_file()
