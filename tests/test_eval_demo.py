@@ -44,15 +44,18 @@ def test_eval_writes_all_outputs(tmp_path, capsys):
     for f in ("results.json", "results.csv", "results.md", "results.png"):
         assert (out / f).stat().st_size > 0
     assert "paper" in (out / "results.md").read_text()
-    # an earlier run is not overwritten without --overwrite
-    assert main(args) == 2
+    # the same command again resumes from the trial log (nothing left to run) ...
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["resumed"] == 4
+    # ... another configuration in the same folder is refused, naming --overwrite
+    assert main([*args[:-3], "--seed", "7", "--out", str(out)]) == 2
     assert "--overwrite" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args, message", [
     (["--policies", "greedy"], "unknown policy 'greedy'"),
     (["--scenarios", "heap"], "unknown scenario 'heap'"),
-    (["--trials", "0"], "--trials must be >= 1"),
+    (["--trials", "0"], "--trials must be in 1..10000"),
     (["--workers", "64"], "--workers must be within"),
 ])
 def test_eval_bad_input(tmp_path, capsys, args, message):

@@ -119,6 +119,7 @@ def test_an_unreachable_address_fails_fast_with_one_line(capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert code == 2 and "127.0.0.1:1 unreachable" in err and len(err.splitlines()) == 1
     assert time.perf_counter() - t0 < 30  # the connect timeout is 10 s
+    assert not (tmp_path / "x").exists()  # refused before anything was written
 
 
 def test_ray_vec_env_steps_like_the_local_vector_env_and_trains(cluster, tmp_path):

@@ -12,8 +12,10 @@ one physics step at a time while it watches the external force on the tool
   joints, then the arm moves back along the line to the point of first contact (as UR's
   ``moveUntilContact`` returns to where contact began), so pushing stops within a few mm of it.
 
-The result is a `MotionResult` with ``ok`` True whether the goal or a contact ended the motion;
-``contact`` tells which.
+A line that ends held up short of its goal without that force on the tool (e.g. a wrist link
+resting on a box) also counts as a contact: the arm holds where it is. The result is a
+`MotionResult` with ``ok`` True whether the goal or a contact ended the motion; ``contact`` tells
+which.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from twin.contact import external_force, resisting
-from twin.interface import MotionResult, check_contact_force
+from twin.interface import MotionFailure, MotionResult, check_contact_force
 from twin.transforms import pose_to_T
 
 if TYPE_CHECKING:
@@ -72,4 +74,8 @@ def guarded_line(arm: SimArm, pose: np.ndarray, speed: float, accel: float, forc
         if sc.time - t_start >= plan.duration and arm.converged(T_goal):
             break
     arm.end(plan)
-    return arm.finish(T_goal, t_start)
+    res = arm.finish(T_goal, t_start)
+    if not res.ok and res.failure == MotionFailure.COLLISION:  # held up short of the goal: that is a contact too
+        arm.hold()
+        return MotionResult(True, None, res.duration_s, f"{res.message} (resisting {peak:.1f} N)", contact=True)
+    return res

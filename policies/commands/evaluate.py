@@ -80,11 +80,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.address and args.backend != "ray":
         raise UsageError("--address needs --backend ray")
     if args.backend == "ray":
-        from policies.ray_cluster import import_ray, parse_address
+        from policies.ray_cluster import check_reachable, import_ray
 
         import_ray()  # says how to install Ray when it is missing
         if args.address:
-            parse_address(args.address)
+            check_reachable(args.address, 10.0)  # before anything is written
     if args.weights and not Path(args.weights).is_file():
         raise UsageError(f"critic weights {args.weights} do not exist")
     if any(p in ("clutternav", "conservative") for p in policies):

@@ -62,11 +62,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.address and args.backend != "ray":
         raise UsageError("--address needs --backend ray")
     if args.backend == "ray":
-        from policies.ray_cluster import import_ray, parse_address
+        from policies.ray_cluster import check_reachable, import_ray
 
         import_ray()
         if args.address:
-            parse_address(args.address)
+            check_reachable(args.address, 10.0)
     if args.init_critic and not Path(args.init_critic).is_file():
         raise UsageError(f"--init-critic {args.init_critic} does not exist")
     if args.resume and not Path(args.resume).is_file():
