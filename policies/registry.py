@@ -31,10 +31,19 @@ class NamedPolicy:
         return self.fn(obs, feasible, rng)
 
 
-def _slot_policy(base: Any, n_max: int) -> Callable[[Observation, np.ndarray, np.random.Generator], int]:
+def _slot_policy(base: Any, n_max: int, feature_set: str | None = None
+                 ) -> Callable[[Observation, np.ndarray, np.random.Generator], int]:
+    """``base`` on the slot view of an observation; ``feature_set``: the columns a critic reads —
+    rebuilt from the observed boxes when the observation carries another set."""
+    from twin.features import feature_names, state_from_boxes
+    from twin.physics import TABLE_TOP_Z
+
     def call(obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
         target = obs.target_slot if obs.target_slot is not None else int(np.flatnonzero(obs.valid)[0])
-        return int(base(obs.obs, target, SlotBoxes.from_boxes(obs.boxes, n_max), feasible, rng))
+        state = obs.obs
+        if feature_set is not None and state.shape[1] != len(feature_names(feature_set)) + 1:
+            state = state_from_boxes(obs.boxes, TABLE_TOP_Z, feature_set)
+        return int(base(state, target, SlotBoxes.from_boxes(obs.boxes, n_max), feasible, rng))
 
     return call
 
@@ -68,12 +77,13 @@ def _geometric(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
 
 
 def _conservative(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
-    return NamedPolicy("conservative", _slot_policy(ConservativePolicy(_needs(critic, "conservative")), env.n_max))
+    q = _needs(critic, "conservative")
+    return NamedPolicy("conservative", _slot_policy(ConservativePolicy(q), env.n_max, q.feature_set))
 
 
 def _clutternav(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
     planner = ClutterNavPolicy(_needs(critic, "clutternav"))
-    return NamedPolicy("clutternav", _slot_policy(planner, env.n_max), _decision(planner))
+    return NamedPolicy("clutternav", _slot_policy(planner, env.n_max, planner.critic.feature_set), _decision(planner))
 
 
 def _oracle(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:

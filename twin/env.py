@@ -1,7 +1,8 @@
 """`ClutterNav/Removal-v0`: one removal per step, the paper's MDP (Sec. II.D) on the twin.
 
-* Observation: ``Box(0, 1, (N_max, F+1), float32)`` — the features of `twin.features` with the
-  validity mask as last column (removed / unseen objects are zero rows).
+* Observation: ``Box(0, 1, (N_max, F+1), float32)`` — the features of `twin.features` (the
+  ``paper`` set, F = 11, or ``features="extended"``, F = 18) with the validity mask as last
+  column (removed / unseen objects are zero rows).
 * Action: ``Box(-1, 1, (N_max,), float32)`` — one score per slot; the env removes the
   best-scoring *valid* slot (invalid slots can never be chosen); ``info["slot"]`` is that slot.
 * Reward: ``-O_d - 0.1·D_total`` of the removal (`twin.removal`), minus ``failure_penalty`` when a
@@ -22,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from twin.errors import UsageError
-from twin.features import FEATURE_NAMES, N_FEATURES, N_MAX
+from twin.features import N_MAX, feature_names
 from twin.interface import Box
 from twin.observe import SOURCES, Observation, Observer, obstacle_points
 from twin.predict import PredictParams
@@ -50,6 +51,7 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         scenario_options: dict[str, Any] | None = None,
         skill: SkillParams | None = None,
         predict: PredictParams | None = None,
+        features: str = "paper",
     ) -> None:
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
@@ -65,8 +67,9 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         self.moved_threshold, self.failure_penalty = moved_threshold, failure_penalty
         self.skill, self.predict = skill, predict  # physical removals: skill parameters, predict-before-act
         self.scenario_options = dict(scenario_options or {})  # e.g. {"ycb_dir": ...} for the ycb scenario
-        self.removal_mode, self.feature_names = mode, FEATURE_NAMES  # read by policies.sac for metadata
-        self.observation_space = gym.spaces.Box(0.0, 1.0, (n_max, N_FEATURES + 1), np.float32)
+        self.feature_set = features
+        self.removal_mode, self.feature_names = mode, feature_names(features)  # read by policies.sac for metadata
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (n_max, len(self.feature_names) + 1), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (n_max,), np.float32)
         self.scenario: Scenario | None = None
         self.rig: Any = None
@@ -96,7 +99,8 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
             from twin.rig import Rig
 
             self.rig = Rig.from_scenario(self.scenario)
-        self.observer = Observer(self.scenario.scene, self.source, self.n_max, self.noise, seed=sc_seed)
+        self.observer = Observer(self.scenario.scene, self.source, self.n_max, self.noise, seed=sc_seed,
+                                 feature_set=self.feature_set)
         self.steps = 0
         self.last = self.observer.observe(self.scenario.target)
         return self.last.obs.copy(), self._info()

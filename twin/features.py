@@ -15,6 +15,12 @@ distance to the clutter centroid, bounding-box volume and KD-tree neighbour dist
                        with fewer than k other objects the missing ones repeat the largest
                        distance found (0 for a single object)
 
+That is the ``paper`` feature set (`FEATURE_SETS`). The ``extended`` set appends what holds what
+up and the room beside each object (`twin.support.SUPPORT_NAMES`: boxes resting on it, the
+load above it, the share of its top covered, what it rests on, its layer in the support graph,
+its height above its neighbours, the room for a pinch's fingers) — what tells a pyramid's base
+box under two others from a corner box.
+
 Normalisation: each column is mapped to [0, 1] by ``(v − min) / (max − min)`` over the valid
 rows of *this* scene; a constant column becomes 0. Rows sit at the given ``slots`` (an object
 keeps its slot across removals); empty slots are zero rows with mask False. The result is
@@ -33,6 +39,7 @@ from scipy.spatial import cKDTree
 
 from twin.errors import UsageError
 from twin.interface import Box
+from twin.support import SUPPORT_NAMES, support_features
 
 N_MAX = 40
 K_NEIGHBOURS = 3
@@ -41,6 +48,25 @@ FEATURE_NAMES: tuple[str, ...] = (
     *(f"nn{i + 1}" for i in range(K_NEIGHBOURS)),
 )
 N_FEATURES = len(FEATURE_NAMES)
+FEATURE_SETS: dict[str, tuple[str, ...]] = {"paper": FEATURE_NAMES,
+                                            "extended": (*FEATURE_NAMES, *SUPPORT_NAMES)}
+
+
+def feature_set_of(names: Sequence[str]) -> str:
+    """The feature set whose columns are ``names`` (a critic's metadata); ``paper`` when empty."""
+    if not names:
+        return "paper"
+    for key, cols in FEATURE_SETS.items():
+        if tuple(names) == cols:
+            return key
+    raise UsageError(f"unknown feature columns {list(names)[:4]}…; known sets: {', '.join(FEATURE_SETS)}")
+
+
+def feature_names(feature_set: str) -> tuple[str, ...]:
+    """The columns of a feature set; `UsageError` for an unknown name."""
+    if feature_set not in FEATURE_SETS:
+        raise UsageError(f"unknown feature set {feature_set!r}; allowed: {', '.join(FEATURE_SETS)}")
+    return FEATURE_SETS[feature_set]
 
 F32 = NDArray[np.float32]
 FloatArray = NDArray[np.float64]
@@ -52,12 +78,13 @@ def _lowest_corner_z(box: Box) -> float:
     return float(box.pos[2] - 0.5 * np.abs(row_z) @ np.asarray(box.size, dtype=float))
 
 
-def raw_features(boxes: Sequence[Box], table_z: float) -> FloatArray:
+def raw_features(boxes: Sequence[Box], table_z: float, feature_set: str = "paper") -> FloatArray:
     """Un-normalised (n, F) feature rows, in the order of ``boxes``."""
+    names = feature_names(feature_set)
     n = len(boxes)
     out = np.zeros((n, N_FEATURES))
     if n == 0:
-        return out
+        return np.zeros((0, len(names)))
     pos = np.array([np.asarray(b.pos, dtype=float) for b in boxes]).reshape(n, 3)
     size = np.array([np.asarray(b.size, dtype=float) for b in boxes]).reshape(n, 3)
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(size))):
@@ -76,6 +103,8 @@ def raw_features(boxes: Sequence[Box], table_z: float) -> FloatArray:
         nn = np.asarray(dist, dtype=float).reshape(n, k)[:, 1:]
         fill = np.repeat(nn[:, -1:], K_NEIGHBOURS - nn.shape[1], axis=1)
         out[:, 8:] = np.concatenate([nn, fill], axis=1)
+    if feature_set == "extended":
+        out = np.concatenate([out, support_features(boxes)], axis=1)
     return out
 
 
@@ -91,8 +120,9 @@ def normalise(raw: FloatArray) -> FloatArray:
 
 
 def build_state(boxes: Sequence[Box], table_z: float, slots: Sequence[int] | None = None,
-                n_max: int = N_MAX) -> tuple[F32, NDArray[np.bool_]]:
+                n_max: int = N_MAX, feature_set: str = "paper") -> tuple[F32, NDArray[np.bool_]]:
     """``(features (n_max, F) float32, mask (n_max,) bool)`` for the observed ``boxes``."""
+    n_cols = len(feature_names(feature_set))
     n = len(boxes)
     if n > n_max:
         raise UsageError(f"{n} objects do not fit the state of {n_max} rows; allowed: <= {n_max}")
@@ -101,9 +131,9 @@ def build_state(boxes: Sequence[Box], table_z: float, slots: Sequence[int] | Non
         raise UsageError(f"need one slot per box: {n} boxes, {slot_idx.size} slots")
     if n and (slot_idx.min() < 0 or slot_idx.max() >= n_max or len(set(slot_idx)) != n):
         raise UsageError(f"slots must be distinct integers in 0..{n_max - 1}, got {list(slot_idx)}")
-    features = np.zeros((n_max, N_FEATURES), dtype=np.float32)
+    features = np.zeros((n_max, n_cols), dtype=np.float32)
     mask = np.zeros(n_max, dtype=bool)
-    features[slot_idx] = normalise(raw_features(boxes, table_z)).astype(np.float32)
+    features[slot_idx] = normalise(raw_features(boxes, table_z, feature_set)).astype(np.float32)
     mask[slot_idx] = True
     return features, mask
 
@@ -122,3 +152,11 @@ def split_observation(obs: NDArray[np.floating]) -> tuple[F32, NDArray[np.bool_]
     if obs.ndim != 2 or obs.shape[1] < 2:
         raise UsageError(f"observation must be (n, F+1), got shape {obs.shape}")
     return obs[:, :-1].astype(np.float32), obs[:, -1] > 0.5
+
+
+def state_from_boxes(boxes: Sequence[Box | None], table_z: float, feature_set: str) -> F32:
+    """An observation (n_max, F+1) of ``feature_set`` for per-slot ``boxes`` (None: empty slot):
+    the same slots, the same mask, the columns of another feature set."""
+    slots = [i for i, b in enumerate(boxes) if b is not None]
+    feats, mask = build_state([boxes[i] for i in slots], table_z, slots, len(boxes), feature_set)  # type: ignore[misc]
+    return observation(feats, mask)

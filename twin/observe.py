@@ -71,6 +71,7 @@ class Observer:
         seed: int = 0,
         match_gate: float = 0.05,
         stride: int = 2,
+        feature_set: str = "paper",
     ) -> None:
         if source not in SOURCES:
             raise UsageError(f"unknown observation source {source!r}; allowed: {', '.join(SOURCES)}")
@@ -78,6 +79,7 @@ class Observer:
             raise UsageError(f"the scene has {len(scene.object_names)} objects, more than N_max = {n_max}")
         self.scene, self.source, self.n_max = scene, source, n_max
         self.noise, self.match_gate, self.stride = noise, match_gate, stride
+        self.feature_set = feature_set
         self.rng = np.random.default_rng(seed)
         self._renderer = None
         self.last_perception: object | None = None
@@ -93,7 +95,8 @@ class Observer:
         names: list[str | None] = [n if n not in sc.removed else None for n in sc.object_names]
         boxes: list[Box | None] = [sc.true_boxes([n])[0] if n else None for n in names]
         slots = [i for i, n in enumerate(names) if n is not None]
-        feats, mask = build_state([boxes[i] for i in slots], physics.TABLE_TOP_Z, slots, self.n_max)  # type: ignore[misc]
+        feats, mask = build_state([boxes[i] for i in slots], physics.TABLE_TOP_Z, slots, self.n_max,  # type: ignore[misc]
+                                  self.feature_set)
         names += [None] * (self.n_max - len(names))
         boxes += [None] * (self.n_max - len(boxes))
         t = names.index(target) if target in names else None
@@ -134,7 +137,7 @@ class Observer:
         if target is not None and target in present and target not in names and len(dets) < self.n_max:
             dets.append(sc.true_boxes([target])[0])
             names.append(target)
-        feats, mask = build_state(dets, physics.TABLE_TOP_Z, None, self.n_max)
+        feats, mask = build_state(dets, physics.TABLE_TOP_Z, None, self.n_max, self.feature_set)
         boxes: list[Box | None] = list(dets) + [None] * (self.n_max - len(dets))
         names += [None] * (self.n_max - len(names))
         t = names.index(target) if target in names else None

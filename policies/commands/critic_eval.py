@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("give at least one seed")
     path = args.weights or str(shipped_weights(args.mode))
     critic, meta = load_critic(path)
-    env = RemovalEnv(mode=args.mode)
+    env = RemovalEnv(mode=args.mode, features=critic.feature_set)  # the columns this critic reads
     scenes = [
         validate_scene(critic, env, s, k)
         for s, k in tqdm([(s, k) for s in scenarios for k in seeds], desc="critic-eval", disable=args.json)

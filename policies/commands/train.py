@@ -23,6 +23,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
         help="sac: the removability critic; her: the goal-conditioned SAC+HER baseline",
     )
     p.add_argument("--mode", choices=("delete", "physical"), default="delete")
+    p.add_argument("--features", choices=("paper", "extended"), default="paper",
+                   help="per-object features: the paper's 11, or those plus 7 on support and room (twin.support)")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument(
@@ -73,9 +75,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"checkpoint {args.resume} does not exist")
     log_dir = Path(args.log_dir or f"runs/train_{args.mode}")
     scenarios = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
+    if not scenarios:
+        raise UsageError(f"--scenarios names no scenario: {args.scenarios!r}")
     RemovalEnv(mode=args.mode, source=args.source, scenarios=scenarios)  # validates the names now
     env_fn = functools.partial(
-        RemovalEnv, mode=args.mode, source=args.source, scenarios=scenarios, max_steps=args.max_episode_steps
+        RemovalEnv, mode=args.mode, source=args.source, scenarios=scenarios, max_steps=args.max_episode_steps,
+        features=args.features,
     )
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "clutternav train"
     if args.algo == "her":
@@ -136,7 +141,9 @@ def _run_her(args: argparse.Namespace, out: Path, command: str) -> dict[str, Any
     if args.envs != 1:
         raise UsageError(f"--algo her trains on one env (SB3's HER buffer), got --envs {args.envs}")
     log_dir = Path(args.log_dir or f"runs/train_her_{args.mode}")
-    env_fn = functools.partial(GoalRemovalEnv, mode=args.mode, source=args.source, max_steps=args.max_episode_steps)
+    scenarios = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
+    env_fn = functools.partial(GoalRemovalEnv, mode=args.mode, source=args.source, max_steps=args.max_episode_steps,
+                               scenarios=scenarios)  # the scenarios asked for (it trained on clutter only before)
     path = train_her(
         env_fn,
         args.steps,
