@@ -268,10 +268,15 @@ class URArm:
         guard = Guard(d / np.linalg.norm(d), float(force))
         res = self._execute("move_l", p1, speed, accel, duration, guard)
         if guard.contact_pose is None:
+            if not res.ok and res.failure == MotionFailure.UNREACHABLE and res.duration_s > 0:
+                # held up short of the goal without the force on the tool: a contact, as in the twin
+                return MotionResult(True, None, res.duration_s, f"held short: {res.message}", contact=True)
             return res
-        back = self._execute("move_l", guard.contact_pose, min(speed, 0.05), accel,
+        back_speed = min(speed, 0.05)
+        self.envelope.check_move_l(guard.contact_pose, back_speed, accel, start_pose=self.actual_tcp_pose())
+        back = self._execute("move_l", guard.contact_pose, back_speed, accel,
                              trapezoid(float(np.linalg.norm(guard.contact_pose[:3] - self.actual_tcp_pose()[:3])),
-                                       min(speed, 0.05), accel)[0])
+                                       back_speed, accel)[0])
         msg = f"contact at {guard.peak_n:.1f} N"
         return MotionResult(True, None, res.duration_s + back.duration_s,
                             msg if back.ok else f"{msg}; {back.message}", contact=True)

@@ -59,7 +59,7 @@ class Critic(nn.Module):
         self.n_features = int(n_features)
         self.hidden = (int(hidden[0]), int(hidden[1]))
         self.activation = activation
-        self.feature_set = "paper"  # the observation columns it reads (set from its metadata when loaded)
+        self.feature_set: str | None = "paper"  # the columns it reads (from its metadata; None: its env's own)
         self.state_dim = self.n_max * (self.n_features + 1)
         self.fc1 = nn.Linear(self.state_dim + self.n_max, self.hidden[0])
         self.fc2 = nn.Linear(self.hidden[0], self.hidden[1])

@@ -52,14 +52,15 @@ FEATURE_SETS: dict[str, tuple[str, ...]] = {"paper": FEATURE_NAMES,
                                             "extended": (*FEATURE_NAMES, *SUPPORT_NAMES)}
 
 
-def feature_set_of(names: Sequence[str]) -> str:
-    """The feature set whose columns are ``names`` (a critic's metadata); ``paper`` when empty."""
+def feature_set_of(names: Sequence[str]) -> str | None:
+    """The feature set whose columns are ``names`` (a critic's metadata): ``paper`` when empty,
+    None for columns of no known set (a critic of some other environment: it reads what it gets)."""
     if not names:
         return "paper"
     for key, cols in FEATURE_SETS.items():
         if tuple(names) == cols:
             return key
-    raise UsageError(f"unknown feature columns {list(names)[:4]}…; known sets: {', '.join(FEATURE_SETS)}")
+    return None
 
 
 def feature_names(feature_set: str) -> tuple[str, ...]:

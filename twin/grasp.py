@@ -49,6 +49,7 @@ class GraspParams:
     shifts: tuple[float, ...] = (0.0, 0.012, -0.012, 0.024, -0.024)  # m, along the face (TCP y)
     clearance: float = 0.002  # m, finger-to-neighbour gap that counts as free
     max_push: float = 0.012  # m, how far a finger may shove a neighbour that can yield
+    descent: float = 0.10  # m of approach the fingers sweep before the pinch (the skill's pre-grasp distance)
     yield_tilt: float = np.radians(35.0)  # rad: a neighbour leaning more (friction angle atan 0.6 = 31°) yields
     table_clearance: float = 0.004  # m, finger tips above the table
     table_z: float = TABLE_TOP_Z  # m
@@ -184,8 +185,9 @@ def cuboid_candidates(box: Box, params: GraspParams) -> list[Grasp]:
 
 def covering(box: Box, others: list[Box], margin: float = 0.005) -> list[str]:
     """Names of objects that lie above ``box`` and overlap its footprint (they cover it)."""
+    from twin.grasp_rank import column
     from twin.obb import box_obb, overlap
 
     me = box_obb(box)
-    column = OBB(me.centre + np.array([0, 0, 0.5]), me.R, me.half + np.array([-margin, -margin, 0.5]))
-    return [o.name for o in others if o.pos[2] > box.pos[2] and overlap(column, box_obb(o))]
+    above = column(OBB(me.centre, me.R, me.half - margin), shrink=1.0)  # its shadow, a margin in
+    return [o.name for o in others if o.pos[2] > box.pos[2] and overlap(above, box_obb(o))]

@@ -17,7 +17,10 @@ pinch pose and tested against the neighbours' boxes (`twin.obb`, batched):
   is infeasible (``blocked``);
 * an object that carries another (a box rests on it, `resting`) is not lifted at all
   (``covered``), and a neighbour between the fingers above the object or in the palm
-  (``covered``, ``palm``) makes the candidate infeasible.
+  (``covered``, ``palm``) makes the candidate infeasible;
+* at the retreated pose the fingers are checked once more, swept back along the approach over
+  the last ``descent`` m (the guarded descent's path): any contact there that would not yield
+  makes the candidate ``blocked``.
 
 Feasible candidates are ordered by the cost (dimensionless, lower first)
 
@@ -56,14 +59,31 @@ class RankWeights:
     width: float = 0.2
 
 
+def column(o: OBB, height: float = 0.5, shrink: float = 0.9) -> OBB:
+    """The space over a box: a world-vertical prism from its centre up ``height`` m, over its
+    shadow on the table (the box's extent along the horizontal directions of its flattest axis
+    and the one across it) shrunk to ``shrink``."""
+    up = int(np.argmax(np.abs(o.R[2, :])))
+    a = o.R[:, (up + 1) % 3].copy()
+    a[2] = 0.0
+    if np.linalg.norm(a) < 1e-6:
+        a = o.R[:, (up + 2) % 3].copy()
+        a[2] = 0.0
+    a /= np.linalg.norm(a)
+    b = np.array([-a[1], a[0], 0.0])
+    reach = [float(np.sum(o.half * np.abs(o.R.T @ d))) for d in (a, b)]
+    R = np.column_stack([a, b, [0.0, 0.0, 1.0]])
+    return OBB(o.centre + np.array([0.0, 0.0, 0.5 * height]), R,
+               np.array([shrink * reach[0], shrink * reach[1], 0.5 * height]))
+
+
 def resting(boxes: list[Box]) -> np.ndarray:
-    """(N, N) bool: ``[i, j]`` when box j rests on box i (lies higher, over 90 % of i's footprint)."""
+    """(N, N) bool: ``[i, j]`` when box j lies higher than box i and reaches into the column over
+    the central 90 % of i's footprint (`column`)."""
     if not boxes:
         return np.zeros((0, 0), bool)
     obbs = [box_obb(b) for b in boxes]
-    cols = stack([OBB(o.centre + np.array([0.0, 0.0, 0.5]), o.R, o.half * np.array([0.9, 0.9, 0.0])
-                      + np.array([0.0, 0.0, 0.5])) for o in obbs])
-    pen = penetration(cols, stack(obbs))
+    pen = penetration(stack([column(o) for o in obbs]), stack(obbs))
     z = np.array([b.pos[2] for b in boxes])
     above = (pen > 0.0) & (z[None, :] > z[:, None] + 0.01)
     np.fill_diagonal(above, False)
@@ -165,13 +185,19 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
                                      for k, b in zip(live, betw, strict=True)]), nb).max(axis=1) > p.clearance
         palm = penetration(stack([_world(vols[k].palm, cands[k].T_base_tcp, p.clearance) for k in live]),
                            nb).max(axis=1) > 0
-        pen2 = penetration(stack([f for k in live for f in cands[k].fingers]), nb).reshape(len(live), 3, -1)
+        # the fingers' sweep over the descent (from `descent` m back along the approach), at the final pose
+        swept = [OBB(f.centre - 0.5 * p.descent * cands[k].approach, f.R, f.half + np.array([0, 0, 0.5 * p.descent]))
+                 for k in live for f in cands[k].fingers]
+        pen2 = penetration(stack(swept), nb).reshape(len(live), 3, -1)
+        shove = (pen2 > 0) & leaning[None, None, :] & (load[None, None, :] == 0) & (pen2 <= p.max_push)
         for i, k in enumerate(live):
             g = cands[k]
             if covered[i]:
                 g.feasible, g.reason = False, "covered"
             elif palm[i]:
                 g.feasible, g.reason = False, "palm"
+            elif np.any((pen2[i] > 0) & ~shove[i]):  # a finger would still land somewhere on the way down
+                g.feasible, g.reason = False, "blocked"
             else:
                 touched = pen2[i].max(axis=0)
                 g.pushes = {near[j].name: float(touched[j]) for j in np.flatnonzero(touched > 0)}

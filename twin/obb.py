@@ -10,9 +10,12 @@ For two boxes A and B and a unit axis ``L`` the projections overlap by
 The boxes intersect iff o(L) > 0 on all 15 axes (3 + 3 face normals and the 9 edge cross
 products; a cross product of parallel edges is skipped). `penetration` returns min_L o(L): the
 depth along the best separating direction (> 0 when the boxes intersect), `retreat` the distance
-``t ≥ 0`` that A must move along a unit direction ``u`` before some axis separates the boxes:
+``t ≥ 0`` that A must move along a unit direction ``u`` before some axis separates the boxes.
+Moving A by t·u changes the centre offset on L to s − t k (s = (c_B − c_A)·L, k = u·L); the
+projections part once |s − t k| ≥ r (r = r_A + r_B, i.e. o + |s|), first at
 
-    t(L) = (o(L)) / |u·L|   for axes with u·L ≠ 0,   t = min_L t(L)   (0 when already apart).
+    t(L) = (s + r)/k  for k > 0,   (s − r)/k  for k < 0   (moving through the overlap and out
+    the other side when u points that way),   t = min_L t(L)   (0 when already apart).
 
 Both take arrays of boxes, A (N, …) against B (M, …), and return (N, M) arrays.
 """

@@ -59,9 +59,9 @@ def fail_reason(res: MotionResult) -> str:
 
 
 def refused(res: MotionResult) -> bool:
-    """A motion refused at planning (unreachable, or a planned collision): nothing moved."""
-    return not res.ok and (res.failure in (MotionFailure.UNREACHABLE, MotionFailure.JOINT_LIMIT)
-                           or (res.failure == MotionFailure.COLLISION and res.duration_s == 0.0))
+    """A motion refused before it moved (unreachable, a joint limit, a planned collision)."""
+    return not res.ok and res.duration_s == 0.0 and res.failure in (
+        MotionFailure.UNREACHABLE, MotionFailure.JOINT_LIMIT, MotionFailure.COLLISION)
 
 
 def _transit(arm: Arm, pose: np.ndarray, speed: float, accel: float) -> MotionResult:
@@ -73,7 +73,7 @@ def _transit(arm: Arm, pose: np.ndarray, speed: float, accel: float) -> MotionRe
 
 
 def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], np.ndarray] | None,
-             phase: Callable[[str], None], pile_top: float, drop_below: float) -> Attempt:
+             phase: Callable[[str], None], pile_top: float, bottom: float) -> Attempt:
     """Run steps 1–4 for candidate ``g`` with `twin.skill.SkillParams` ``p``: status `PICKED`
     (held and lifted), `BLOCKED` (backed out, the arm free to try another candidate), `SKIPPED`
     (the pre-grasp is refused by the planner, nothing moved but a rise), or `FAILED` with the
@@ -81,8 +81,7 @@ def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], n
 
     ``pile_top`` (m, base z): the highest top of the other objects; transits keep the finger tips
     ``p.clearance_z`` above it (the arm's IK avoids the pile with its links and palm, not with
-    the fingers), and the lift raises the object's bottom — ``drop_below`` m under the TCP — as
-    high."""
+    the fingers), and the lift raises the object's lowest point (``bottom``, m) as high."""
     T = g.T_base_tcp
     pre = T.copy()
     pre[:3, 3] -= p.approach * g.approach
@@ -127,7 +126,7 @@ def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], n
     z0 = track()[2] if track is not None else None
     phase("lift")
     now_T = np.asarray(arm.actual_tcp_pose(), float)
-    clear = pile_top + p.clearance_z + drop_below - now_T[2]  # the object's bottom above the pile
+    clear = pile_top + p.clearance_z - bottom  # the object's bottom above the pile
     lift, res = max(p.lift, clear), MotionResult.failed(MotionFailure.UNREACHABLE, "no lift tried")
     while True:
         res = arm.move_l([*now_T[:2], now_T[2] + lift, *now_T[3:]], p.approach_speed, p.accel)

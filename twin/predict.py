@@ -90,7 +90,15 @@ class TwinPredictor:
         return {"success": out.success, "outcome": out.outcome, "disturbance_m": out.disturbance_m,
                 "moved": out.moved, "pose": g.pose()}
 
-    def __call__(self, feasible: list[Grasp]) -> tuple[list[Grasp], dict[str, Any]]:
+    def __call__(self, feasible: list[Grasp], box: Box | None = None,
+                 others: list[Box] | None = None) -> tuple[list[Grasp], dict[str, Any]]:
+        """Order ``feasible``; ``box``/``others``: the estimates now (after a push, the fresh ones;
+        a shadow twin is then rebuilt from them)."""
+        if box is not None and others is not None:
+            moved = not np.allclose(box.pos, self.box.pos) or len(others) != len(self.others)
+            if self.params.mode == "shadow" and moved:
+                self.rig, self.name = shadow_rig([box, *others], self.rig.arm.actual_q()), box.name
+            self.box, self.others = box, others
         t0 = time.perf_counter()
         scene, rig = self.rig.scene, self.rig
         snap, ctrl = scene.snapshot(), rig.snapshot()

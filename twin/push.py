@@ -6,10 +6,12 @@ horizontal part normalised), the closed pinch (fingers at request 255, `twin.pin
 stands ``standoff`` off that face with its TCP z down and its closing axis along the push
 direction u = −n, fingertips at the first of ``heights`` (shares of B's height; mid-height
 first, which slides a box rather than tipping it) where the fingers fit, and moves ``length``
-along u, shoving B by ``length − standoff``. A push is admissible when the gripper's fingers are free of every box
+along u, shoving B by ``length − standoff``; heights that would put the tips below the table are
+not tried. A push is admissible when the gripper's fingers are free of every box
 at the start (it is lowered there from above), the fingers' swept volume meets no box but B, B's
 displaced box meets no other box but those it rests on (it slides over them) and, by at most
-``nudge``, boxes that carry nothing, and the end stays in the ``workspace``. Its value is the best
+``nudge`` (a loaded box by no more than the grasp clearance), boxes that carry nothing, and the
+end stays in the ``workspace``. Its value is the best
 grasp the object then has (`twin.grasp_rank.rank_grasps` on the displaced boxes): the push with
 the cheapest feasible grasp is chosen; None when no push makes the object graspable.
 
@@ -63,6 +65,7 @@ class Push:
     start: np.ndarray  # 4x4 TCP pose at the start of the shove
     length: float
     cost_after: float  # best grasp cost of the object after the push
+    shove: float = 0.0  # m the pushed box is expected to move (length − standoff)
 
     @property
     def end(self) -> np.ndarray:
@@ -115,8 +118,11 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 u = -n
                 extent = float(np.sum(half * np.abs(R.T @ n)))  # centre to face along n
                 contact = np.asarray(b.pos, float) + (extent + p.standoff + lead) * n
-                T = next((_pose(np.array([*contact[:2], bottom + h * height - tip]), u) for h in p.heights
-                          if _path_free(vol.fingers, _pose(np.array([*contact[:2], bottom + h * height - tip]), u),
+                # TCP z points down: the finger tips are `tip` below the TCP
+                heights = [bottom + h * height for h in p.heights
+                           if bottom + h * height >= gp.table_z + gp.table_clearance]
+                T = next((_pose(np.array([*contact[:2], z + tip]), u) for z in heights
+                          if _path_free(vol.fingers, _pose(np.array([*contact[:2], z + tip]), u),
                                         u, p.length, b.name, obbs, gp.clearance)), None)
                 if T is None:
                     continue
@@ -135,7 +141,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 nb = [moved if o.name == b.name else o for o in others]
                 ranked = rank_grasps(target, nb, gp)
                 if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
-                    best = Push(b.name, u, T, p.length, ranked[0].cost)
+                    best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
     return best
 
 
@@ -158,9 +164,10 @@ def _path_free(fingers: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: f
     return not np.any(hit[:, others])
 
 
-def apply_push(push: Push, box: Box, others: list[Box]) -> tuple[Box, list[Box]]:
-    """Dead reckoning: the boxes after ``push``, the pushed one moved by the shove."""
-    shift = (push.length - PushParams().standoff) * push.direction
+def apply_push(push: Push, box: Box, others: list[Box], shoved: float | None = None) -> tuple[Box, list[Box]]:
+    """Dead reckoning: the boxes after ``push``, the pushed one moved by ``shoved`` (m; default
+    the planned shove)."""
+    shift = (push.shove if shoved is None else shoved) * push.direction
 
     def moved(b: Box) -> Box:
         return replace(b, pos=np.asarray(b.pos, float) + shift) if b.name == push.pushed else b
@@ -168,8 +175,10 @@ def apply_push(push: Push, box: Box, others: list[Box]) -> tuple[Box, list[Box]]
     return moved(box), [moved(o) for o in others]
 
 
-def execute_push(arm: Arm, gripper: Gripper, push: Push, p: Any) -> MotionResult:
-    """Run ``push`` with `twin.skill.SkillParams` ``p`` (its ``push`` params); see the module."""
+def execute_push(arm: Arm, gripper: Gripper, push: Push, p: Any) -> tuple[MotionResult, float]:
+    """Run ``push`` with `twin.skill.SkillParams` ``p`` (its ``push`` params); see the module.
+    Returns the result and how far the box was shoved (m: the TCP's travel along the push
+    beyond the standoff)."""
     pp: PushParams = p.push
     gripper.move(255, 255, p.close_force, wait=True)
     above = push.start.copy()
@@ -178,24 +187,26 @@ def execute_push(arm: Arm, gripper: Gripper, push: Push, p: Any) -> MotionResult
     if now[2] < above[2, 3] - 1e-3:
         res = arm.move_l([now[0], now[1], above[2, 3], *now[3:]], p.speed, p.accel)
         if not res.ok:
-            return res
+            return res, 0.0
     res = arm.move_l(T_to_pose(above), p.speed, p.accel)
     move_j_pose = getattr(arm, "move_j_pose", None)
     if not res.ok and move_j_pose is not None:
         res = move_j_pose(T_to_pose(above))
     if not res.ok:
-        return res
+        return res, 0.0
     res = arm.move_until_contact(T_to_pose(push.start), p.approach_speed, p.accel, p.contact_force)
     if not res.ok or res.contact:
         arm.move_l(T_to_pose(above), p.speed, p.accel)
-        return MotionResult.failed(res.failure or MotionFailure.COLLISION, f"push start blocked: {res.message}")
+        return MotionResult.failed(res.failure or MotionFailure.COLLISION, f"push start blocked: {res.message}"), 0.0
     res = arm.move_until_contact(T_to_pose(push.end), pp.speed, p.accel, pp.stall_force)
-    end_above = np.asarray(arm.actual_tcp_pose(), float)
+    end = np.asarray(arm.actual_tcp_pose(), float)
+    shoved = max(float((end[:3] - push.start[:3, 3]) @ push.direction) - pp.standoff, 0.0)
+    end_above = end.copy()
     end_above[2] += pp.lift
     back = arm.move_l(end_above, p.speed, p.accel)
     if not res.ok:
-        return res
+        return res, shoved
     if not back.ok:
-        return back
-    return MotionResult(True, None, res.duration_s, res.message, contact=res.contact)
+        return back, shoved
+    return MotionResult(True, None, res.duration_s, res.message, contact=res.contact), shoved
 

@@ -5,7 +5,8 @@
    shove neighbours that yield, a candidate retreats to a shallower pinch where a finger would
    land on something, covered objects have none.
 2. **Push** when none is feasible (``push`` params set): a short straight shove of a neighbour
-   or of the object with closed fingers, chosen to open the most clearance (`twin.push`), then
+   or of the object with closed fingers, the one after which the object's best grasp is
+   cheapest (`twin.push`), then
    the boxes are observed again (``reobserve``; else the pushed box is assumed to have moved by
    the push) and the candidates re-ranked. Nothing feasible after that: ``infeasible``.
 3. **Predict** (``predictor`` given): the best few candidates are tried on a copy of the world
@@ -81,7 +82,7 @@ class SkillResult:
     prediction: dict[str, Any] | None = None  # what the predictor said (twin.predict)
 
 
-Predictor = Callable[[list[Grasp]], tuple[list[Grasp], dict[str, Any]]]
+Predictor = Callable[[list[Grasp], Box, list[Box]], tuple[list[Grasp], dict[str, Any]]]
 Reobserve = Callable[[], tuple[Box, list[Box]]]
 
 
@@ -113,11 +114,11 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         if push is not None:
             _ready(gripper)
             phase("push")
-            res = execute_push(arm, gripper, push, p)
-            result.push = push.to_json() | {"ok": res.ok, "message": res.message}
+            res, shoved = execute_push(arm, gripper, push, p)
+            result.push = push.to_json() | {"ok": res.ok, "message": res.message, "shoved_m": round(shoved, 4)}
             if not res.ok:
                 return _failed(result, "push_failed", res.message)
-            box, others = reobserve() if reobserve is not None else apply_push(push, box, others)
+            box, others = reobserve() if reobserve is not None else apply_push(push, box, others, shoved)
             ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
             feasible = [g for g in ranked if g.feasible]
             result.candidates = len(feasible)
@@ -126,17 +127,17 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         pushed = " after a push" if result.push else ""
         return _failed(result, "infeasible", f"no pinch grasp{pushed}: {why}")
     if predictor is not None:
-        feasible, result.prediction = predictor(feasible)
+        feasible, result.prediction = predictor(feasible, box, others)
     _ready(gripper)
     pile_top = max((top_z(o) for o in others if np.linalg.norm(np.asarray(o.pos)[:2] - box.pos[:2]) < PILE_RADIUS),
                    default=p.grasp.table_z)
-    bottom = float(box.pos[2]) - (top_z(box) - float(box.pos[2]))
+    bottom = float(box.pos[2]) - (top_z(box) - float(box.pos[2]))  # the object's lowest point
     skipped = reached = 0
     for rank, g in enumerate(feasible):
         if reached >= p.max_attempts or skipped >= MAX_SKIPPED:
             break
         result.grasp = g
-        attempt = try_pick(arm, gripper, g, p, track, phase, pile_top, float(g.T_base_tcp[2, 3]) - bottom)
+        attempt = try_pick(arm, gripper, g, p, track, phase, pile_top, bottom)
         status, reason, message = attempt.status, attempt.reason, attempt.message
         result.attempts.append({"rank": rank, "status": status, "reason": reason, "message": message,
                                 "pose": g.pose(), "depth_m": g.depth,

@@ -7,8 +7,8 @@ touch). From that relation, per object i:
 
     on_top        how many boxes rest on i directly
     load_above    volume (m³; ∝ mass at one density) of every box resting on i, directly or not
-    overlap_above share of i's footprint under the boxes resting on it (sum, capped at 1; the
-                  footprint overlap is estimated on a 6 × 6 grid of i's top face)
+    overlap_above share of i's footprint under the boxes resting on it (sum, capped at 1; on a
+                  6 × 6 grid of i's top face, against each one's outline seen from above)
     rests_on      how many boxes i rests on (0: on the table)
     layer         contact-graph depth: 0 on the table, else 1 + the highest layer i rests on
 
@@ -44,21 +44,25 @@ def _top(R: np.ndarray, c: np.ndarray, half: np.ndarray) -> float:
     return float(c[2] + np.sum(half * np.abs(R[2, :])))
 
 
+def _corners(R: np.ndarray, c: np.ndarray, half: np.ndarray) -> np.ndarray:
+    signs = np.array([[a, b, d] for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)], float)
+    return c + (signs * half) @ R.T
+
+
 def _footprint_share(under: tuple[np.ndarray, np.ndarray, np.ndarray], over: tuple[np.ndarray, np.ndarray, np.ndarray],
                      n: int = 6) -> float:
-    """Share of ``under``'s horizontal footprint inside ``over``'s horizontal footprint."""
+    """Share of ``under``'s top face (an n × n grid of it, seen from above) lying under ``over``:
+    inside the convex hull of ``over``'s eight corners projected on the table plane."""
+    from scipy.spatial import ConvexHull
+
     Ru, cu, hu = under
-    Ro, co, ho = over
-    k = [j for j in range(3) if j != int(np.argmax(np.abs(Ru[2, :])))]
+    up = int(np.argmax(np.abs(Ru[2, :])))
+    k = [j for j in range(3) if j != up]
     g = np.linspace(-1 + 1 / n, 1 - 1 / n, n)
     a, b = np.meshgrid(g * hu[k[0]], g * hu[k[1]])
     pts = cu[:2] + a.reshape(-1, 1) * Ru[:2, k[0]] + b.reshape(-1, 1) * Ru[:2, k[1]]
-    ko = [j for j in range(3) if j != int(np.argmax(np.abs(Ro[2, :])))]
-    rel = pts - co[:2]
-    inside = np.ones(len(pts), bool)
-    for j in ko:
-        axis = Ro[:2, j] / max(float(np.linalg.norm(Ro[:2, j])), 1e-9)
-        inside &= np.abs(rel @ axis) <= ho[j] * float(np.linalg.norm(Ro[:2, j])) + 1e-9
+    hull = ConvexHull(_corners(*over)[:, :2])
+    inside = np.all(pts @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
     return float(inside.mean())
 
 

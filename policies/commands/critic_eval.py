@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 
@@ -12,6 +13,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
     p.add_argument("--scenarios", default="clutter,pyramid,stack,wall")
     p.add_argument("--seeds", default="500-504", help="held-out scene seeds: 'a-b' or 'a,b,c'")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write <critic>_<mode>.json and .md into DIR (e.g. results/critic)")
+    p.add_argument("--table", default=None, metavar="DIR",
+                   help="only print the README table of every validation file in DIR")
     p.add_argument("--json", action="store_true")
 
 
@@ -36,7 +41,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.errors import UsageError
     from twin.scenarios import SCENARIOS
 
+    if args.table:
+        return table(Path(args.table), args.json)
+    out_dir = Path(args.out) if args.out else None
+    if out_dir is not None and not out_dir.is_dir():
+        raise UsageError(f"--out {out_dir} is not a folder (create it first)")
     scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    if not scenarios:
+        raise UsageError(f"--scenarios names no scenario: {args.scenarios!r}")
     for s in scenarios:
         if s not in SCENARIOS:
             raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(SCENARIOS)}")
@@ -45,6 +57,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("give at least one seed")
     path = args.weights or str(shipped_weights(args.mode))
     critic, meta = load_critic(path)
+    if critic.feature_set is None:
+        raise UsageError(f"critic {path} reads columns of no known feature set: {list(meta.feature_names)[:4]}…")
     env = RemovalEnv(mode=args.mode, features=critic.feature_set)  # the columns this critic reads
     scenes = [
         validate_scene(critic, env, s, k)
@@ -60,10 +74,56 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 f"| {r['scenario']} | {r['scenes']} | {r['objects_scored']} | {r['spearman_mean']:.2f} / "
                 f"{r['spearman_min']:.2f} | {r['best_in_top3']:.0%} |"
             )
-    return {
+    result = {
         "weights": path,
+        "features": critic.feature_set,
         "trained_mode": meta.removal_mode,
+        "trained_steps": meta.steps,
         "judged_mode": args.mode,
+        "seeds": args.seeds,
         "results": rows,
         "scenes": [s.__dict__ for s in scenes],
     }
+    if out_dir is not None:
+        from twin.io import atomic_path, write_json
+
+        stem = out_dir / f"{Path(path).stem}_{args.mode}"
+        write_json(stem.with_suffix(".json"), result)
+        with atomic_path(stem.with_suffix(".md")) as tmp:
+            tmp.write_text(markdown([result]))
+        if not args.json:
+            print(f"written: {stem}.json, {stem}.md")
+    return result
+
+
+def markdown(results: list[dict[str, Any]]) -> str:
+    """The README table: a row per (critic, judged mode), Spearman ρ / ρ with 1 cm ties / share of
+    scenes whose best object is among the three truly cheapest, per scenario."""
+    scen = sorted({r["scenario"] for res in results for r in res["results"]},
+                  key=lambda s: (s.startswith("hw_"), s))
+    lines = ["| critic | features | judged on | " + " | ".join(scen) + " |", "|---" * (len(scen) + 3) + "|"]
+    for res in results:
+        by = {r["scenario"]: r for r in res["results"]}
+        cells = []
+        for s in scen:
+            r = by.get(s)
+            cells.append("–" if r is None else f"{r['spearman_mean']:.2f} / {r['spearman_ties_mean']:.2f} / "
+                         f"{r['best_in_top3']:.0%}")
+        lines.append(f"| `{Path(res['weights']).name}` | {res.get('features', 'paper')} | {res['judged_mode']} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def table(folder: Path, as_json: bool) -> dict[str, Any]:
+    import json
+
+    from twin.errors import UsageError
+
+    files = sorted(folder.glob("*.json"))
+    if not files:
+        raise UsageError(f"{folder} holds no critic validation (*.json from critic-eval --out)")
+    results = [json.loads(f.read_text()) for f in files]
+    text = markdown(results)
+    if not as_json:
+        print(text)
+    return {"table": text, "files": [str(f) for f in files]}
