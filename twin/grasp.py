@@ -11,7 +11,8 @@ parallel to the two faces normal to ``a``, so the approach z must be ⟂ a: ``z0
 projected on the plane ⟂ a (the most vertical choice), then rotated about x by each of
 ``approach_tilts`` and by the angles that align z with the object's own axes (a tilted box is
 approached along its own up axis), keeping tilts from vertical ≤ ``max_tilt``. Along the face
-the TCP is shifted by ``shifts`` (m, along y; the pad must stay on the face); along the approach
+the TCP is shifted by ``shifts`` (m, along y; the pad must stay on the face), the pinch pre-opened
+by ``open_margin`` or by the tighter ``tight_margin`` per side (fingers into narrow gaps); along the approach
 it sits ``depth`` below the point where the line through the (shifted) face centre enters the box,
 for each of ``depths`` (at most half the face's extent along the approach, for flat objects).
 
@@ -39,6 +40,7 @@ class GraspParams:
     max_width: float = 0.105  # m, widest side the open pinch (124.7 mm) takes with margin
     min_width: float = 0.008  # m, thinnest material worth pinching
     open_margin: float = 0.008  # m, pad-to-object gap on each side during the approach
+    tight_margin: float = 0.004  # m, the narrower pre-opening tried as well (fingers into tight gaps)
     depths: tuple[float, ...] = (0.025,)  # m, planned pad depths below the top (ranking retreats from them)
     min_depth: float = 0.004  # m, shallowest pinch accepted after a retreat (pad still 20 mm on the face)
     pad_half: tuple[float, float] = (0.014, 0.016)  # m, pad half extents along TCP y and z
@@ -178,8 +180,9 @@ def cuboid_candidates(box: Box, params: GraspParams) -> list[Grasp]:
         if not poses:
             continue
         on_face = pad_contact(c, R, half, ax, np.array(poses), params.pad_half) >= params.min_pad_contact
-        out += [Grasp(T, width, ax, top, width + 2 * params.open_margin, d, t, s)
-                for T, (d, t, s), ok in zip(poses, meta, on_face, strict=True) if ok]
+        margins = sorted({params.open_margin, params.tight_margin}, reverse=True)
+        out += [Grasp(T, width, ax, top, width + 2 * m, d, t, s)
+                for T, (d, t, s), ok in zip(poses, meta, on_face, strict=True) if ok for m in margins]
     return out
 
 

@@ -25,10 +25,10 @@ pinch pose and tested against the neighbours' boxes (`twin.obb`, batched):
 Feasible candidates are ordered by the cost (dimensionless, lower first)
 
     w_push·Σ pushes/1 cm + w_depth·(d_max − d)/d_max + w_tilt·tilt/tilt_max + w_shift·|shift|/shift_max
-    + w_clear·(1 − min(gap, 1 cm)/1 cm) + w_yaw·|Δψ|/π + w_width·width/width_max,
+    + w_clear·(1 − min(gap, 1 cm)/1 cm) + w_yaw·|Δψ|/π + w_width·width/width_max + w_tight·[tight],
 
 where ``gap`` is the smallest distance (lower bound) from a finger to an untouched neighbour and
-``Δψ`` the wrist rotation from the current TCP yaw.
+``Δψ`` the wrist rotation from the current TCP yaw; ``[tight]`` is 1 for the narrow pre-opening.
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ class RankWeights:
     clearance: float = 0.3
     yaw: float = 0.05
     width: float = 0.2
+    tight: float = 0.3  # a narrow pre-opening leaves less room for error in the box estimate
 
 
 def column(o: OBB, height: float = 0.5, shrink: float = 0.9) -> OBB:
@@ -215,7 +216,8 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
             g.cost = (w.push * sum(g.pushes.values()) / 0.01 + w.depth * (d_max - g.depth) / d_max
                       + w.tilt * g.tilt / p.max_tilt + w.shift * abs(g.shift) / max(max(p.shifts), 1e-9)
                       + w.clearance * (1.0 - g.clearance / CLEAR_CAP) + w.yaw * dyaw / np.pi
-                      + w.width * g.width / p.max_width)
+                      + w.width * g.width / p.max_width
+                      + w.tight * float(g.open_gap - g.width < 2 * p.open_margin - 1e-9))
     return sorted(out, key=lambda g: (not g.feasible, g.cost))
 
 
