@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from policies.her import GoalSlotActor, GoalSlotPolicy, SuccessDoneHerBuffer, policy_kwargs, save_her_actor
 from policies.sac import RemovalSAC, resume
+from policies.weights import code_commit
 from twin.errors import UsageError
 
 
@@ -109,7 +110,7 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
         "learning_rate": learning_rate, "ent_coef": ent_coef, "learning_starts": learning_starts,
         "n_sampled_goal": n_sampled_goal,
         "disturbance_weight": float(vec.get_attr("disturbance_weight", indices=[0])[0]),
-        "wall_time_s": round(time.perf_counter() - t0, 1), "torch_threads": torch_threads,
+        "wall_time_s": round(time.perf_counter() - t0, 1), "torch_threads": torch_threads, "commit": code_commit(),
         "train_success_rate_last_episodes": round(float(np.mean(success)), 3) if success else None,
     }
     vec.close()

@@ -31,6 +31,7 @@ import functools
 import re
 import shlex
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -49,7 +50,7 @@ from stable_baselines3.sac.policies import Actor, SACPolicy
 from tqdm import tqdm
 
 from policies.critic import Critic
-from policies.weights import CriticMeta, save_critic
+from policies.weights import CriticMeta, code_commit, save_critic
 from twin.errors import UsageError
 
 
@@ -257,6 +258,7 @@ def train(
     networks from a critic file (e.g. fine-tuning the deletion critic on physical removals)."""
     if steps < 1 or checkpoint_every < 1:
         raise UsageError(f"steps and checkpoint_every must be >= 1, got {steps}, {checkpoint_every}")
+    t0 = time.perf_counter()
     torch.set_num_threads(torch_threads)
     log_dir = Path(log_dir)
     ckpt_dir = log_dir / "checkpoints"
@@ -303,7 +305,9 @@ def train(
         command=command or " ".join(shlex.quote(a) for a in sys.argv),
         seed=seed, removal_mode=removal_mode or str(_env_attr(vec, "removal_mode", "unknown")),
         gamma=float(model.gamma), steps=int(model.num_timesteps),
-        extra={"n_envs": n_envs, "tau_softmax": tau_softmax, "batch_size": batch_size, "backend": backend},
+        extra={"n_envs": n_envs, "tau_softmax": tau_softmax, "batch_size": batch_size, "backend": backend,
+               "wall_time_s": round(time.perf_counter() - t0, 1), "resumed_from": str(resume_from or ""),
+               "init_critic": str(init_critic or ""), "commit": code_commit()},
     )
     vec.close()
     return save_critic(out, critic, meta)

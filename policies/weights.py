@@ -6,13 +6,15 @@ and READMEs; loading reads the ``.pt`` only. Both are written to a temp file and
 
 Metadata: ``n_max``, ``n_features`` (F, without the mask column), ``feature_names``,
 ``hidden``, ``activation``, ``command`` (the training command), ``seed``, ``removal_mode``
-(``delete`` or ``physical``), ``gamma``, ``steps`` and free-form ``extra``.
+(``delete`` or ``physical``), ``gamma``, ``steps`` and free-form ``extra`` (the trainers put the
+wall time and the code commit there, `code_commit`).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import subprocess
 import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -67,6 +69,19 @@ class CriticMeta:
             )
         except (KeyError, IndexError, TypeError, ValueError) as exc:
             raise UsageError(f"critic weights {source}: metadata is incomplete ({exc!r})") from None
+
+
+def code_commit() -> str:
+    """The git commit of this checkout (``+dirty`` with uncommitted changes), ``unknown`` outside git."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")
 
 
 def _atomic_write(path: Path, write: Any) -> None:

@@ -9,6 +9,7 @@ box height (each of them moved, by 0.06 m).
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -140,6 +141,9 @@ def test_training_ranks_the_top_of_a_stack_of_three_cheapest(tmp_path: Path) -> 
     critic, meta = load_critic(out, n_max=40, n_features=6)
     assert meta.steps == 300 and meta.removal_mode == "delete" and meta.gamma == 0.0
     assert meta.feature_names == StackEnv.feature_names
+    # provenance: how long it took and which code made it (a 40-hex commit, +dirty allowed)
+    assert meta.extra["wall_time_s"] > 0.0
+    assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", meta.extra["commit"])
     obs, _ = stack_of_three().reset(seed=0)
     with torch.no_grad():
         q = critic.q_all(torch.as_tensor(obs)).numpy()

@@ -1,0 +1,79 @@
+"""Print the compact README tables of one evaluation folder (`results.json` written by `clutternav eval`).
+
+    python scripts/results_table.py results/physical
+
+Rows are scenarios, columns policies. Removals are mean ± std over the trials that reached the target, with
+"(k/n)" when not every trial did; disturbance is mean ± std over every trial. The last block gives
+ClutterNav's removals and disturbance as ratios of the conservative policy's (the paper's headline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+LABELS = {"clutternav": "ClutterNav", "random": "Random", "conservative": "Conservative",
+          "sac_her": "SAC+HER", "geometric": "Geometric", "oracle": "Oracle"}
+
+
+def _cell(r: dict[str, Any], key: str, digits: int) -> str:
+    m, s = r[f"{key}_mean" if key == "removals" else "disturbance_mean_m"], r[
+        f"{key}_std" if key == "removals" else "disturbance_std_m"]
+    if not math.isfinite(m):
+        return f"– (0/{r['trials']})"
+    cell = f"{m:.{digits}f} ± {s:.{digits}f}"
+    reached = round(r["success_rate"] * r["trials"])
+    if key == "removals" and reached < r["trials"]:
+        cell += f" ({reached}/{r['trials']})"
+    return cell
+
+
+def tables(data: dict[str, Any]) -> str:
+    cfg, rows = data["config"], data["results"]
+    pols, scens = cfg["policies"], cfg["scenarios"]
+    by = {(r["scenario"], r["policy"]): r for r in rows}
+    out = ["| scenario | " + " | ".join(LABELS.get(p, p) for p in pols) + " |", "|---" * (len(pols) + 1) + "|"]
+    for key, digits, title in (("removals", 2, None), ("disturbance", 3, "*disturbance, m*")):
+        if title:
+            out.append(f"| {title} |" + " |" * len(pols))
+        for s in scens:
+            out.append(f"| {s} | " + " | ".join(_cell(by[(s, p)], key, digits) for p in pols) + " |")
+    out.append("")
+    out.append("| scenario | target reached | grasp success | stuck / capped | " + "ClutterNav ÷ Conservative: "
+               "removals, disturbance |")
+    out.append("|---|---|---|---|---|")
+    for s in scens:
+        rs = [by[(s, p)] for p in pols]
+        reach = "/".join(f"{r['success_rate']:.0%}" for r in rs)
+        grasp = "/".join(f"{r['grasp_success_rate']:.0%}" for r in rs)
+        stuck = "/".join(f"{r.get('stuck', 0)}+{r.get('capped', 0)}" for r in rs)
+        ratio = "–"
+        if ("clutternav" in pols) and ("conservative" in pols):
+            c, k = by[(s, "clutternav")], by[(s, "conservative")]
+            if k["removals_mean"] and math.isfinite(c["removals_mean"]) and math.isfinite(k["removals_mean"]):
+                ratio = (f"{c['removals_mean'] / k['removals_mean']:.2f}×, "
+                         f"{c['disturbance_mean_m'] / max(k['disturbance_mean_m'], 1e-9):.2f}×")
+        out.append(f"| {s} | {reach} | {grasp} | {stuck} | {ratio} |")
+    out.append("")
+    out.append("(per policy, in the column order above)")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folder", type=Path, help="an evaluation --out folder holding results.json")
+    a = ap.parse_args(argv)
+    path = a.folder / "results.json"
+    if not path.is_file():
+        print(f"error: {path} does not exist (run clutternav eval --out {a.folder} first)", file=sys.stderr)
+        return 2
+    print(tables(json.loads(path.read_text())))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
