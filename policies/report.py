@@ -58,6 +58,31 @@ def _ci(m: float, ci: Any, digits: int) -> str:
     return f"{m:.{digits}f}" + (f" [{lo:.{digits}f}, {hi:.{digits}f}]" if math.isfinite(lo) else "")
 
 
+def _weights_line(cfg: EvalConfig) -> str:
+    """Which critic and which SAC+HER actor the policies used, and what removals each was trained on."""
+    import json as _json
+
+    from policies.her import SHIPPED as HER_SHIPPED
+    from policies.weights import shipped_weights
+
+    def trained(path: Path) -> str:
+        try:
+            meta = _json.loads(path.with_suffix(".json").read_text())
+        except (OSError, ValueError):
+            return f"`{path.name}`"
+        n = len(meta.get("feature_names") or []) or meta.get("n_features")
+        feats = f", {n} features" if n else ""
+        mode, steps = meta.get("removal_mode", "?"), meta.get("steps", "?")
+        return f"`{path.name}` (trained on {mode} removals, {steps} steps{feats})"
+
+    parts = []
+    if any(p in cfg.policies for p in ("clutternav", "conservative")):
+        parts.append("critic " + trained(Path(cfg.weights) if cfg.weights else shipped_weights(cfg.mode)))
+    if "sac_her" in cfg.policies:
+        parts.append("SAC+HER actor " + trained(HER_SHIPPED))
+    return ("Weights: " + "; ".join(parts) + ".\n\n") if parts else ""
+
+
 def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: int) -> str:
     out = io.StringIO()
     w = out.write
@@ -75,6 +100,7 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
                 else "no prediction")
         w(f"Removal skill: guarded descent stopping at {cfg.contact_force:g} N, {push}, {pred}. "
           "Episodes end when the target is out, the pile is empty, nothing can be tried (stuck), or at the cap.\n\n")
+    w(_weights_line(cfg))
     for title, key, paper, digits in (
         ("Removals to reach the target (mean ± std over trials that reached it)", "removals", PAPER_REMOVALS, 2),
         ("Disturbance: sum of D_total over the episode, m (mean ± std)", "disturbance", PAPER_DISTURBANCE, 3),

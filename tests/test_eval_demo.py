@@ -43,7 +43,9 @@ def test_eval_writes_all_outputs(tmp_path, capsys):
         assert r["trials"] == 2
     for f in ("results.json", "results.csv", "results.md", "results.png"):
         assert (out / f).stat().st_size > 0
-    assert "paper" in (out / "results.md").read_text()
+    md = (out / "results.md").read_text()
+    assert "paper" in md
+    assert "Weights: critic `critic_delete.pt` (trained on delete removals" in md  # which critic made the numbers
     # the same command again resumes from the trial log (nothing left to run) ...
     assert main(args) == 0
     assert json.loads(capsys.readouterr().out)["resumed"] == 4
