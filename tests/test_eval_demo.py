@@ -49,6 +49,11 @@ def test_eval_writes_all_outputs(tmp_path, capsys):
     # the same command again resumes from the trial log (nothing left to run) ...
     assert main(args) == 0
     assert json.loads(capsys.readouterr().out)["resumed"] == 4
+    # ... --report regenerates the set from the trial log and keeps the command that made the trials
+    first = json.loads((out / "results.json").read_text())["command"]
+    assert main(["eval", "--report", str(out), "--json"]) == 0
+    capsys.readouterr()
+    assert json.loads((out / "results.json").read_text())["command"] == first and "--report" not in first
     # ... another configuration in the same folder is refused, naming --overwrite
     assert main([*args[:-3], "--seed", "7", "--out", str(out)]) == 2
     assert "--overwrite" in capsys.readouterr().err

@@ -10,20 +10,34 @@ from pathlib import Path
 from typing import Any
 
 
-def _names(text: str) -> tuple[str, ...]:
-    return tuple(n.strip() for n in text.split(",") if n.strip())
+def _scenario_problem(name: str) -> str | None:
+    """Why ``name`` is no eval scenario (None: it is one): a cuboid scenario, or ycb:<kind>."""
+    from twin.scenarios import SCENARIOS
+
+    base, _, target = name.partition(":")
+    if base == "ycb" and target:
+        return None
+    if base in SCENARIOS and not target and ":" not in name:
+        return None
+    if base in SCENARIOS:
+        return f"scenario {name!r}: {base} takes no target kind (only ycb:<kind>, e.g. ycb:hammer)"
+    return f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}, or ycb:<target kind> (e.g. ycb:hammer)"
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Evaluate policies over scenarios (paper-style tables, plots)."""
-    p.add_argument("--scenarios", default="clutter,pyramid,stack,wall")
-    p.add_argument("--policies", default="clutternav,random,conservative,geometric")
-    p.add_argument("--trials", type=int, default=10)
+    from twin import args as types
+
+    p.add_argument("--scenarios", type=types.name_list(what="scenario", check=_scenario_problem),
+                   default="clutter,pyramid,stack,wall")
+    p.add_argument("--policies", type=types.name_list(what="policy"),
+                   default="clutternav,random,conservative,geometric")
+    p.add_argument("--trials", type=int, default=10, help="trials per scenario and policy (1..10000)")
     p.add_argument("--mode", choices=("delete", "physical"), default="delete")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--seed", type=int, default=1000, help="scenario seed of trial 0")
-    p.add_argument("--max-steps", type=int, default=40)
+    p.add_argument("--workers", type=types.int_range(1, 1024), default=1)
+    p.add_argument("--seed", type=types.seed, default=1000, help="scenario seed of trial 0")
+    p.add_argument("--max-steps", type=types.int_range(1, 1000), default=40)
     p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
     p.add_argument("--any-object", action="store_true",
                    help="offer every object, graspable or not (the paper's deletion setting)")
@@ -43,23 +57,23 @@ def add_args(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from policies.evaluation import EvalConfig, aggregate, run_all, split_scenario
+    from policies.evaluation import EvalConfig, aggregate, run_all
     from policies.registry import POLICIES
-    from policies.report import write_all
     from policies.trial_log import TrialLog, prepare
+    from twin.args import SEED_MAX
     from twin.errors import UsageError
-    from twin.scenarios import SCENARIOS
+    from twin.io import check_dir, check_file, check_out_dir
 
     if args.report:
-        return _report(Path(args.report), args.json)
+        return _report(check_dir(args.report, "--report"), args.json)
     if not args.out:
         raise UsageError("--out is required (or --report DIR to regenerate a report)")
-    scenarios, policies = _names(args.scenarios), _names(args.policies)
+    check_out_dir(args.out)  # before any trial: a run that cannot be written is not started
+    scenarios, policies = tuple(args.scenarios), tuple(args.policies)
     for s in scenarios:
-        base, target = split_scenario(s)
-        if base not in SCENARIOS and not (base == "ycb" and target):
-            raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(SCENARIOS)}, or ycb:<target kind> "
-                             "(e.g. ycb:hammer)")
+        problem = _scenario_problem(s)
+        if problem is not None:
+            raise UsageError(problem)
     for pol in policies:
         if pol not in POLICIES:
             raise UsageError(f"unknown policy {pol!r}; allowed: {', '.join(POLICIES)}")
@@ -69,6 +83,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--trials must be in 1..10000, got {args.trials}")
     if args.max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.seed + args.trials - 1 > SEED_MAX:
+        raise UsageError(f"--seed {args.seed} + --trials {args.trials} runs past the last seed {SEED_MAX}")
     from twin.commands.skill_args import skill_from_args
 
     skill_from_args(args)  # validates the skill's options before any trial
@@ -85,8 +101,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         import_ray()  # says how to install Ray when it is missing
         if args.address:
             check_reachable(args.address, 10.0)  # before anything is written
-    if args.weights and not Path(args.weights).is_file():
-        raise UsageError(f"critic weights {args.weights} do not exist")
+    if args.weights:
+        check_file(args.weights, "critic weights")
     if any(p in ("clutternav", "conservative") for p in policies):
         from policies.weights import load_critic, shipped_weights
 
@@ -96,6 +112,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from twin.ycb import resolve_dir
 
         ycb_dir = str(resolve_dir(ycb_dir))  # a clear error when there is no YCB folder
+    _check_layouts(scenarios, args.seed, ycb_dir)
     cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, args.weights,
                      ycb_dir=ycb_dir, feasibility=not args.any_object, predict=args.predict,
                      predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
@@ -110,8 +127,31 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         records = run_all(cfg, args.workers, progress=not args.json, backend=backend, done=done,
                           on_record=log.append)
     rows = aggregate(records, cfg)
-    files = write_all(out, records, rows, cfg, command)
+    files = _write_results(out, records, rows, cfg, command)
     return _summary(records, rows, files, args.json, resumed=len(done))
+
+
+def _check_layouts(scenarios: tuple[str, ...], seed: int, ycb_dir: str | None) -> None:
+    """Lay out every scenario of trial 0 (cheap: no physics) so that a bad target kind, an
+    empty or broken YCB folder or a bad object count stops the run before the first trial."""
+    from policies.evaluation import split_scenario
+    from twin.scenarios import layout
+
+    for s in scenarios:
+        base, target = split_scenario(s)
+        opts = {"ycb_dir": ycb_dir} if base == "ycb" else {}
+        layout(base, seed, None, target, **opts)
+
+
+def _write_results(out: Path, records: list[dict[str, Any]], rows: list[dict[str, Any]], cfg: Any,
+                   command: str) -> dict[str, str]:
+    """results.json/.csv/.md/.png all-or-nothing: written in a staging folder, moved when all are."""
+    from policies.report import write_all
+    from twin.io import atomic_files
+
+    with atomic_files(out) as stage:
+        staged = write_all(stage, records, rows, cfg, command)
+    return {k: str(out / Path(v).name) for k, v in staged.items()}
 
 
 def _report(folder: Path, as_json: bool) -> dict[str, Any]:
@@ -119,7 +159,6 @@ def _report(folder: Path, as_json: bool) -> dict[str, Any]:
     import json
 
     from policies.evaluation import EvalConfig, aggregate, tasks
-    from policies.report import write_all
     from policies.trial_log import CONFIG, read_trials
     from twin.errors import UsageError
 
@@ -134,8 +173,15 @@ def _report(folder: Path, as_json: bool) -> dict[str, Any]:
     if not records:
         raise UsageError(f"{folder}/trials.jsonl holds no finished trial")
     rows = aggregate(records, cfg)
-    files = write_all(folder, records, rows, cfg, f"clutternav eval --report {folder}"
-                      + (f" ({len(records)} of {len(order)} trials)" if len(records) < len(order) else ""))
+    command = f"clutternav eval --report {folder}" + (
+        f" ({len(records)} of {len(order)} trials)" if len(records) < len(order) else "")
+    try:  # keep the command of the run that made the trials, when an earlier report names it
+        before = str(json.loads((folder / "results.json").read_text()).get("command", ""))
+    except (OSError, ValueError, AttributeError):
+        before = ""
+    if before and "--report" not in before:
+        command = before
+    files = _write_results(folder, records, rows, cfg, command)
     return _summary(records, rows, files, as_json, resumed=0)
 
 
