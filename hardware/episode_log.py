@@ -4,7 +4,10 @@ Both roots draw the twin's MuJoCo model (`twin.viz.MujocoLogger`) in the robot b
 ``sim_time`` timeline (the twin's sim time; measured samples at ``t0_sim + τ``, see
 `hardware.shadow`). ``real/`` gets the measured joints (RTDE) and gripper position (Modbus
 status, finger joint_1 from the 0–255 scale), with the objects drawn as observed boxes and the
-camera cloud; ``twin/`` gets every body of the twin. Scalars: ``tracking/joint_error_rad/j0..5``,
+camera cloud; ``twin/`` gets every body of the twin. Both are framed on the work cell
+(`twin.viz.CELL`): objects outside it (the real root's unused object bodies, objects the twin
+deleted) are not drawn, so the views are not stretched to the parking place.
+Scalars: ``tracking/joint_error_rad/j0..5``,
 ``tracking/tcp_error_mm``, ``gripper/real_position``, ``gripper/twin_position``. Events (phases,
 outcomes, faults) are text logs under ``events``.
 """
@@ -25,7 +28,7 @@ from twin.rig import Rig
 from twin.scene import PARK_Z
 from twin.sim_gripper import FINGERS, J1_CLOSED, J1_OPEN
 from twin.ur_kinematics import fk_dh
-from twin.viz import MujocoLogger, log_boxes, log_points, log_scalar
+from twin.viz import CELL, MujocoLogger, log_boxes, log_points, log_scalar
 
 TWIN_PERIOD_S = 0.04  # s of sim time between twin poses (25 Hz)
 
@@ -34,8 +37,8 @@ class EpisodeLog:
     def __init__(self, stream: rr.RecordingStream, twin: Rig, T_flange_tcp: np.ndarray) -> None:
         self.stream, self.twin, self.T_flange_tcp = stream, twin, T_flange_tcp
         m = twin.scene.model
-        self.real = MujocoLogger(stream, m, root="real")
-        self.twin_log = MujocoLogger(stream, m, root="twin")
+        self.real = MujocoLogger(stream, m, root="real", cell=CELL)
+        self.twin_log = MujocoLogger(stream, m, root="twin", cell=CELL)
         self._data = mujoco.MjData(m)
         self._data.qpos[:] = twin.scene.data.qpos
         for name in twin.scene.object_names:  # the real root shows observed boxes, not the twin's objects

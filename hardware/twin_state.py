@@ -95,8 +95,14 @@ class TwinStateClient:
                     raise ConnectionError(f"twin state service {self.host}:{self.port} closed the link")
                 reply: dict[str, Any] = json.loads(line)
                 payload = self._file.read(int(reply["bytes"])) if "bytes" in reply else None
+            except TimeoutError:
+                raise ConnectionError(f"twin state service {self.host}:{self.port}: no answer to {op!r} "
+                                      f"within {self.timeout_s:g} s") from None
             except OSError as exc:
                 raise ConnectionError(f"twin state service {self.host}:{self.port}: {exc}") from exc
+            except (ValueError, TypeError, AttributeError):
+                raise ConnectionError(f"twin state service {self.host}:{self.port}: the answer to {op!r} is "
+                                      "not the twin state protocol (JSON line)") from None
         if "error" in reply:
             raise UsageError(f"twin state service refused {op!r}: {reply['error']}")
         return reply, payload

@@ -130,18 +130,25 @@ class URArm:
         if self.dry_run:
             log.info("URArm dry run: no connection to %s", self.config.host)
             return self
-        for port in (DASHBOARD_PORT, RTDE_PORT, SCRIPT_PORT):  # fail fast, bounded
-            try:
-                socket.create_connection((self.config.host, port),
-                                         timeout=self.config.connect_timeout_s).close()
-            except OSError as exc:
-                raise ConnectionError(
-                    f"UR controller {self.config.host}:{port} unreachable: {exc}") from exc
+        from hardware.probe import bounded, probe_dashboard, probe_rtde
+
+        host, timeout = self.config.host, self.config.connect_timeout_s
+        # Every step bounded by the timeout, before ur_rtde (which bounds only the TCP connect):
+        # the dashboard's greeting, the RTDE version handshake, the script port's connect.
+        probe_dashboard(host, DASHBOARD_PORT, timeout)
+        probe_rtde(host, RTDE_PORT, timeout)
+        try:
+            socket.create_connection((host, SCRIPT_PORT), timeout=timeout).close()
+        except OSError as exc:
+            raise ConnectionError(f"UR controller {host}:{SCRIPT_PORT} unreachable: {exc}") from exc
         import rtde_control
         import rtde_receive
 
-        self._r = rtde_receive.RTDEReceiveInterface(self.config.host, self.config.frequency)
-        self._c = rtde_control.RTDEControlInterface(self.config.host, self.config.frequency)
+        setup_s = 10.0 + 4 * timeout  # the interfaces' own set-up (recipes, script upload)
+        self._r = bounded(lambda: rtde_receive.RTDEReceiveInterface(host, self.config.frequency), setup_s,
+                          f"UR controller {host}: RTDE receive set-up")
+        self._c = bounded(lambda: rtde_control.RTDEControlInterface(host, self.config.frequency), setup_s,
+                          f"UR controller {host}: RTDE control set-up")
         self._c.setTcp(list(self.config.tcp_offset))
         self._c.setPayload(self.config.payload_kg, [0.0, 0.0, 0.0])
         return self

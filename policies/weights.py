@@ -124,6 +124,8 @@ def load_critic(
     """Load and validate a critic. ``n_max`` / ``n_features`` (F) are what the caller's
     observations have; a mismatch raises `UsageError` naming the file and both values."""
     path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"critic weights {path}: is a folder, expected a .pt file")
     if not path.is_file():
         raise UsageError(f"critic weights {path}: file not found (train one or pass another file)")
     try:

@@ -3,8 +3,10 @@
 Each sub-command is registered in `COMMANDS` as ``name -> "module:function"``; the module is
 imported only when that command runs (so `clutternav scene` never imports torch). A command
 function takes the parsed `argparse.Namespace` and returns a JSON-able dict (printed with
-``--json``) or None. `UsageError` and `OSError` on output paths become one line on stderr and
-exit code 2.
+``--json``) or None. Bad values are refused by the argument types of `twin.args` while parsing;
+`UsageError` and `OSError` (a file, a folder or a peer that failed) become one line on stderr and
+exit code 2. SIGINT and SIGTERM end a command the same way (temporary files removed on the way
+out): one line, exit code 130.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from twin.args import OneLineParser
 from twin.errors import UsageError
 
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -34,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "emulate": ("hardware.commands.emulate:add_args", "hardware.commands.emulate:run"),
     "run": ("hardware.commands.run:add_args", "hardware.commands.run:run"),
     "bench": ("twin.commands.bench:add_args", "twin.commands.bench:run"),
+    "figures": ("twin.commands.figures:add_args", "twin.commands.figures:run"),
 }
 
 
@@ -43,7 +47,7 @@ def _resolve(ref: str) -> Callable[..., Any]:
 
 
 def build_parser(names: list[str] | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="clutternav", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="clutternav", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in names or list(COMMANDS):
         add_args_ref, run_ref = COMMANDS[name]
@@ -68,29 +72,60 @@ def _terminate_as_interrupt() -> Any:
         return None
 
     def raise_interrupt(signum: int, frame: Any) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: the clean-up is not cut short
         raise KeyboardInterrupt
 
     return signal.signal(signal.SIGTERM, raise_interrupt)
 
 
+def _os_error(exc: OSError) -> str:
+    """One line for an `OSError` that reached the top: the file or peer, and what happened."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    if exc.filename is not None:
+        return f"{exc.filename}: {what}"
+    return " ".join(what.split())
+
+
+def _quiet_libraries() -> None:
+    """Library chatter is not part of the one-line promise: Rerun's Rust log (unless RUST_LOG
+    is set) and pymodbus' logger (its errors reach us as exceptions)."""
+    import logging
+
+    os.environ.setdefault("RUST_LOG", "off")
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+
+
 def main(argv: list[str] | None = None) -> int:
+    code = _main(argv)
+    from twin.io import exit_now_if_wedged
+
+    exit_now_if_wedged(code)  # a writer a full disk stopped (Rerun) would hang the exit: end now
+    return code
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
-    # Build only the requested sub-command's parser when it is known (fast start-up).
-    names = [argv[0]] if argv and argv[0] in COMMANDS else None
-    parser = build_parser(names)
+    _quiet_libraries()
+    previous = _terminate_as_interrupt()  # before the (slow) imports: SIGTERM is Ctrl-C from now on
+    command = argv[0] if argv and argv[0] in COMMANDS else "clutternav"
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse exits 2 on bad usage already
-        return int(exc.code or 0)
-    previous = _terminate_as_interrupt()
-    try:
+        # Build only the requested sub-command's parser when it is known (fast start-up).
+        names = [argv[0]] if argv and argv[0] in COMMANDS else None
+        parser = build_parser(names)
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # argparse exits 2 on bad usage already (one line: OneLineParser)
+            return int(exc.code or 0)
         result = _resolve(args._run)(args)
     except UsageError as exc:
-        print(f"clutternav {args.command}: error: {exc}", file=sys.stderr)
+        print(f"clutternav {command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"clutternav {command}: error: {_os_error(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"clutternav {args.command}: interrupted", file=sys.stderr)
+        print(f"clutternav {command}: interrupted", file=sys.stderr)
         return 130
     finally:
         if previous is not None:

@@ -4,6 +4,10 @@
 moved bodies every ``period`` seconds of simulated time (25 Hz by default), so every motion the
 twin makes — arm, gripper, falling boxes — ends up in the recording without the motion code
 knowing about Rerun.
+
+Every recording carries the layout of its command (``kind``, `twin.viz.blueprint.KINDS`:
+``scene``, ``remove``, ``perceive``, ``demo``) framed on the work cell, and objects are drawn only
+while inside the cell (`twin.viz.framing.CELL`): a removed object is cleared, not parked far away.
 """
 
 from __future__ import annotations
@@ -14,16 +18,17 @@ from types import TracebackType
 import rerun as rr
 
 from twin.scene import Scene
-from twin.viz import MujocoLogger, Recorder, log_boxes
+from twin.viz import CELL, MujocoLogger, Recorder, log_boxes, recording_blueprint
 
 
 class SceneRecording:
-    """Context manager: ``with SceneRecording(scene, "run.rrd") as rec: ...``."""
+    """Context manager: ``with SceneRecording(scene, "run.rrd", kind="remove") as rec: ...``;
+    ``period`` in s of sim time."""
 
     def __init__(self, scene: Scene, path: str | os.PathLike[str], root: str = "twin", period: float = 0.04,
-                 blueprint: object | None = None) -> None:
+                 kind: str = "scene") -> None:
         self.scene, self.period = scene, period
-        self.recorder = Recorder(path, blueprint=blueprint)  # type: ignore[arg-type]
+        self.recorder = Recorder(path, blueprint=recording_blueprint(kind))
         self.root = root
         self._last = -1e9
         self.logger: MujocoLogger | None = None
@@ -34,7 +39,7 @@ class SceneRecording:
 
     def __enter__(self) -> SceneRecording:
         self.recorder.open()
-        self.logger = MujocoLogger(self.recorder.stream, self.scene.model, root=self.root)
+        self.logger = MujocoLogger(self.recorder.stream, self.scene.model, root=self.root, cell=CELL)
         self.log_now()
         self.scene.controllers.append(self._tick)
         return self
@@ -64,7 +69,7 @@ class SceneRecording:
 
 def record_scene(scene: Scene, path: str | os.PathLike[str], target: str | None = None) -> None:
     """A recording of the scene as it is now (geometry, poses, true boxes, target marked)."""
-    with SceneRecording(scene, path) as rec:
+    with SceneRecording(scene, path, kind="scene") as rec:
         rec.set_time()
         boxes = scene.true_boxes()
         log_boxes(rec.stream, "twin/truth/boxes", [b for b in boxes if b.name != target], color=(90, 200, 90))

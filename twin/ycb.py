@@ -98,6 +98,8 @@ def resolve_dir(ycb_dir: str | os.PathLike[str] | None) -> Path:
     if raw is None:
         raise UsageError(OBTAIN)
     root = Path(raw).expanduser()
+    if root.exists() and not root.is_dir():
+        raise UsageError(f"YCB folder {str(root)!r} is a file, expected a folder; {OBTAIN}")
     if not root.is_dir():
         raise UsageError(f"YCB folder {str(root)!r} does not exist; {OBTAIN}")
     return root
@@ -170,12 +172,15 @@ def parse_obj(path: Path) -> list[tuple[str, np.ndarray]]:
     vertices its faces use; OBJ indices are global and 1-based, negative = relative)."""
     verts: list[list[float]] = []
     blocks: list[tuple[str, list[int]]] = []
-    for line in path.read_text(errors="replace").splitlines():
+    for k, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
         tok = line.split()
         if not tok:
             continue
         if tok[0] == "v":
-            verts.append([float(t) for t in tok[1:4]])
+            try:
+                verts.append([float(t) for t in tok[1:4]])
+            except ValueError:
+                raise UsageError(f"{path}: line {k} is not a vertex of three numbers: {line[:60]!r}") from None
         elif tok[0] in ("o", "g") and (not blocks or blocks[-1][1]):
             blocks.append((" ".join(tok[1:]), []))
         elif tok[0] == "f":
@@ -183,7 +188,7 @@ def parse_obj(path: Path) -> list[tuple[str, np.ndarray]]:
                 blocks.append(("mesh", []))
             idx = [int(t.split("/")[0]) for t in tok[1:]]
             blocks[-1][1].extend(i - 1 if i > 0 else len(verts) + i for i in idx)
-    V = np.asarray(verts, float).reshape(-1, 3)
+    V = _finite(np.asarray(verts, float).reshape(-1, 3), path)
     out = [(n, V[np.unique(ix)]) for n, ix in blocks if ix]
     if not out:
         raise UsageError(f"{path}: no faces found (an OBJ mesh needs 'v' and 'f' lines)")
@@ -297,9 +302,24 @@ def _write(out: Path, text: str) -> Path:
     return out
 
 
+def _finite(V: np.ndarray, path: Path) -> np.ndarray:
+    """``V`` when every vertex of ``path`` is finite; else a `UsageError` naming that file (the
+    source mesh, not a cache derived from it) and the first bad vertex."""
+    bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
+    if bad.size:
+        raise UsageError(f"{path}: {bad.size} vertices are not finite numbers (vertex {bad[0] + 1}: "
+                         f"{V[bad[0]].tolist()}); fix or re-export the mesh")
+    return V
+
+
 def _all_vertices(path: Path) -> np.ndarray:
     rows = [ln.split()[1:4] for ln in path.read_text(errors="replace").splitlines() if ln.startswith("v ")]
-    return np.asarray(rows, float).reshape(-1, 3)
+    try:
+        return _finite(np.asarray(rows, float).reshape(-1, 3), path)
+    except ValueError as exc:
+        if isinstance(exc, UsageError):
+            raise
+        raise UsageError(f"{path}: a 'v' line does not hold three numbers ({exc})") from None
 
 
 def _faces(path: Path) -> np.ndarray:

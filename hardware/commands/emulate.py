@@ -8,24 +8,29 @@ from typing import Any
 
 
 def add_ports(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rtde-port", type=int, default=30004)
-    p.add_argument("--dashboard-port", type=int, default=29999)
-    p.add_argument("--script-port", type=int, default=30003)
-    p.add_argument("--modbus-port", type=int, default=502)
-    p.add_argument("--state-port", type=int, default=30100, help="the twin's world-state service (--camera twin)")
+    from twin.args import port
+
+    p.add_argument("--rtde-port", type=port, default=30004)
+    p.add_argument("--dashboard-port", type=port, default=29999)
+    p.add_argument("--script-port", type=port, default=30003)
+    p.add_argument("--modbus-port", type=port, default=502)
+    p.add_argument("--state-port", type=port, default=30100, help="the twin's world-state service (--camera twin)")
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Serve the twin over RTDE/dashboard/script (UR) and Modbus TCP (Robotiq 3F)."""
+    from twin import args as types
     from twin.scenarios import SCENARIOS
 
-    p.add_argument("--host", default="127.0.0.1", help="address to listen on (a 127.x.y.z address per twin)")
+    p.add_argument("--host", type=types.non_empty, default="127.0.0.1",
+                   help="address to listen on (a 127.x.y.z address per twin)")
     p.add_argument("--scenario", default="pyramid", help=f"one of: {', '.join(SCENARIOS)}")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=types.seed, default=0)
     p.add_argument("--objects", type=int, default=None)
-    p.add_argument("--realtime-factor", type=float, default=1.0, help="sim seconds per wall second (0.1..10)")
+    p.add_argument("--realtime-factor", type=types.float_range(0.1, 10), default=1.0,
+                   help="sim seconds per wall second (0.1..10)")
     add_ports(p)
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=types.float_range(0, lo_open=True, unit="s"), default=None,
                    help="serve this many seconds, then exit (default: until Ctrl-C)")
     p.add_argument("--json", action="store_true")
 

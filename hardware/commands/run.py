@@ -20,26 +20,33 @@ HARDWARE_POLICIES = ("clutternav", "random", "conservative", "geometric")
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Run ClutterNav episodes through URArm + Robotiq3F (real robot or `clutternav emulate`)."""
-    p.add_argument("--robot", required=True, help="UR controller address (ports 30004/29999/30003)")
-    p.add_argument("--gripper", required=True, help="Robotiq 3F Modbus TCP address")
-    p.add_argument("--gripper-port", type=int, default=502)
+    from twin import args as types
+    from twin.scenarios import SCENARIOS
+
+    p.add_argument("--robot", type=types.non_empty, required=True,
+                   help="UR controller address (ports 30004/29999/30003)")
+    p.add_argument("--gripper", type=types.non_empty, required=True, help="Robotiq 3F Modbus TCP address")
+    p.add_argument("--gripper-port", type=types.port, default=502)
     p.add_argument("--camera", choices=("realsense", "twin"), required=True)
-    p.add_argument("--state-port", type=int, default=30100, help="the emulator's world-state port (--camera twin)")
+    p.add_argument("--state-port", type=types.port, default=30100,
+                   help="the emulator's world-state port (--camera twin)")
     p.add_argument("--source", choices=("truth", "perception"), default=None,
                    help="observation: the twin's true boxes or perception on depth (default: truth with "
                         "--camera twin, perception with realsense)")
     p.add_argument("--calibration", default=None, help="camera-to-base calibration JSON (--camera realsense)")
-    p.add_argument("--scenario", default=None, help="scenario of the twin prediction (default: the emulator's)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scenario", type=types.choice(SCENARIOS, "scenario"), default=None,
+                   help="scenario of the twin prediction (default: the emulator's)")
+    p.add_argument("--seed", type=types.seed, default=0)
     p.add_argument("--objects", type=int, default=None)
     p.add_argument("--policy", default="clutternav", help=f"one of: {', '.join(HARDWARE_POLICIES)}")
     p.add_argument("--weights", default=None, help="critic file (default: the shipped physical critic)")
-    p.add_argument("--max-steps", type=int, default=40)
+    p.add_argument("--max-steps", type=types.int_range(1, 1000), default=40)
     p.add_argument("--recover", action="store_true", help="unlock protective stops and go on")
     p.add_argument("--max-tcp-speed", type=float, default=0.5, help="m/s; the safety envelope's TCP speed cap")
     p.add_argument("--dry-run", action="store_true", help="plan and log every motion, send nothing")
     p.add_argument("--rrd", default=None, help="Rerun recording: real/ and twin/ side by side")
-    p.add_argument("--timeout", type=float, default=3.0, help="s; connection timeouts")
+    p.add_argument("--timeout", type=types.float_range(0.1, 60, unit="s"), default=3.0,
+                   help="s; the bound of every network step (connect, handshake, reply), 0.1..60")
     p.add_argument("--json", action="store_true")
     from twin.commands.skill_args import add_skill_args
 
@@ -150,8 +157,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             client = TwinStateClient(args.robot, args.state_port, args.timeout)
         except ConnectionError as exc:
             raise UsageError(str(exc)) from None
+        try:
+            world = TwinWorld(client)  # its first request: bounded by --timeout like the connect
+        except (ConnectionError, KeyError, TypeError, ValueError) as exc:
+            client.close()
+            if isinstance(exc, ConnectionError):
+                raise UsageError(" ".join(str(exc).split())) from None
+            raise UsageError(f"twin state service {args.robot}:{args.state_port}: unexpected answer "
+                             f"({type(exc).__name__}: {exc})") from None
         cleanup.append(client)
-        world = TwinWorld(client)
         twin = _build_twin(args.scenario or world.scenario, args.seed if args.scenario else world.seed,
                            args.objects if args.scenario else len(world.names))
     else:
@@ -190,10 +204,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 raise UsageError(f"gripper {args.gripper}:{args.gripper_port}: {exc}") from None
         if rrd is not None:
             from hardware.episode_log import EpisodeLog
-            from twin.viz import Recorder, side_by_side_blueprint
+            from twin.viz import Recorder, recording_blueprint
 
-            recorder = Recorder(rrd, application_id="clutternav_hardware",
-                                blueprint=side_by_side_blueprint(["real", "twin"], series_origin="/tracking"))
+            recorder = Recorder(rrd, application_id="clutternav_hardware", blueprint=recording_blueprint("run"))
             recorder.open()
             log = EpisodeLog(recorder.stream, twin, tracking.T_flange_tcp)
             log.event("episode start", robot=args.robot, camera=args.camera, dry_run=args.dry_run)

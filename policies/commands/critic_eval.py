@@ -11,8 +11,12 @@ def add_args(p: argparse.ArgumentParser) -> None:
     """Validate a critic against true removal costs on held-out scenes."""
     p.add_argument("--mode", choices=("delete", "physical"), default="delete", help="how the true cost is measured")
     p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
-    p.add_argument("--scenarios", default="clutter,pyramid,stack,wall")
-    p.add_argument("--seeds", default="500-504", help="held-out scene seeds: 'a-b' or 'a,b,c'")
+    from twin import args as types
+    from twin.scenarios import SCENARIOS
+
+    p.add_argument("--scenarios", type=types.name_list(SCENARIOS, "scenario"), default="clutter,pyramid,stack,wall")
+    p.add_argument("--seeds", type=_seed_text, default="500-504",
+                   help=f"held-out scene seeds: 'a-b' or 'a,b,c' (0..{types.SEED_MAX}, at most {types.MAX_SEEDS})")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="also write <critic>_<mode>.json and .md into DIR (e.g. results/critic)")
     p.add_argument("--table", default=None, metavar="DIR",
@@ -20,16 +24,24 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
 
 
+def _seed_text(text: str) -> str:
+    """``--seeds`` checked while parsing, kept as written (it is recorded in the results)."""
+    from twin.args import seed_list
+
+    seed_list(text)
+    return text
+
+
 def parse_seeds(text: str) -> list[int]:
+    import argparse
+
+    from twin.args import seed_list
     from twin.errors import UsageError
 
     try:
-        if "-" in text:
-            a, b = (int(x) for x in text.split("-", 1))
-            return list(range(a, b + 1))
-        return [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise UsageError(f"--seeds must look like '500-504' or '1,2,3', got {text!r}") from None
+        return seed_list(text)
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"--seeds {exc}") from None
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -39,16 +51,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from policies.weights import load_critic, shipped_weights
     from twin.env import RemovalEnv
     from twin.errors import UsageError
+    from twin.io import check_dir, check_out_dir
     from twin.scenarios import SCENARIOS
 
     if args.table:
-        return table(Path(args.table), args.json)
+        return table(check_dir(args.table, "--table"), args.json)
     out_dir = Path(args.out) if args.out else None
     if out_dir is not None and not out_dir.is_dir():
         raise UsageError(f"--out {out_dir} is not a folder (create it first)")
-    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
-    if not scenarios:
-        raise UsageError(f"--scenarios names no scenario: {args.scenarios!r}")
+    if out_dir is not None:
+        check_out_dir(out_dir)
+    scenarios = list(args.scenarios)
     for s in scenarios:
         if s not in SCENARIOS:
             raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(SCENARIOS)}")

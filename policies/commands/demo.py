@@ -3,8 +3,9 @@
 The twin builds a seeded pyramid, the overhead camera's depth goes through the perception
 pipeline, the shipped critic and the planner choose, the UR5e + 3F remove objects until the
 target is out. The recording (``runs/demo.rrd``) holds the robot's motion, the point cloud
-coloured by segment, the fitted boxes, and per step the bar charts of removability Q,
-influence |G| and combined score S with the target marked (the paper's Figs. 7–9).
+coloured by segment, the fitted boxes, and per step the decision view: boxes coloured by the
+combined score S, target and choice marked, the bar charts of influence |G|, removability Q and
+S (the paper's Figs. 7–9; `clutternav figures runs/demo.rrd --out DIR` draws them as PNG).
 """
 
 from __future__ import annotations
@@ -18,32 +19,29 @@ from typing import Any
 def add_args(p: argparse.ArgumentParser) -> None:
     """One physical ClutterNav episode with perception, recorded in Rerun."""
     p.add_argument("--scenario", default="pyramid")
-    p.add_argument("--seed", type=int, default=3)
+    from twin import args as types
+
+    p.add_argument("--seed", type=types.seed, default=3)
     p.add_argument("--rrd", default="runs/demo.rrd")
-    p.add_argument("--max-steps", type=int, default=20, help="removal cap (a short demo: 1-2)")
+    p.add_argument("--max-steps", type=types.int_range(1, 1000), default=20, help="removal cap (a short demo: 1-2)")
     p.add_argument("--source", choices=("perception", "truth"), default="perception")
     p.add_argument("--weights", default=None, help="critic file (default: the shipped physical critic)")
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     p.add_argument("--json", action="store_true")
 
 
-def _log_decision(stream: Any, env: Any, slot: int, decision: dict[str, Any]) -> None:
-    import numpy as np
-
-    from twin.viz import log_bar_chart, log_boxes
+def _log_decision(stream: Any, env: Any, slot: int, decision: dict[str, Any], step: int) -> None:
+    """The decision view of this step (`twin.viz.log_decision`); the slot names go into the
+    step record too, so ``--json`` output gives `clutternav figures` the same labels."""
+    from twin.viz import DecisionStep, log_decision
 
     obs = env.last
-    valid = np.flatnonzero(obs.valid)
-    target = obs.target_slot
-    hl = int(np.flatnonzero(valid == target)[0]) if target is not None and target in valid else None
-    for key, path in (("q", "charts/removability_Q"), ("influence", "charts/influence_G"), ("score", "charts/score_S")):
-        vals = decision.get(key)
-        if vals:
-            arr = np.array([abs(vals[i]) if key == "influence" else vals[i] for i in valid], dtype=float)
-            log_bar_chart(stream, path, np.nan_to_num(arr), hl)
-    chosen = obs.boxes[slot]
-    if chosen is not None:
-        log_boxes(stream, "twin/plan/chosen", [chosen], color=(255, 220, 0), solid=True)
+    decision["names"] = [b.name if b is not None else None for b in obs.boxes]
+    if not decision.get("q"):
+        return
+    ds = DecisionStep.from_record(step, {"decision": decision, "slot": slot, "target_slot": obs.target_slot},
+                                  time_s=env.scenario.scene.time)
+    log_decision(stream, ds, [obs.boxes[k] for k in ds.slots])
 
 
 def _log_observation(stream: Any, env: Any) -> None:
@@ -53,9 +51,9 @@ def _log_observation(stream: Any, env: Any) -> None:
 
     obs = env.last
     boxes = [b for b in obs.boxes if b is not None]
-    log_boxes(stream, "perception/boxes", boxes, color=(255, 140, 0))
+    log_boxes(stream, "perception/boxes", boxes, color=(255, 140, 0), labels=False)
     truth = env.scenario.scene.true_boxes()
-    log_boxes(stream, "perception/truth", truth, color=(90, 200, 90))
+    log_boxes(stream, "perception/truth", truth, color=(90, 200, 90), labels=False)
     result, frame = env.observer.last_perception, env.observer.last_frame
     if result is not None and frame is not None:
         pts = result.points.reshape(-1, 3)
@@ -72,7 +70,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.env import RemovalEnv
     from twin.episode import run_episode
     from twin.errors import UsageError
-    from twin.io import check_writable
+    from twin.io import check_out_dir, check_writable
     from twin.recording import SceneRecording
     from twin.scenarios import SCENARIOS
     from twin.viz import log_scalar
@@ -82,8 +80,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
     rrd = Path(args.rrd)
+    if rrd.suffix != ".rrd":
+        raise UsageError(f"--rrd output file {rrd} must end in .rrd")
+    if not rrd.parent.is_dir():
+        check_out_dir(rrd.parent, what="--rrd")  # a file in the way, read-only, too long: before mkdir
     rrd.parent.mkdir(parents=True, exist_ok=True)
-    check_writable(rrd, ".rrd")
+    check_writable(rrd, ".rrd", what="--rrd")
     critic, meta = load_critic(args.weights or shipped_weights("physical"))
     env = RemovalEnv(mode="physical", source=args.source)
     policy = make_policy("clutternav", critic, env)
@@ -91,14 +93,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
 
     def on_start(e: Any) -> None:
-        rec["r"] = SceneRecording(e.scenario.scene, rrd).__enter__()
+        rec["r"] = SceneRecording(e.scenario.scene, rrd, kind="demo").__enter__()
         rec["r"].set_time()
         _log_observation(rec["r"].stream, e)
 
     def before_step(e: Any, slot: int, decision: dict[str, Any]) -> None:
         r = rec["r"]
         r.set_time()
-        _log_decision(r.stream, e, slot, decision)
+        _log_decision(r.stream, e, slot, decision, len(res_steps))
 
     def on_step(e: Any, step: Any) -> None:
         r = rec["r"]
@@ -130,7 +132,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out = {"scenario": args.scenario, "seed": args.seed, "target": res.target, "target_reached": res.success,
            "removals": res.removals, "attempts": res.attempts, "failures": res.failures,
            "disturbance_m": res.disturbance_m, "moved": res.moved, "sim_time_s": res.sim_time_s,
-           "wall_time_s": wall, "rrd": str(rrd)}
+           "wall_time_s": wall, "rrd": str(rrd), "steps": res.to_json(with_steps=True)["steps"]}
     if not args.json:
         state = "reached" if res.success else "NOT reached"
         print(f"target {res.target} {state} after {res.removals} removals ({res.attempts} attempts); "

@@ -8,14 +8,20 @@ from typing import Any
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Print the critic's score, the planner's influence and combined score per object."""
-    p.add_argument("--scenario", required=True)
-    p.add_argument("--seed", type=int, default=0)
+    from twin import args as types
+    from twin.commands.scene import add_ycb_args
+    from twin.scenarios import ALL_SCENARIOS
+
+    p.add_argument("--scenario", required=True, type=types.choice(ALL_SCENARIOS, "scenario"),
+                   help=f"one of: {', '.join(ALL_SCENARIOS)}")
+    p.add_argument("--seed", type=types.seed, default=0)
     p.add_argument("--objects", type=int, default=None)
-    p.add_argument("--target", default=None)
+    p.add_argument("--target", type=types.non_empty, default=None)
     p.add_argument("--mode", choices=("delete", "physical"), default="delete", help="which shipped critic")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
     p.add_argument("--weights", default=None)
     p.add_argument("--json", action="store_true")
+    add_ycb_args(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -24,11 +30,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from policies.baselines import SlotBoxes
     from policies.planner import plan
     from policies.weights import load_critic, shipped_weights
+    from twin.commands.scene import ycb_options
     from twin.env import RemovalEnv
     from twin.episode import feasible_slots
+    from twin.scenarios import layout
 
+    opts = ycb_options(args)
+    layout(args.scenario, args.seed, args.objects, args.target, **opts)  # bad count, target, YCB folder: now
     critic, _ = load_critic(args.weights or shipped_weights(args.mode))
-    env = RemovalEnv(mode="delete", source=args.source)  # scoring moves nothing: no robot needed
+    env = RemovalEnv(mode="delete", source=args.source,  # scoring moves nothing: no robot needed
+                     scenario_options={k: v for k, v in opts.items() if v is not None})
     env.reset(
         seed=args.seed,
         options={"scenario": args.scenario, "scenario_seed": args.seed, "objects": args.objects, "target": args.target},

@@ -16,6 +16,9 @@ from typing import Any
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Train the removability critic with SAC (stable-baselines3)."""
+    from twin import args as types
+    from twin.scenarios import SCENARIOS
+
     p.add_argument(
         "--algo",
         choices=("sac", "her"),
@@ -26,24 +29,26 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--features", choices=("paper", "extended"), default="paper",
                    help="per-object features: the paper's 11, or those plus 7 on support and room (twin.support)")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
-    p.add_argument("--steps", type=int, required=True, help="environment steps in total")
+    p.add_argument("--steps", type=types.int_range(1, 10**9), required=True, help="environment steps in total")
     p.add_argument(
         "--scenarios",
+        type=types.name_list(SCENARIOS, "scenario"),
         default="clutter",
         help="training scenarios, comma-separated (clutter draws 10-35 objects per episode)",
     )
-    p.add_argument("--envs", type=int, default=1, help="parallel environments (processes, or Ray actors)")
+    p.add_argument("--envs", type=types.int_range(1, 256), default=1,
+                   help="parallel environments (processes, or Ray actors)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="where the environments run: local processes or Ray actors (embedded unless --address)")
     p.add_argument("--address", default=None, help="HOST:PORT of a running Ray cluster's head (--backend ray)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=types.seed, default=0)
     p.add_argument("--out", required=True, help="critic weights file (.pt)")
     p.add_argument("--log-dir", default=None, help="checkpoints and progress.csv (default: runs/train_<mode>)")
-    p.add_argument("--checkpoint-every", type=int, default=500)
+    p.add_argument("--checkpoint-every", type=types.int_range(1), default=500)
     p.add_argument("--resume", default=None, help="checkpoint .zip to resume from")
     p.add_argument("--init-critic", default=None, help="warm-start the Q networks from this critic file")
-    p.add_argument("--learning-starts", type=int, default=100)
-    p.add_argument("--max-episode-steps", type=int, default=40)
+    p.add_argument("--learning-starts", type=types.int_range(0), default=100)
+    p.add_argument("--max-episode-steps", type=types.int_range(1, 1000), default=40)
     p.add_argument("--plot", default=None, help="write the training curve as PNG")
     p.add_argument("--json", action="store_true")
 
@@ -51,9 +56,11 @@ def add_args(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.env import RemovalEnv
     from twin.errors import UsageError
-    from twin.io import check_writable
+    from twin.io import check_file, check_out_dir, check_writable
 
-    out = check_writable(args.out, ".pt")
+    out = check_writable(args.out, ".pt", what="--out")
+    if args.plot is not None:
+        check_writable(args.plot, ".png", what="--plot")  # before the training, not after it
     if args.steps < 1:
         raise UsageError(f"--steps must be >= 1, got {args.steps}")
     cores = os.cpu_count() or 1
@@ -69,14 +76,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         import_ray()
         if args.address:
             check_reachable(args.address, 10.0)
-    if args.init_critic and not Path(args.init_critic).is_file():
-        raise UsageError(f"--init-critic {args.init_critic} does not exist")
-    if args.resume and not Path(args.resume).is_file():
-        raise UsageError(f"checkpoint {args.resume} does not exist")
-    log_dir = Path(args.log_dir or f"runs/train_{args.mode}")
-    scenarios = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
-    if not scenarios:
-        raise UsageError(f"--scenarios names no scenario: {args.scenarios!r}")
+    if args.init_critic:
+        check_file(args.init_critic, "--init-critic")
+    if args.resume:
+        check_file(args.resume, "checkpoint")
+    log_dir = check_out_dir(args.log_dir or f"runs/train_{args.mode}", what="--log-dir")
+    scenarios = tuple(args.scenarios)
     RemovalEnv(mode=args.mode, source=args.source, scenarios=scenarios)  # validates the names now
     env_fn = functools.partial(
         RemovalEnv, mode=args.mode, source=args.source, scenarios=scenarios, max_steps=args.max_episode_steps,
@@ -125,7 +130,8 @@ def _train(args: argparse.Namespace, env_fn: Any, out: Path, log_dir: Path, comm
         from policies.plots import plot_training
 
         result["plot"] = str(
-            plot_training(log_dir, check_writable(args.plot, ".png"), title=f"SAC critic, {args.mode} removals")
+            plot_training(log_dir, check_writable(args.plot, ".png", what="--plot"),
+                          title=f"SAC critic, {args.mode} removals")
         )
     if not args.json:
         print(f"critic written to {path} (logs in {log_dir})")
@@ -136,12 +142,12 @@ def _run_her(args: argparse.Namespace, out: Path, command: str) -> dict[str, Any
     from policies.her_env import GoalRemovalEnv
     from policies.her_train import plot_her_training, train_her
     from twin.errors import UsageError
-    from twin.io import check_writable
+    from twin.io import check_out_dir, check_writable
 
     if args.envs != 1:
         raise UsageError(f"--algo her trains on one env (SB3's HER buffer), got --envs {args.envs}")
-    log_dir = Path(args.log_dir or f"runs/train_her_{args.mode}")
-    scenarios = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
+    log_dir = check_out_dir(args.log_dir or f"runs/train_her_{args.mode}", what="--log-dir")
+    scenarios = tuple(args.scenarios)
     env_fn = functools.partial(GoalRemovalEnv, mode=args.mode, source=args.source, max_steps=args.max_episode_steps,
                                scenarios=scenarios)  # the scenarios asked for (it trained on clutter only before)
     path = train_her(
@@ -166,7 +172,7 @@ def _run_her(args: argparse.Namespace, out: Path, command: str) -> dict[str, Any
         "algo": "her",
     }
     if args.plot:
-        png = check_writable(args.plot, ".png")
+        png = check_writable(args.plot, ".png", what="--plot")
         result["plot"] = str(plot_her_training(log_dir, png, title=f"SAC+HER, {args.mode} removals"))
     if not args.json:
         print(f"SAC+HER actor written to {path} (logs in {log_dir})")

@@ -22,9 +22,12 @@ PAPER_DELETE_MEDIAN_S = 0.155  # the paper's PyBullet code, random clutter of 30
 def add_args(p: argparse.ArgumentParser) -> None:
     """Benchmarks of the twin (scene stepping, removals)."""
     p.add_argument("which", choices=("scene", "removal"))
-    p.add_argument("--seeds", type=int, default=5, help="scenes to average over")
-    p.add_argument("--steps", type=int, default=2000, help="physics steps per scene measurement")
-    p.add_argument("--predict", type=int, default=3, metavar="K",
+    from twin.args import int_range
+
+    p.add_argument("--seeds", type=int_range(1, 100), default=5, help="scenes to average over (1..100)")
+    p.add_argument("--steps", type=int_range(1, 10**7), default=2000,
+                   help="physics steps per scene measurement (1..10000000)")
+    p.add_argument("--predict", type=int_range(0, 20), default=3, metavar="K",
                    help="removal: candidates tried before acting in the second pass (0: skip that pass)")
     p.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     p.add_argument("--json", action="store_true")

@@ -15,22 +15,26 @@ from typing import Any
 
 import numpy as np
 
-from twin.scenarios import SCENARIOS
+from twin import args as types
+from twin.scenarios import ALL_SCENARIOS
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
     """Perceive a scenario from the overhead depth camera and score the boxes."""
-    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIOS)}")
-    p.add_argument("--seed", type=int, default=0, help="scenario seed (also seeds the noise)")
+    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(ALL_SCENARIOS)}")
+    p.add_argument("--seed", type=types.seed, default=0, help="scenario seed (also seeds the noise)")
     p.add_argument("--objects", type=int, default=None, help="object count (scenario default)")
     p.add_argument("--noise", action="store_true",
                    help="RealSense-like depth noise, with the settings for noisy depth")
-    p.add_argument("--stride", type=int, default=None,
-                   help="use every N-th pixel (default 2; 1 with --noise)")
+    p.add_argument("--stride", type=types.int_range(1, 32), default=None,
+                   help="use every N-th pixel, 1..32 (default 2; 1 with --noise)")
     p.add_argument("--with-robot", action="store_true",
                    help="keep the arm in the scene (its links in view may be detected)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--rrd", default=None, help="write a Rerun recording of the frame and boxes")
+    from twin.commands.scene import add_ycb_args
+
+    add_ycb_args(p)
 
 
 def _box_json(box: Any) -> dict[str, Any]:
@@ -51,12 +55,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.physics import TABLE_TOP_Z
     from twin.scenarios import make_scenario
 
-    rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
+    rrd = check_writable(args.rrd, ".rrd", what="--rrd") if args.rrd is not None else None
     if args.stride is not None and args.stride < 1:
         raise UsageError(f"--stride must be an integer >= 1, got {args.stride}")
     kw = {} if args.stride is None else {"stride": args.stride}
     params = PerceptionParams.for_noisy_depth(**kw) if args.noise else PerceptionParams(**kw)
-    sc = make_scenario(args.scenario, args.seed, args.objects, with_robot=args.with_robot)
+    from twin.commands.scene import ycb_options
+
+    sc = make_scenario(args.scenario, args.seed, args.objects, with_robot=args.with_robot, **ycb_options(args))
     scene = sc.scene
     camera = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
     renderer = mujoco.Renderer(scene.model, camera.height, camera.width)
@@ -113,7 +119,7 @@ def _record(path: Any, sc: Any, frame: Any, result: Any, visible_truth: list[Any
     from twin.recording import SceneRecording
     from twin.viz import log_boxes, log_depth, log_points
 
-    with SceneRecording(sc.scene, path) as rec:
+    with SceneRecording(sc.scene, path, kind="perceive") as rec:
         rec.set_time()
         log_depth(rec.stream, "perception/camera", frame.depth, frame.camera)
         pts = result.points.reshape(-1, 3)

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from twin import args as types
 from twin.removal import MODES
 from twin.scenarios import ALL_SCENARIOS
 
@@ -15,10 +16,10 @@ from twin.scenarios import ALL_SCENARIOS
 def add_args(p: argparse.ArgumentParser) -> None:
     """Remove one object (grasp-and-lift or delete) and measure the disturbance."""
     p.add_argument("--scenario", required=True, help=f"one of: {', '.join(ALL_SCENARIOS)}")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=types.seed, default=0)
     p.add_argument("--objects", type=int, default=None)
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--object", help="name of the object to remove (e.g. box_07)")
+    which.add_argument("--object", type=types.non_empty, help="name of the object to remove (e.g. box_07)")
     which.add_argument("--top", action="store_true", help="the highest object")
     which.add_argument("--target", action="store_true", help="the scenario's target")
     p.add_argument("--mode", choices=MODES, default="physical")
@@ -41,7 +42,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.scenarios import make_scenario
 
     skill, predict = skill_from_args(args)
-    rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
+    rrd = check_writable(args.rrd, ".rrd", what="--rrd") if args.rrd is not None else None
     if not args.moved_threshold > 0:
         raise UsageError(f"--moved-threshold must be > 0 m, got {args.moved_threshold}")
     rig = Rig.from_scenario(make_scenario(args.scenario, args.seed, args.objects, with_robot=True,
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from twin.recording import SceneRecording
         from twin.viz import log_boxes, log_path
 
-        with SceneRecording(rig.scene, rrd) as rec:
+        with SceneRecording(rig.scene, rrd, kind="remove") as rec:
             t_start = rig.scene.time
             log_boxes(rec.stream, "twin/truth/removed", rig.scene.true_boxes([name]), color=(230, 40, 40))
             outcome = rig.remove(name, args.mode, params=skill, moved_threshold=args.moved_threshold,

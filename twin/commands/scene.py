@@ -6,6 +6,7 @@ import argparse
 import time
 from typing import Any
 
+from twin import args as types
 from twin.scenarios import ALL_SCENARIOS, Scenario, make_scenario
 
 
@@ -17,7 +18,7 @@ def add_ycb_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ycb-dir", default=None, help=f"folder of YCB models for --scenario ycb (default: ${ENV_DIR})")
     p.add_argument("--objects-list", default=None,
                    help=f"ycb: comma-separated YCB object names or a preset ({presets}; the default)")
-    p.add_argument("--density", type=float, default=None,
+    p.add_argument("--density", type=types.float_range(0, lo_open=True, unit="kg/m^3"), default=None,
                    help="ycb: density kg/m^3 for every object (default: the URDF / YCB data-sheet mass)")
 
 
@@ -29,9 +30,9 @@ def ycb_options(args: argparse.Namespace) -> dict[str, Any]:
 def add_args(p: argparse.ArgumentParser) -> None:
     """Build, settle and print a scenario."""
     p.add_argument("--scenario", required=True, help=f"one of: {', '.join(ALL_SCENARIOS)}")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=types.seed, default=0)
     p.add_argument("--objects", type=int, default=None, help="object count (scenario default)")
-    p.add_argument("--target", default=None,
+    p.add_argument("--target", type=types.non_empty, default=None,
                    help="target object name, or for ycb an object kind such as hammer (default: seeded choice)")
     p.add_argument("--no-robot", action="store_true", help="the pile alone, without arm and gripper")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -59,7 +60,7 @@ def scene_record(sc: Scenario) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.io import check_writable
 
-    rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
+    rrd = check_writable(args.rrd, ".rrd", what="--rrd") if args.rrd is not None else None
     t0 = time.perf_counter()
     sc = make_scenario(args.scenario, args.seed, args.objects, args.target, with_robot=not args.no_robot,
                        **ycb_options(args))

@@ -5,10 +5,14 @@
 * `log_bar_chart`: per-object scores (critic Q values, removability) as two bar charts that
   share the object index as abscissa: ``<path>/objects`` for every object but the target and
   ``<path>/target`` for the highlighted one, in its own colour. A `rrb.BarChartView` with
-  ``origin=<path>`` draws both.
+  ``origin=<path>`` draws both;
+* `log_marked_bars`: the same with any number of marked bars, each series its own entity
+  (``<path>/objects``, ``<path>/target``, ``<path>/chosen``, ...): the view's legend names them.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import numpy as np
 import rerun as rr
@@ -35,16 +39,32 @@ def log_bar_chart(
     highlight_color: ArrayLike = (230, 60, 40),
 ) -> None:
     """Log ``values`` (N,) as bars at x = 0..N-1, bar ``highlight_index`` marked (or none)."""
+    log_marked_bars(stream, path, values, {"target": (highlight_index, highlight_color)}, color=color)
+
+
+def log_marked_bars(
+    stream: rr.RecordingStream,
+    path: str,
+    values: ArrayLike,
+    marks: Mapping[str, tuple[int | None, ArrayLike]],
+    *,
+    color: ArrayLike = (120, 160, 200),
+) -> None:
+    """Log ``values`` (N,) as bars at x = 0..N-1: bar ``i`` of each ``marks[name] = (i, colour)``
+    under ``<path>/<name>`` (the first mark naming a bar wins; ``i`` None: an empty series), the
+    rest under ``<path>/objects``. NaN values are drawn as 0."""
     v = np.asarray(values, dtype=np.float64)
     if v.ndim != 1 or v.size == 0:
         raise UsageError(f"bar chart values must be a non-empty 1-D array, got shape {v.shape}")
-    if highlight_index is not None and not 0 <= int(highlight_index) < v.size:
-        raise UsageError(f"highlight_index must be in 0..{v.size - 1} or None, got {highlight_index}")
+    v = np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)
     index = np.arange(v.size)
-    others = index if highlight_index is None else index[index != int(highlight_index)]
-    target = index[:0] if highlight_index is None else index[[int(highlight_index)]]
-    for name, idx, c in (("objects", others, color), ("target", target, highlight_color)):
-        stream.log(
-            f"{path}/{name}",
-            rr.BarChart(v[idx], abscissa=idx.astype(np.float64), color=as_rgba(c)),
-        )
+    rest = np.ones(v.size, bool)
+    series: list[tuple[str, np.ndarray, ArrayLike]] = []
+    for name, (i, c) in marks.items():
+        if i is not None and not 0 <= int(i) < v.size:
+            raise UsageError(f"highlight_index must be in 0..{v.size - 1} or None, got {i}")
+        take = index[:0] if i is None or not rest[int(i)] else index[[int(i)]]
+        rest[take] = False
+        series.append((name, take, c))
+    for name, idx, c in [("objects", index[rest], color), *series]:
+        stream.log(f"{path}/{name}", rr.BarChart(v[idx], abscissa=idx.astype(np.float64), color=as_rgba(c)))

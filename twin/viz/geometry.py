@@ -3,7 +3,8 @@
 Every archetype is expressed in the *geom* frame: the shape is centred on the geom origin and
 aligned with its axes, exactly as MuJoCo defines ``geom_size`` per type (all lengths in m):
 
-    plane     size[0], size[1] half extents in x, y (0 = infinite, drawn ``plane_half_extent``)
+    plane     size[0], size[1] half extents in x, y, drawn at most ``plane_half_extent``
+              (0 = infinite: drawn ``plane_half_extent``)
     sphere    size[0] radius
     capsule   size[0] radius, size[1] half length of the cylinder part along z
     ellipsoid size[0:3] semi-axes
@@ -22,12 +23,15 @@ geom has a material, in which case ``mat_rgba`` is used (MuJoCo's own rule).
 from __future__ import annotations
 
 import re
+from collections import Counter
 from typing import Any
 
 import mujoco
 import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
+
+from twin.errors import UsageError
 
 _GEOM = mujoco.mjtGeom
 _DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)
@@ -44,6 +48,27 @@ def name_parts(name: str) -> list[str]:
     """Entity-path parts of a dm_control-prefixed MuJoCo name: ``"ur5e/shoulder_link"`` ->
     ``["ur5e", "shoulder_link"]``; empty segments (``"ur5e/"``) are dropped."""
     return [entity_part(p) for p in name.split("/") if p]
+
+
+def normalise_root(root: str) -> str:
+    """``"/real/"`` -> ``"real"``; each part sanitised. `UsageError` for an empty root."""
+    parts = name_parts(root)
+    if not parts:
+        raise UsageError(f"logger root must name an entity such as 'world' or 'twin', got {root!r}")
+    return "/".join(parts)
+
+
+def body_entity_paths(model: mujoco.MjModel, body_ids: list[int]) -> dict[int, str]:
+    """Entity path (relative to the root) of each body in ``body_ids``, unique, no body path
+    an ancestor of another (see the module docstring)."""
+    parts: dict[int, list[str]] = {}
+    for b in body_ids:
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or ""
+        parts[b] = name_parts(name) or [f"body_{b}"]
+    prefixes = {tuple(p[:k]) for p in parts.values() for k in range(1, len(p))}
+    paths = {b: "/".join([*p, "_body"] if tuple(p) in prefixes else p) for b, p in parts.items()}
+    counts = Counter(paths.values())
+    return {b: (f"{p}_{b}" if counts[p] > 1 else p) for b, p in paths.items()}
 
 
 def quat_xyzw(quat_wxyz: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
@@ -86,8 +111,8 @@ def geom_archetype(model: mujoco.MjModel, geom_id: int, plane_half_extent: float
     if kind == _GEOM.mjGEOM_CYLINDER:
         return rr.Cylinders3D(lengths=[2.0 * size[1]], radii=[size[0]], colors=[rgba], fill_mode=solid)
     if kind == _GEOM.mjGEOM_PLANE:
-        hx = size[0] if size[0] > 0 else plane_half_extent
-        hy = size[1] if size[1] > 0 else plane_half_extent
+        hx = min(float(size[0]), plane_half_extent) if size[0] > 0 else plane_half_extent
+        hy = min(float(size[1]), plane_half_extent) if size[1] > 0 else plane_half_extent
         quad = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0]], np.float32)
         return rr.Mesh3D(
             vertex_positions=quad,

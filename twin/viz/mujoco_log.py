@@ -22,11 +22,17 @@ visible geom are tracked.
 Poses are recomputed from ``data.qpos`` / ``data.mocap_*`` with `mujoco.mj_kinematics` on a
 private `MjData` (a few µs): after `mujoco.mj_step`, ``data.xpos`` still holds the poses at the
 *start* of the step, one timestep behind ``data.time``. The caller's ``data`` is never modified.
+
+Leaving the cell: with ``cell`` (a `twin.viz.framing.Cell`), free bodies (the pile's objects)
+are drawn only while their origin lies inside it. Their geometry is then logged on the timeline
+(not static) when the body enters the cell, and a flat `rr.Clear` on the body and each of its
+geoms removes it when it leaves (a deleted object parked at x = 10 m, z = -5 m), so nothing is
+ever drawn far from the cell; a body that comes back (a restored snapshot) is drawn again.
+Planes are drawn at most `twin.viz.framing.FLOOR_HALF_EXTENT` from their centre then.
 """
 
 from __future__ import annotations
 
-from collections import Counter
 from typing import Any
 
 import mujoco
@@ -35,31 +41,11 @@ import rerun as rr
 from numpy.typing import NDArray
 
 from twin.errors import UsageError
-from twin.viz.geometry import entity_part, geom_archetype, name_parts, quat_xyzw
+from twin.viz.framing import FLOOR_HALF_EXTENT, Cell
+from twin.viz.geometry import body_entity_paths, entity_part, geom_archetype, normalise_root, quat_xyzw
 
 SIM_TIME = "sim_time"  # timeline name: seconds of simulated time
 VISIBLE_GROUPS = (0, 1, 2)  # MuJoCo's viewer shows geom groups 0-2 by default
-
-
-def normalise_root(root: str) -> str:
-    """``"/real/"`` -> ``"real"``; each part sanitised. `UsageError` for an empty root."""
-    parts = name_parts(root)
-    if not parts:
-        raise UsageError(f"logger root must name an entity such as 'world' or 'twin', got {root!r}")
-    return "/".join(parts)
-
-
-def body_entity_paths(model: mujoco.MjModel, body_ids: list[int]) -> dict[int, str]:
-    """Entity path (relative to the root) of each body in ``body_ids``, unique, no body path
-    an ancestor of another (see the module docstring)."""
-    parts: dict[int, list[str]] = {}
-    for b in body_ids:
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or ""
-        parts[b] = name_parts(name) or [f"body_{b}"]
-    prefixes = {tuple(p[:k]) for p in parts.values() for k in range(1, len(p))}
-    paths = {b: "/".join([*p, "_body"] if tuple(p) in prefixes else p) for b, p in parts.items()}
-    counts = Counter(paths.values())
-    return {b: (f"{p}_{b}" if counts[p] > 1 else p) for b, p in paths.items()}
 
 
 class MujocoLogger:
@@ -80,6 +66,7 @@ class MujocoLogger:
         pos_tol: float = 1e-5,
         rot_tol: float = 1e-4,
         plane_half_extent: float = 2.0,
+        cell: Cell | None = None,
     ) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise UsageError(f"MujocoLogger needs a mujoco.MjModel, got {type(model).__name__}")
@@ -90,6 +77,9 @@ class MujocoLogger:
         self.root = normalise_root(root)
         self.pos_tol = float(pos_tol)
         self.rot_tol = float(rot_tol)
+        self.cell = cell
+        if cell is not None:
+            plane_half_extent = min(plane_half_extent, FLOOR_HALF_EXTENT)
 
         shapes = {
             g: geom_archetype(model, g, plane_half_extent)
@@ -99,7 +89,20 @@ class MujocoLogger:
         shapes = {g: shape for g, shape in shapes.items() if shape is not None}
         self.body_ids: NDArray[np.intp] = np.array(sorted({int(model.geom_bodyid[g]) for g in shapes}), dtype=np.intp)
         self.body_paths = body_entity_paths(model, [int(b) for b in self.body_ids])
-        self.geom_paths = {g: self._log_geom(g, shape) for g, shape in shapes.items()}
+        free = [model.body_jntnum[b] > 0 and model.jnt_type[model.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_FREE
+                for b in self.body_ids]
+        self._leaver = np.array(free, bool) & (cell is not None)  # drawn only inside the cell
+        self._shown = ~self._leaver
+        leavers = {int(b) for b in self.body_ids[self._leaver]}
+        self._geoms: dict[int, list[tuple[str, list[Any]]]] = {int(b): [] for b in self.body_ids}
+        self.geom_paths: dict[int, str] = {}
+        for g, shape in shapes.items():
+            b = int(model.geom_bodyid[g])
+            path, parts = self._geom_entity(g, shape)
+            self.geom_paths[g] = path
+            self._geoms[b].append((path, parts))
+            if b not in leavers:
+                self.stream.log(path, *parts, static=True)
         self._scratch = mujoco.MjData(model)
         self._last_pos = np.full((len(self.body_ids), 3), np.nan)
         self._last_quat = np.full((len(self.body_ids), 4), np.nan)
@@ -112,17 +115,30 @@ class MujocoLogger:
             raise UsageError(f"body {body!r} has no drawn geometry; drawn bodies: {known}, ...")
         return f"{self.root}/{self.body_paths[b]}"
 
-    def _log_geom(self, g: int, shape: Any) -> str:
+    def _geom_entity(self, g: int, shape: Any) -> tuple[str, list[Any]]:
         model = self.model
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
         part = entity_part(name) if name else f"geom_{g}"
-        path = f"{self.entity(int(model.geom_bodyid[g]))}/{part}"
         pose = rr.Transform3D(
             translation=np.asarray(model.geom_pos[g], dtype=np.float32),
             quaternion=rr.Quaternion(xyzw=quat_xyzw(model.geom_quat[g])),
         )
-        self.stream.log(path, pose, shape, static=True)
-        return path
+        return f"{self.entity(int(model.geom_bodyid[g]))}/{part}", [pose, shape]
+
+    def _enter_and_leave(self, pos: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Draw the free bodies that entered the cell, clear those that left (module docstring);
+        returns which bodies are drawn now."""
+        assert self.cell is not None
+        inside = self.cell.contains(pos) | ~self._leaver
+        for i in np.flatnonzero(self._shown & ~inside):
+            b = int(self.body_ids[i])
+            for path in [self.entity(b), *(p for p, _ in self._geoms[b])]:
+                self.stream.log(path, rr.Clear(recursive=False))
+        for i in np.flatnonzero(~self._shown & inside):
+            for path, parts in self._geoms[int(self.body_ids[i])]:
+                self.stream.log(path, *parts)
+        self._shown = inside
+        return inside
 
     def log_state(self, data: mujoco.MjData, *, time_s: float | None = None, force: bool = False) -> int:
         """Set ``sim_time`` to ``time_s`` (default ``data.time``, s) and log the poses of the
@@ -152,8 +168,11 @@ class MujocoLogger:
             | (np.linalg.norm(pos - self._last_pos, axis=1) > self.pos_tol)
             | (2.0 * np.arccos(np.nan_to_num(dot, nan=0.0)) > self.rot_tol)
         )
-        index = np.flatnonzero(moved)
         self.stream.set_time(SIM_TIME, duration=float(data.time if time_s is None else time_s))
+        if self.cell is not None:
+            entered = ~self._shown  # (re)appearing bodies: log their pose whatever it was
+            moved = (moved | entered) & self._enter_and_leave(pos)
+        index = np.flatnonzero(moved)
         if index.size == 0:
             return 0
         pos32, quat32 = pos.astype(np.float32), quat_xyzw(quat)

@@ -1,8 +1,10 @@
 """Read a finished `.rrd` back with the Rerun SDK (`rerun.chunk.RrdReader`): which entities,
 timelines and components it holds, and the body-pose series a `MujocoLogger` wrote.
 
-Meant for tests and for commands that check a recording ("did this run log the robot?").
-Times on ``sim_time`` come back in seconds; Rerun stores durations as int64 nanoseconds.
+Meant for tests and for commands that check a recording ("did this run log the robot?"), and
+for `clutternav figures` (the decision steps a recording holds). Times on ``sim_time`` come back
+in seconds; Rerun stores durations as int64 nanoseconds. `read_blueprint` lists the views of the
+layout stored with the recording (kind, origin, name, eye), from its blueprint store.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from numpy.typing import NDArray
 from rerun.chunk import RrdReader
 
 from twin.errors import UsageError
+from twin.viz.decision import DecisionStep
 from twin.viz.mujoco_log import SIM_TIME
 
 
@@ -68,6 +71,70 @@ class RecordingContents:
             translation=np.asarray(trans, dtype=np.float64).reshape(-1, 3)[order],
             quat_xyzw=np.asarray(quat, dtype=np.float64).reshape(-1, 4)[order],
         )
+
+
+    def positions(self, component: str) -> NDArray[np.float64]:
+        """Every 3-vector logged as ``component`` (``"Boxes3D:centers"``, ``"Points3D:positions"``,
+        ``"Transform3D:translation"``) at any entity, static or on a timeline, as (N, 3) m."""
+        parts = []
+        for batches in self._batches.values():
+            for rb in batches:
+                if component in rb.schema.names:
+                    flat = rb.column(component).flatten().flatten()  # rows -> 3-vectors -> floats
+                    parts.append(np.asarray(flat, dtype=np.float64).reshape(-1, 3))
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    def decision_steps(self) -> list[DecisionStep]:
+        """The `DecisionStep` records of ``/decision/record`` (`twin.viz.log_decision`), by time."""
+        rows: list[tuple[int, str]] = []
+        for rb in self._batches.get("/decision/record", []):
+            if "decision" not in rb.schema.names:
+                continue
+            times = rb.column(SIM_TIME).cast(pa.int64()).to_pylist() if SIM_TIME in rb.schema.names \
+                else [0] * rb.num_rows
+            for t, v in zip(times, rb.column("decision").to_pylist(), strict=True):
+                if v:
+                    rows.append((t or 0, v[0]))
+        return [DecisionStep.from_json(text) for _, text in sorted(rows, key=lambda r: r[0])]
+
+
+@dataclass(frozen=True)
+class BlueprintView:
+    """One view of a stored layout: ``kind`` (``"3D"``, ``"BarChart"``, ...), ``origin``, ``name``
+    and, for 3-D views with eye controls, the eye ``position`` / ``look_target`` (m)."""
+
+    kind: str
+    origin: str
+    name: str
+    position: tuple[float, ...] | None = None
+    look_target: tuple[float, ...] | None = None
+
+
+def read_blueprint(path: str | os.PathLike[str]) -> list[BlueprintView]:
+    """The views of the default blueprint stored in the ``.rrd`` at ``path`` ([] when none)."""
+    if not os.path.isfile(path):
+        raise UsageError(f"no recording at {os.fspath(path)!r}")
+    reader = RrdReader(os.fspath(path))
+    views: dict[str, dict[str, object]] = defaultdict(dict)
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store):
+            e, rb = chunk.entity_path, chunk.to_record_batch()
+            vals = {n.split(":")[1]: rb.column(n).to_pylist()[-1] for n in rb.schema.names if ":" in n}
+            if e.startswith("/view/") and e.count("/") == 2:
+                views[e].update(vals)
+            elif e.startswith("/view/") and e.endswith("/EyeControls3D"):
+                views[e.rsplit("/", 1)[0]].update({f"eye_{k}": v for k, v in vals.items()})
+
+    def first(v: object) -> object:
+        return v[0] if isinstance(v, list) and v else v
+
+    def vec(v: object) -> tuple[float, ...] | None:
+        x = first(v)
+        return tuple(float(c) for c in x) if isinstance(x, list) else None  # type: ignore[union-attr]
+
+    return [BlueprintView(str(first(v.get("class_identifier"))), str(first(v.get("space_origin"))),
+                          str(first(v.get("display_name", "")) or ""), vec(v.get("eye_position")),
+                          vec(v.get("eye_look_target"))) for v in views.values()]
 
 
 def read_recording(path: str | os.PathLike[str]) -> RecordingContents:

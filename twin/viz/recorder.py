@@ -22,6 +22,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from twin.errors import UsageError
+from twin.stream_io import flush_or_fail, release
 
 DEFAULT_APPLICATION_ID = "clutternav_twin"
 
@@ -89,7 +90,7 @@ class Recorder:
         stream = self.stream
         self._stream = None
         try:
-            stream.flush()
+            flush_or_fail(stream, self.tmp_path, self.path)  # bounded: a full disk fails, never hangs
             stream.disconnect()  # closes the file sink and writes the footer
             os.replace(self.tmp_path, self.path)
         except BaseException:
@@ -101,10 +102,7 @@ class Recorder:
         """Stop recording and delete the temp file; ``path`` is left as it was."""
         stream, self._stream = self._stream, None
         if stream is not None:
-            try:
-                stream.disconnect()
-            finally:
-                self.tmp_path.unlink(missing_ok=True)
+            release(stream, self.tmp_path)  # never blocks on a writer a full disk has stopped
 
     def __enter__(self) -> Recorder:
         self.open()

@@ -1,0 +1,186 @@
+"""Bad input of every kind, over every sub-command: exit code 2, one stderr line that names
+the argument (or the file) and the accepted range, and nothing written.
+
+`CASES` is the table (``python -m tests.test_cli_bad_input`` prints its size per command).
+Placeholders: ``{tmp}`` the test's folder (must stay as it was), ``{file}`` a plain file there,
+``{empty}`` an empty folder, ``{lib}`` a YCB folder with one tee-shaped object, ``{long}`` a path
+whose last name is 300 bytes long.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+L = "a" * 300
+_R = ["run", "--robot", "127.0.55.1", "--gripper", "127.0.55.1", "--camera", "twin", "--dry-run"]
+_E = ["eval", "--trials", "1", "--scenarios", "stack", "--policies", "random", "--out", "{tmp}/e"]
+_T = ["train", "--steps", "10", "--out", "{tmp}/c.pt"]
+
+# (argv, text the one stderr line must contain)
+CASES: list[tuple[list[str], str]] = [
+    # negative / huge seeds (numpy and gymnasium crash on them)
+    (["scene", "--scenario", "stack", "--seed", "-1"], "--seed"),
+    (["scene", "--scenario", "stack", "--seed", str(2**40)], "0..4294967295"),
+    (["scene", "--scenario", "stack", "--seed", "x"], "--seed"),
+    (["remove", "--scenario", "stack", "--top", "--seed", "-1"], "--seed"),
+    (["perceive", "--scenario", "stack", "--seed", "-1"], "--seed"),
+    (["score", "--scenario", "stack", "--seed", "-1"], "--seed"),
+    (["demo", "--seed", "-1", "--rrd", "{tmp}/d.rrd"], "--seed"),
+    (["emulate", "--seed", "-1"], "--seed"),
+    ([*_R, "--seed", "-1"], "--seed"),
+    ([*_T, "--seed", "-1"], "--seed"),
+    ([*_E, "--seed", "-1"], "--seed"),
+    ([*_E, "--seed", "4294967295", "--trials", "2"], "--seed"),
+    # unknown and empty names
+    (["score", "--scenario", "nope"], "--scenario"),
+    (["score", "--scenario", "stack", "--target", ""], "--target"),
+    (["scene", "--scenario", "stack", "--target", " "], "--target"),
+    (["remove", "--scenario", "stack", "--object", ""], "--object"),
+    (["run", "--robot", "", "--gripper", "h", "--camera", "twin"], "--robot"),
+    ([*_R, "--scenario", "ycb"], "--scenario"),
+    (["demo", "--scenario", "nope", "--rrd", "{tmp}/d.rrd"], "unknown scenario 'nope'"),
+    # lists with empty items
+    (["critic-eval", "--scenarios", ",,"], "--scenarios"),
+    (["critic-eval", "--scenarios", "stack,,wall"], "--scenarios"),
+    (["critic-eval", "--scenarios", "stack,stack"], "--scenarios"),
+    ([*_T, "--scenarios", ",,"], "--scenarios"),
+    ([*_E, "--scenarios", ",,"], "--scenarios"),
+    ([*_E, "--policies", ",,"], "--policies"),
+    # seed lists and ranges
+    (["critic-eval", "--seeds=-5-3"], "--seeds"),
+    (["critic-eval", "--seeds", "0-1000000000"], "--seeds"),
+    (["critic-eval", "--seeds", "5-3"], "--seeds"),
+    (["critic-eval", "--seeds", "1,,2"], "--seeds"),
+    # counts and ranges
+    ([*_E, "--max-steps", "0"], "--max-steps"),
+    ([*_E, "--max-steps", "-1"], "--max-steps"),
+    ([*_E, "--trials", "0"], "--trials"),
+    ([*_E, "--workers", "0"], "--workers"),
+    (["demo", "--max-steps", "0", "--rrd", "{tmp}/d.rrd"], "--max-steps"),
+    ([*_R, "--max-steps", "0"], "--max-steps"),
+    ([*_T, "--steps", "0"], "--steps"),
+    ([*_T, "--max-episode-steps", "0"], "--max-episode-steps"),
+    ([*_T, "--learning-starts", "-1"], "--learning-starts"),
+    ([*_T, "--checkpoint-every", "0"], "--checkpoint-every"),
+    ([*_T, "--envs", "0"], "--envs"),
+    (["perceive", "--scenario", "stack", "--stride", "0"], "--stride"),
+    (["perceive", "--scenario", "stack", "--stride", "100000"], "--stride"),
+    (["bench", "scene", "--seeds", "0"], "--seeds"),
+    (["bench", "scene", "--seeds", "-1"], "--seeds"),
+    (["bench", "scene", "--steps", "0"], "--steps"),
+    (["bench", "removal", "--predict", "-1"], "--predict"),
+    # floats: NaN, infinity, out of range
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{lib}", "--density", "nan"], "--density"),
+    (["emulate", "--realtime-factor", "0"], "--realtime-factor"),
+    (["emulate", "--duration", "-1"], "--duration"),
+    (["emulate", "--duration", "nan"], "--duration"),
+    ([*_R, "--timeout", "0"], "--timeout"),
+    ([*_R, "--timeout", "inf"], "--timeout"),
+    # ports
+    (["emulate", "--rtde-port", "70000"], "--rtde-port"),
+    (["emulate", "--modbus-port", "-1"], "--modbus-port"),
+    ([*_R, "--gripper-port", "70000"], "--gripper-port"),
+    ([*_R, "--state-port", "0"], "--state-port"),
+    # malformed eval configurations (recorded as crashed trials with exit 0 before)
+    ([*_E, "--scenarios", "stack:foo"], "stack takes no target kind"),
+    ([*_E, "--scenarios", "heap"], "unknown scenario 'heap'"),
+    ([*_E, "--scenarios", "ycb:spoon", "--ycb-dir", "{lib}"], "tee_shape"),
+    ([*_E, "--scenarios", "ycb:hammer", "--ycb-dir", "{empty}"], "no YCB meshes"),
+    ([*_E, "--scenarios", "ycb:hammer", "--ycb-dir", "{file}"], "is a file, expected a folder"),
+    # YCB folders and meshes
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{file}"], "is a file, expected a folder"),
+    (["score", "--scenario", "ycb", "--ycb-dir", "{empty}"], "no YCB meshes"),
+    (["perceive", "--scenario", "ycb", "--ycb-dir", "{empty}"], "no YCB meshes"),
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{nan}", "--objects-list", "bad", "--objects", "1"],
+     "collision_vhacd.obj: 1 vertices are not finite"),
+    # output paths that cannot be written: checked before the work
+    (["scene", "--scenario", "stack", "--rrd", "{file}/x.rrd"], "is a file, not a folder"),
+    (["scene", "--scenario", "stack", "--rrd", "{tmp}/" + L + ".rrd"], "bytes long"),
+    (["scene", "--scenario", "stack", "--rrd", "{tmp}/x.txt"], ".rrd"),
+    (["scene", "--scenario", "stack", "--rrd", ""], "empty"),
+    (["remove", "--scenario", "stack", "--top", "--rrd", "{tmp}/nodir/r.rrd"], "does not exist"),
+    (["perceive", "--scenario", "stack", "--rrd", "{tmp}/" + L + ".rrd"], "bytes long"),
+    (["demo", "--rrd", "{file}/d.rrd"], "afile is a file"),
+    (["demo", "--rrd", "{tmp}/" + L + ".rrd"], "bytes long"),
+    (["demo", "--rrd", "{tmp}/sub/d.txt"], ".rrd"),
+    ([*_R, "--scenario", "stack", "--rrd", "{file}/r.rrd"], "is a file, not a folder"),
+    (["train", "--steps", "10", "--out", "{tmp}/" + L + ".pt"], "bytes long"),
+    (["train", "--steps", "10", "--out", "{file}/c.pt"], "is a file, not a folder"),
+    ([*_T, "--plot", "{tmp}/nodir/p.png"], "--plot"),
+    ([*_T, "--plot", "{tmp}/" + L + ".png"], "--plot"),
+    ([*_T, "--plot", "{tmp}/p.jpg"], "--plot"),
+    ([*_T, "--log-dir", "{file}/logs"], "--log-dir"),
+    ([*_T, "--init-critic", "{empty}"], "is a folder, expected a file"),
+    ([*_E, "--out", "{tmp}/" + L], "bytes long"),
+    ([*_E, "--out", "{file}/e"], "is a file, not a folder"),
+    ([*_E, "--out", "{file}"], "is a file, expected a folder"),
+    ([*_E, "--weights", "{empty}"], "is a folder, expected a file"),
+    (["eval", "--report", "{file}"], "is a file, expected a folder"),
+    (["critic-eval", "--table", "{file}"], "is a file, expected a folder"),
+    (["critic-eval", "--out", "{file}"], "is not a folder"),
+    (["score", "--scenario", "stack", "--weights", "{empty}"], "is a folder, expected a .pt file"),
+]
+
+
+def _hull(lo: tuple[float, ...], hi: tuple[float, ...]) -> list[str]:
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    return [f"v {x} {y} {z}" for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)]
+
+
+def _faces(base: int) -> list[str]:
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    return [f"f {' '.join(str(base + i + 1) for i in q)}" for q in quads]
+
+
+@pytest.fixture(scope="module")
+def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("inputs")
+    (root / "afile").write_text("x")
+    (root / "empty").mkdir()
+    tee = root / "lib" / "YcbTeeShape"
+    tee.mkdir(parents=True)
+    (tee / "collision_vhacd.obj").write_text("\n".join(
+        ["o handle", *_hull((-0.01, -0.06, 0), (0.01, 0.06, 0.02)), *_faces(0),
+         "o head", *_hull((-0.04, 0.06, 0), (0.04, 0.08, 0.02)), *_faces(8)]) + "\n")
+    bad = root / "nan" / "YcbBad"
+    bad.mkdir(parents=True)
+    (bad / "collision_vhacd.obj").write_text("v nan 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 2 3 4\nf 1 3 4\n")
+    return {"file": root / "afile", "empty": root / "empty", "lib": root / "lib", "nan": root / "nan"}
+
+
+def _listing(folder: Path) -> set[str]:
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")}
+
+
+@pytest.mark.parametrize("argv, names", CASES, ids=[" ".join(a)[:70] for a, _ in CASES])
+def test_bad_input_is_one_line_exit_2_nothing_written(argv, names, fixtures, tmp_path, capsys, monkeypatch):
+    from twin.cli import main
+
+    monkeypatch.delenv("CLUTTERNAV_YCB_DIR", raising=False)
+    monkeypatch.chdir(tmp_path)
+    subs = {"tmp": str(tmp_path), **{k: str(v) for k, v in fixtures.items()}}
+    args = [a.format(**subs) for a in argv]
+    inputs_before = {k: _listing(v) for k, v in fixtures.items() if v.is_dir()}
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"clutternav {argv[0]}: error: ") and names.format(**subs) in lines[0], lines[0]
+    assert "Traceback" not in err
+    assert _listing(tmp_path) == set(), f"left behind: {_listing(tmp_path)}"
+    assert {k: _listing(v) for k, v in fixtures.items() if v.is_dir()} == inputs_before
+
+
+def counts() -> Counter[str]:
+    return Counter(argv[0] for argv, _ in CASES)
+
+
+if __name__ == "__main__":
+    c = counts()
+    print(f"{len(CASES)} invocations over {len(c)} sub-commands: "
+          + ", ".join(f"{k} {v}" for k, v in sorted(c.items())))
+    sys.exit(0)

@@ -1,0 +1,222 @@
+"""Signals, full disks and silent peers: the CLI ends with one line and leaves no temporary file.
+
+* SIGTERM during ``demo --rrd`` and during ``eval`` ends them like Ctrl-C (exit 130) with no
+  ``*.tmp`` left and no partial result set.
+* A full disk: a Rerun recording onto a tiny tmpfs (root only) fails with one line, bounded;
+  the eval result set written through a ``/dev/full`` writer (injected at `twin.io`'s one
+  temp-file entry point) leaves the earlier result set whole.
+* A TCP peer on 127.0.0.1 that accepts and never answers (world-state service, dashboard,
+  RTDE) makes ``run`` fail within its ``--timeout``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from twin.cli import main
+
+ENV = {**os.environ, "MUJOCO_GL": "egl"}
+
+
+def _cli(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "twin.cli", *args], env=ENV, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(cond, proc: subprocess.Popen[str], limit_s: float = 120.0) -> None:
+    t_end = time.monotonic() + limit_s
+    while time.monotonic() < t_end and proc.poll() is None:
+        if cond():
+            return
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"condition not reached (exit {proc.poll()}): {proc.communicate()[1][-2000:]}")
+
+
+def _temps(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.endswith(".tmp") or ".tmp" in p.name]
+
+
+def test_sigterm_during_demo_recording_leaves_no_temp_file(tmp_path):
+    rrd = tmp_path / "d.rrd"
+    proc = _cli("demo", "--scenario", "stack", "--seed", "1", "--max-steps", "3", "--source", "truth",
+                "--rrd", str(rrd))
+    _wait_for(lambda: (tmp_path / "d.rrd.tmp").exists(), proc)
+    time.sleep(0.5)  # in the middle of the episode
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["clutternav demo: interrupted"], err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_during_eval_leaves_no_temp_file_and_no_partial_results(tmp_path):
+    out = tmp_path / "e"
+    proc = _cli("eval", "--scenarios", "stack", "--policies", "random", "--trials", "200", "--mode", "delete",
+                "--out", str(out), "--json")
+    log = out / "trials.jsonl"
+    _wait_for(lambda: log.exists() and len(log.read_text().splitlines()) >= 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "clutternav eval: interrupted"
+    assert _temps(tmp_path) == []
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "trials.jsonl"]  # resumable, no results.*
+
+
+def _dev_full_for(monkeypatch, name: str) -> None:
+    """Temp files of ``name`` become symlinks to /dev/full: every write there fails with ENOSPC."""
+    import twin.io as tio
+
+    real = tio._temp_beside
+
+    def temp(p: Path) -> Path:
+        tmp = real(p)
+        if p.name == name:
+            tmp.unlink()
+            tmp.symlink_to("/dev/full")
+        return tmp
+
+    monkeypatch.setattr(tio, "_temp_beside", temp)
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_full_disk_while_writing_results_keeps_the_earlier_set_whole(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "e"
+    args = ["eval", "--scenarios", "stack", "--policies", "random", "--trials", "1", "--mode", "delete",
+            "--out", str(out), "--json"]
+    assert main(args) == 0
+    capsys.readouterr()
+    names = ("results.json", "results.csv", "results.md", "results.png")
+    before = {n: (out / n).read_bytes() for n in names}
+    _dev_full_for(monkeypatch, "results.png")  # the last file of the set fails
+    assert main(["eval", "--report", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no space left" in err[0], err
+    assert {n: (out / n).read_bytes() for n in names} == before  # json/csv/md were not replaced alone
+    assert _temps(tmp_path) == []
+
+
+def test_written_files_follow_the_umask(tmp_path):
+    from twin.io import atomic_path, write_json
+
+    old = os.umask(0o027)
+    try:
+        write_json(tmp_path / "a.json", {"x": 1})
+        with atomic_path(tmp_path / "b.txt") as tmp:
+            tmp.write_text("b")
+    finally:
+        os.umask(old)
+    assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {"a.json": 0o640, "b.txt": 0o640}
+
+
+@pytest.fixture
+def tiny_fs(tmp_path):
+    """A 3 MiB tmpfs (root can mount one); skipped elsewhere."""
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def test_recording_onto_a_full_disk_fails_in_bounded_time_with_one_line(tiny_fs):
+    filler = tiny_fs / "filler"
+    filler.write_bytes(b"\0" * (3 * 2**20 - 160 * 1024))  # 160 KiB left; a pyramid recording is ~500 KiB
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "scene", "--scenario", "pyramid", "--rrd",
+                        str(tiny_fs / "s.rrd")], env={**ENV, "CLUTTERNAV_MIN_FREE_BYTES": "0"},  # no pre-check
+                       capture_output=True, text=True, timeout=120)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "no space left" in lines[0], r.stderr[-2000:]
+    assert time.monotonic() - t0 < 60
+    assert sorted(p.name for p in tiny_fs.iterdir()) == ["filler"]
+
+
+# -- silent peers -----------------------------------------------------------------------------------
+
+
+class _Peer:
+    """Listens on 127.0.0.1:<port>; answers as told (None: accepts and never answers)."""
+
+    def __init__(self, answer=None) -> None:
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        self.answer, self.accepted_at, self.conns = answer, [], []
+        threading.Thread(target=self._loop, daemon=True).start()
+
+    def _loop(self) -> None:
+        while True:
+            try:
+                c, _ = self.sock.accept()
+            except OSError:
+                return
+            self.accepted_at.append(time.monotonic())
+            self.conns.append(c)
+            if self.answer is not None:
+                threading.Thread(target=self.answer, args=(c,), daemon=True).start()
+
+    def close(self) -> None:
+        self.sock.close()
+        for c in self.conns:
+            c.close()
+
+
+def _state_service(conn: socket.socket) -> None:
+    info = {"objects": ["box_00"], "target": "box_00", "realtime_factor": 1.0, "scenario": "stack", "seed": 0}
+    with conn.makefile("rb") as f:
+        for _ in f:
+            conn.sendall((json.dumps(info) + "\n").encode())
+
+
+def _greeting(conn: socket.socket) -> None:
+    conn.sendall(b"Connected: Universal Robots Dashboard Server\n")
+
+
+@pytest.mark.parametrize("silent", ["state", "dashboard", "rtde"])
+def test_a_peer_that_accepts_and_never_answers_fails_within_the_timeout(silent, monkeypatch, capsys):
+    import hardware.ur_arm as ur_arm
+
+    state = _Peer(None if silent == "state" else _state_service)
+    dash = _Peer(None if silent == "dashboard" else _greeting)
+    rtde = _Peer()  # never answers the protocol-version request
+    script = _Peer()
+    monkeypatch.setattr(ur_arm, "DASHBOARD_PORT", dash.port)
+    monkeypatch.setattr(ur_arm, "RTDE_PORT", rtde.port)
+    monkeypatch.setattr(ur_arm, "SCRIPT_PORT", script.port)
+    timeout = 1.0
+    try:
+        code = main(["run", "--robot", "127.0.0.1", "--gripper", "127.0.0.1", "--gripper-port", str(script.port),
+                     "--camera", "twin", "--state-port", str(state.port), "--policy", "random",
+                     "--timeout", str(timeout)])
+        done = time.monotonic()
+    finally:
+        for p in (state, dash, rtde, script):
+            p.close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "within" in err[0], err
+    peer = {"state": state, "dashboard": dash, "rtde": rtde}[silent]
+    assert peer.accepted_at, "the silent peer was never reached"
+    assert done - peer.accepted_at[-1] < timeout + 0.5  # bounded by --timeout, not by a hang
+
+
+def test_a_full_disk_is_reported_before_the_work(tiny_fs, capsys):
+    (tiny_fs / "filler").write_bytes(b"\0" * (3 * 2**20 - 100 * 1024))
+    assert main(["scene", "--scenario", "stack", "--rrd", str(tiny_fs / "s.rrd")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--rrd" in err[0] and "no space left" in err[0], err
+    assert sorted(p.name for p in tiny_fs.iterdir()) == ["filler"]
