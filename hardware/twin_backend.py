@@ -96,6 +96,9 @@ class TwinArm:
         self.on_collision: Callable[[str], None] | None = None  # gets the motion's message
         self.lose_object_at_next_lift = False
         self.lost: list[str] = []  # objects deleted by the fault injection
+        # fault injection tied to progress, not to wall time: (motions still to start, call) pairs; the call
+        # runs as the motion it counts down to starts (before it takes the physics)
+        self.at_motion: list[tuple[int, Callable[[], None]]] = []
 
     # state (callers hold the lock) ---------------------------------------------------------
     def actual_q(self) -> FloatArray:
@@ -134,6 +137,7 @@ class TwinArm:
 
     def _run(self, motion: Callable[[], MotionResult], goal: FloatArray | None) -> MotionResult:
         self._stop.clear()
+        self._count_down_motion()
         self.active.set()
         t0 = time.perf_counter()
         me = threading.get_ident()
@@ -157,6 +161,12 @@ class TwinArm:
         if result.failure == MotionFailure.COLLISION and self.on_collision is not None:
             self.on_collision(result.message)
         return result
+
+    def _count_down_motion(self) -> None:
+        due = [call for n, call in self.at_motion if n <= 1]
+        self.at_motion = [(n - 1, call) for n, call in self.at_motion if n > 1]
+        for call in due:
+            call()
 
     def _check(self) -> None:
         if self._stop.is_set():

@@ -15,7 +15,9 @@ An object that lands in the bin (inside its walls, below their rim) is taken out
 cell, as the in-process removal does after a successful pick.
 
 Fault injection: `protective_stop`, `drop_connection` (RTDE/dashboard/script), `gripper_fault`
-(gFLT code), `stall_gripper_activation`, `gripper_offline`, `lose_object_at_next_lift`.
+(gFLT code), `stall_gripper_activation`, `gripper_offline`, `lose_object_at_next_lift`, now, after a
+delay (`TwinServerProcess.call(..., delay_s=)`) or as the n-th arm motion from now starts
+(`at_motion(n, name, *args)`: tied to the episode's progress, so a slow client still meets it mid-episode).
 `TwinServerProcess` runs a `TwinServer` in a child process (required next to a ur_rtde client,
 whose bindings hold the GIL while they block) and forwards these calls over a pipe.
 """
@@ -231,6 +233,13 @@ class TwinServer:
     def lose_object_at_next_lift(self) -> None:
         self.arm.lose_object_at_next_lift = True
 
+    def at_motion(self, n: int, name: str, *args: Any) -> None:
+        """Run fault ``name(*args)`` as the ``n``-th arm motion from now starts (n >= 1): a fault that
+        lands inside the episode however slowly the client gets there (a delay in seconds would not)."""
+        if name not in _FAULTS or int(n) < 1:
+            raise UsageError(f"at_motion takes n >= 1 and a fault in {sorted(_FAULTS)}, got {n}, {name!r}")
+        self.arm.at_motion.append((int(n), lambda: getattr(self, name)(*args)))
+
     def info(self) -> dict[str, Any]:
         c = self.controller
         with self.lock:
@@ -246,8 +255,9 @@ class TwinServer:
 
 
 # ---- the server in a child process ---------------------------------------------------------
-_CALLS = frozenset({"protective_stop", "drop_connection", "gripper_fault", "stall_gripper_activation",
-                    "gripper_offline", "lose_object_at_next_lift", "unlock_protective_stop", "info"})
+_FAULTS = frozenset({"protective_stop", "drop_connection", "gripper_fault", "stall_gripper_activation",
+                     "gripper_offline", "lose_object_at_next_lift"})
+_CALLS = _FAULTS | {"unlock_protective_stop", "info", "at_motion"}
 
 
 def _child(conn: Any, config: TwinServerConfig) -> None:

@@ -49,6 +49,7 @@ def run(capsys, *args: str, host: str = HOST, modbus: int | None = None, state: 
 
 
 def test_unreachable_robot_fails_fast(capsys):
+    run(capsys, host="127.0.34.99")  # the first call pays the imports; the bound is on the network wait
     code, err, dt = run(capsys, host="127.0.34.99")
     assert code == 2 and "unreachable" in err and len(err.splitlines()) == 1
     assert dt < 5.0
@@ -108,14 +109,14 @@ def test_gripper_that_never_activates_times_out(server, capsys):
 
 
 def test_gripper_fault_during_the_episode_stops_it(server, capsys, tmp_path):
-    server.call("gripper_fault", 0x0D, delay_s=1.5)
+    server.call("at_motion", 2, "gripper_fault", 0x0D)  # mid-episode however slow the machine is
     code, err, _ = run(capsys, "--max-steps", "1", "--rrd", str(tmp_path / "f.rrd"))
     assert code == 2 and "ACTIVATION_FAULT" in err
     assert (tmp_path / "f.rrd").is_file()
 
 
 def test_protective_stop_during_a_motion_stops_the_episode(server, capsys, tmp_path):
-    server.call("protective_stop", delay_s=2.0)
+    server.call("at_motion", 2, "protective_stop")  # as the episode's second motion starts
     code, err, _ = run(capsys, "--max-steps", "1", "--rrd", str(tmp_path / "p.rrd"))
     info = server.info()
     server.call("unlock_protective_stop")
