@@ -57,10 +57,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.table:
         return table(check_dir(args.table, "--table"), args.json)
     out_dir = Path(args.out) if args.out else None
-    if out_dir is not None and not out_dir.is_dir():
-        raise UsageError(f"--out {out_dir} is not a folder (create it first)")
     if out_dir is not None:
-        check_out_dir(out_dir)
+        check_out_dir(out_dir)  # created when the results are written
     scenarios = list(args.scenarios)
     for s in scenarios:
         if s not in SCENARIOS:
@@ -100,6 +98,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if out_dir is not None:
         from twin.io import atomic_path, write_json
 
+        out_dir.mkdir(parents=True, exist_ok=True)
         stem = out_dir / f"{Path(path).stem}_{args.mode}"
         write_json(stem.with_suffix(".json"), result)
         with atomic_path(stem.with_suffix(".md")) as tmp:
