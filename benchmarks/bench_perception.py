@@ -1,14 +1,18 @@
-"""Latency and accuracy of render → boxes → features on 640×480 overhead frames, per scenario.
+"""Latency and accuracy of render → boxes → features on 640×480 overhead frames, per scenario,
+the open3d pipeline and the first (legacy, hand-written) one side by side in one run.
 
     python benchmarks/bench_perception.py [--scenarios clutter pyramid stack wall]
-        [--seeds 0 1] [--noise off|on|both] [--repeats 10] [--stride 2] [--json]
+        [--seeds 0 1 2] [--noise off|on|both] [--pipelines open3d legacy] [--repeats 10]
+        [--stride 2] [--json]
 
-For every scenario × seed × noise setting: the median (and p90) of each stage over ``repeats``
-runs after one warm-up — depth render, point cloud (+ crop and table removal), normals, region
-growing, box fitting, features, total — and the frame's recall / precision / median centroid
-and size errors against the truth (objects with ≥ 30 % of the top face visible count for
-recall). The issue's latency target: clutter (30 boxes), noise off, median total ≤ 100 ms on
-one core. Run with ``MUJOCO_GL=egl`` and ``taskset -c 0`` for the one-core figure.
+For every pipeline × scenario × seed × noise setting: the median, p90 and p95 of each stage over
+``repeats`` runs after one warm-up — depth render (+ noise), point cloud (+ denoise, crop, table
+removal, outliers), normals, region growing, box fitting, features, total — then the target by
+colour (`twin.perception.target` on the RGB render; timed apart: ``target_ms``, the RGB render
+itself is not counted) and the frame's recall / precision / median centroid and size errors
+against the truth (objects with ≥ 30 % of the top face visible count for recall). A summary per
+pipeline × noise pools every frame's totals. Run with ``MUJOCO_GL=egl`` and ``taskset -c 0``
+for the one-core figure (issue 14: ≤ 30 ms with noise on, goal ≤ 15 ms).
 """
 
 from __future__ import annotations
@@ -27,16 +31,26 @@ import numpy as np
 from twin.camera import DepthNoise, render
 from twin.features import build_state
 from twin.perception import PerceptionParams, perceive
+from twin.perception.cloud import warm_up
 from twin.perception.evaluate import evaluate, visibility
+from twin.perception.target import find_target
 from twin.scenarios import make_scenario
 
 STAGES = ("render", "cloud", "normals", "segment", "boxes", "features", "total")
 
 
-def bench_one(name: str, seed: int, noise: bool, repeats: int, stride: int) -> dict[str, Any]:
-    scene = make_scenario(name, seed, with_robot=False).scene
+def params_for(pipeline: str, noise: bool, stride: int) -> PerceptionParams:
+    if pipeline == "legacy":
+        return PerceptionParams.legacy(noise) if noise else PerceptionParams.legacy(stride=stride)
+    return PerceptionParams.for_noisy_depth() if noise else PerceptionParams(stride=stride)
+
+
+def bench_one(name: str, seed: int, noise: bool, repeats: int, stride: int,
+              pipeline: str = "open3d") -> dict[str, Any]:
+    sc = make_scenario(name, seed, with_robot=False)
+    scene = sc.scene
     renderer = mujoco.Renderer(scene.model, 480, 640)
-    params = PerceptionParams.for_noisy_depth() if noise else PerceptionParams(stride=stride)
+    params = params_for(pipeline, noise, stride)
     depth_noise = DepthNoise() if noise else None
     rng = np.random.default_rng(seed)
     times: dict[str, list[float]] = {s: [] for s in STAGES}
@@ -52,18 +66,28 @@ def bench_one(name: str, seed: int, noise: bool, repeats: int, stride: int) -> d
         for k, v in {"render": t1 - t0, **result.timings, "features": t3 - t2,
                      "total": t3 - t0}.items():
             times[k].append(v)
-    truth_frame = render(renderer, scene.data, segmentation=True)
+    truth_frame = render(renderer, scene.data, rgb=True, segmentation=True)
     renderer.close()
     assert result is not None and truth_frame.segmentation is not None
+    assert truth_frame.rgb is not None
+    t0 = time.perf_counter()
+    k, _ = find_target(truth_frame.rgb, result)
+    target_ms = (time.perf_counter() - t0) * 1e3
     truth = scene.true_boxes()
     vis = visibility(truth, truth_frame.segmentation, truth_frame.body_names,
                      truth_frame.depth, truth_frame.camera)
-    metrics = evaluate(result.boxes, truth, vis).metrics()
+    ev = evaluate(result.boxes, truth, vis)
+    found = result.boxes[k].name if k is not None else None
+    correct = found is not None and {d: t for d, t, _, _ in ev.matches}.get(found) == sc.target
     stages = {k: {"median_ms": float(np.median(v[1:]) * 1e3),
-                  "p90_ms": float(np.percentile(v[1:], 90) * 1e3)} for k, v in times.items()}
-    return {"scenario": name, "seed": seed, "noise": noise, "stride": params.stride,
-            "objects": len(truth), "detections": len(result.boxes), "repeats": repeats,
-            "stages": stages, "metrics": metrics}
+                  "p90_ms": float(np.percentile(v[1:], 90) * 1e3),
+                  "p95_ms": float(np.percentile(v[1:], 95) * 1e3)} for k, v in times.items()}
+    return {"pipeline": pipeline, "scenario": name, "seed": seed, "noise": noise,
+            "pixel_step": result.pixel_step, "objects": len(truth),
+            "detections": len(result.boxes), "repeats": repeats, "stages": stages,
+            "totals_ms": [v * 1e3 for v in times["total"][1:]], "metrics": ev.metrics(),
+            "target": {"found": found, "correct": correct, "ms": target_ms,
+                       "top_visible": vis[sc.target][1]}}
 
 
 def _mm(v: float | None) -> str:
@@ -73,7 +97,9 @@ def _mm(v: float | None) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--scenarios", nargs="+", default=["clutter", "pyramid", "stack", "wall"])
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    ap.add_argument("--pipelines", nargs="+", choices=("open3d", "legacy"),
+                    default=["open3d", "legacy"])
     ap.add_argument("--noise", choices=("off", "on", "both"), default="both")
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--stride", type=int, default=PerceptionParams().stride,
@@ -81,20 +107,35 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     noises = {"off": [False], "on": [True], "both": [False, True]}[args.noise]
-    rows = [bench_one(n, s, z, args.repeats, args.stride)
-            for z in noises for n in args.scenarios for s in args.seeds]
+    warm_up()
+    rows = [bench_one(n, s, z, args.repeats, args.stride, pl) for z in noises
+            for n in args.scenarios for s in args.seeds for pl in args.pipelines]
+    summary = []
+    for pl in args.pipelines:
+        for z in noises:
+            tot = [t for r in rows if r["pipeline"] == pl and r["noise"] == z
+                   for t in r["totals_ms"]]
+            summary.append({"pipeline": pl, "noise": z, "frames": len(tot),
+                            "total_median_ms": float(np.median(tot)),
+                            "total_p95_ms": float(np.percentile(tot, 95))})
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps({"rows": rows, "summary": summary}, indent=2))
         return
-    print("scenario seed noise stride  det/obj  recall  prec  centroid  size (mm, medians) | "
-          + "  ".join(f"{s:>8s}" for s in STAGES) + "  (median ms)")
+    print("pipeline scenario seed noise step  det/obj  recall  prec  centroid  size (mm, medians)"
+          " target | " + "  ".join(f"{s:>8s}" for s in STAGES) + "  (median ms)")
     for r in rows:
         m = r["metrics"]
-        print(f"{r['scenario']:8s} {r['seed']:4d} {'on' if r['noise'] else 'off':>5s} "
-              f"{r['stride']:6d}  {r['detections']:3d}/{r['objects']:<3d}  {m['recall']:6.2f} "
+        tg = "ok" if r["target"]["correct"] else ("-" if r["target"]["found"] is None else "WRONG")
+        print(f"{r['pipeline']:8s} {r['scenario']:8s} {r['seed']:4d} "
+              f"{'on' if r['noise'] else 'off':>5s} "
+              f"{r['pixel_step']:4d}  {r['detections']:3d}/{r['objects']:<3d}  {m['recall']:6.2f} "
               f"{m['precision']:5.2f}  {_mm(m['centroid_error_median_m'])}  "
-              f"{_mm(m['size_error_median_m'])}             | "
+              f"{_mm(m['size_error_median_m'])}             {tg:>6s} | "
               + "  ".join(f"{r['stages'][s]['median_ms']:8.1f}" for s in STAGES))
+    for s_ in summary:
+        print(f"{s_['pipeline']:8s} noise {'on ' if s_['noise'] else 'off'}: total median "
+              f"{s_['total_median_ms']:.1f} ms, p95 {s_['total_p95_ms']:.1f} ms "
+              f"over {s_['frames']} frames")
 
 
 if __name__ == "__main__":

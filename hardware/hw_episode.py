@@ -8,8 +8,12 @@ the in-process twin of the same scenario and seed.
 
 Disturbance after a removal: with the twin's truth (emulated cell), the other objects' true
 centroids before the pick and once the pile is at rest again (polled, at most ``settle_s`` of
-sim time), as `twin.removal.measure`; on a real cell, perceived centroids matched to the
-nearest detection before the pick (unmatched ones count as moved by ``match_gate``).
+sim time), as `twin.removal.measure`; on a real cell (`CameraWorld`), perceived centroids of the
+same physical objects, identified across observations by `hardware.identity` (gated assignment
+on centroid and size, the picked object expected to vanish; one that vanished unexpectedly counts
+as moved by ``match_gate``; appearances and unexpected vanishings are in ``identity`` of the step's
+outcome). There a success is also confirmed by perception: after release the picked object must
+be gone from the pile region, otherwise the outcome is ``dropped``.
 
 Faults end the episode with `HardwareFault` (message on one line): a lost link, a protective
 stop (unless ``recover``), a refused command (safety envelope), a gripper fault or timeout.
@@ -25,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from hardware.identity import disturbance, pile_region, removal_confirmed
 from hardware.world import CameraWorld, LocalWorld, World, observe
 from twin.episode import EpisodeResult, Policy, StepRecord
 from twin.interface import Box, MotionRejected
@@ -68,6 +73,28 @@ def _after_failure(arm: Any, step: int, recover: bool) -> None:
         raise HardwareFault(f"step {step}: the controller program stopped and could not be restarted")
 
 
+def perceived_positions(world: CameraWorld, match_gate: float, expect_gone: str | None = None
+                        ) -> dict[str, np.ndarray]:
+    """One perception observation of a real cell: tracked name -> centroid (base frame, m);
+    ``expect_gone`` names the object just removed (expected to vanish)."""
+    if expect_gone is not None and expect_gone.startswith("obj_"):
+        world.expected_gone = {int(expect_gone[4:])}
+    obs, _ = observe(world, "perception", match_gate=match_gate)
+    return {n: b.pos for n, b in zip(obs.names, obs.boxes, strict=True) if n is not None and b is not None}
+
+
+def confirm_on_camera(world: CameraWorld, name: str, before: dict[str, np.ndarray], picked: np.ndarray,
+                      after: dict[str, np.ndarray]) -> bool:
+    """After release, the picked object ``name`` is not seen in the pile region (the xy bounds of
+    the pile before the pick, 5 cm margin): neither tracked there nor reappeared there."""
+    upd = world.last_update
+    if upd is None or not name.startswith("obj_"):
+        return True
+    region = pile_region(np.array([*before.values(), picked]).reshape(-1, 3))
+    pos = np.array([after[f"obj_{int(i)}"] for i in upd.ids]).reshape(-1, 3)
+    return removal_confirmed(int(name[4:]), upd, pos, region)
+
+
 def _measure(before: dict[str, np.ndarray], after: dict[str, np.ndarray], threshold: float) -> tuple[float, list[str]]:
     total, moved = 0.0, []
     for n, p0 in before.items():
@@ -97,8 +124,7 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
         if not isinstance(world, CameraWorld):
             truth, removed, _ = world.truth()
             return {n: b.pos for n, b in truth.items() if n not in removed}
-        obs, _ = observe(world, "perception", match_gate=cfg.match_gate)
-        return {f"det_{k}": b.pos for k, b in enumerate(obs.boxes) if b is not None}
+        return perceived_positions(world, cfg.match_gate)
 
     removed_ok: set[str] = set()
     skill_params = params or SkillParams()
@@ -156,10 +182,21 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
             if hasattr(arm, "after_removal") and not isinstance(world, LocalWorld):
                 arm.after_removal(name, skill.success, cfg.settle_s)
             settled = world.wait_settled(name, skill.success, cfg.settle_s)
-            total, moved = _measure(before, positions(), cfg.moved_threshold)
-            if skill.success:
+            success, reason, ident = skill.success, skill.reason, None
+            if isinstance(world, CameraWorld):
+                after = perceived_positions(world, cfg.match_gate, expect_gone=name if skill.success else None)
+                total, moved, _gone = disturbance(before, after, cfg.moved_threshold, cfg.match_gate)
+                if success and not confirm_on_camera(world, name, before, box.pos, after):
+                    success, reason = False, "dropped"  # perception still sees it on the pile
+                upd = world.last_update
+                if upd is not None:
+                    ident = {"appeared": [f"obj_{i}" for i in upd.appeared],
+                             "vanished_unexpectedly": [f"obj_{i}" for i in upd.unexpected]}
+            else:
+                total, moved = _measure(before, positions(), cfg.moved_threshold)
+            if success:
                 removed_ok.add(name)
-            outcome = RemovalOutcome(name, "physical", skill.success, "success" if skill.success else skill.reason,
+            outcome = RemovalOutcome(name, "physical", success, "success" if success else reason,
                                      total, len(moved), moved, settled, 0.0, time.perf_counter() - t_step,
                                      skill.message, "true centroids from the twin" if not isinstance(world, CameraWorld)
                                      else "perceived centroids")
@@ -167,15 +204,17 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
             if skill.prediction is not None:
                 guess = skill.prediction.get("predicted") or {}
                 outcome.prediction = {k: v for k, v in skill.prediction.items() if k != "wall_s"} | {
-                    "match": bool(guess) and guess.get("success") == skill.success}
+                    "match": bool(guess) and guess.get("success") == success}
             out = outcome.to_json()
             out.pop("wall_time_s")
+            if ident is not None:
+                out["identity"] = ident
             rec = StepRecord(slot, name, obs.target_slot, out, int(feas.sum()))
             res.steps.append(rec)
             res.attempts += 1
-            res.removals += int(skill.success)
-            if not skill.success:
-                res.failures[skill.reason] = res.failures.get(skill.reason, 0) + 1
+            res.removals += int(success)
+            if not success:
+                res.failures[reason] = res.failures.get(reason, 0) + 1
                 memory.add(obs, slot)
             res.pushes += int(skill.push is not None)
             if outcome.prediction is not None:

@@ -107,6 +107,10 @@ class TwinArm:
     def actual_qd(self) -> FloatArray:
         return self.scene.data.qvel[self.scene.arm_dofadr].copy()
 
+    def target_q(self) -> FloatArray:
+        """The commanded joints (the plan, before the robot's servo): RTDE's ``target_q``."""
+        return self.sim.q_cmd.copy()
+
     def actual_tcp_pose(self) -> FloatArray:
         return self.sim.actual_tcp_pose()
 

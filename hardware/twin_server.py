@@ -40,6 +40,7 @@ from hardware.twin_state import STATE_PORT, TwinStateServer, box_to_json
 from twin.errors import UsageError
 from twin.physics import TABLE_TOP_Z
 from twin.rig import Rig
+from twin.servo import ServoParams
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +63,7 @@ class TwinServerConfig:
     state_port: int = STATE_PORT
     realtime_factor: float = 1.0
     rtde_versions: tuple[int, ...] = (1, 2)  # RTDE protocol versions accepted (fault injection: (1,))
+    servo: ServoParams | None = None  # injected robot servo (latency, bandwidth): known truth for `replay`
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.realtime_factor) and 0.1 <= self.realtime_factor <= 10.0):
@@ -84,6 +86,7 @@ class TwinServer:
     def __init__(self, config: TwinServerConfig) -> None:
         self.config = cfg = config
         self.rig = Rig.build(cfg.scenario, cfg.seed, cfg.objects)
+        self.rig.arm.set_servo(cfg.servo)
         self.scene = self.rig.scene
         self.lock = threading.Lock()
         self.pacer = Pacer(self.scene, self.lock, cfg.realtime_factor)

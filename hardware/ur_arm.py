@@ -16,9 +16,16 @@ has a deadline of our own and ``stop()`` from another thread can interrupt them:
 * ``move_until_contact``: the same watch plus the TCP force (`Guard`); at the threshold
   ``stopL``, then back to where the contact began (``MotionResult.contact``).
 
-``dry_run=True`` opens no connection: each motion is checked, planned (duration from the UR
-trapezoid, joint angles from DH + damped least squares) and appended to ``planned`` and to
-the log; the virtual state then moves to the target.
+Planning (one IK, `hardware.planner.TwinPlanner`): every line (``move_l``, guarded line) is
+planned before anything is sent by the twin's own planner, the mink IK `SimArm` uses, on the
+twin's model with the twin's obstacles (``planner``; an empty cell when none is given); a line
+it refuses is returned as that failure and never sent. Each motion is appended to ``planned``
+(duration from the UR trapezoid, planned end joints). In a real run the controller's
+``getInverseKinematics`` (seeded with the planned joints) is a cross-check only: the largest
+joint difference is kept in ``PlannedMotion.controller_ik_diff`` (rad).
+
+``dry_run=True`` opens no connection: each motion is checked, planned and logged the same way;
+the virtual state then moves to the planned end joints.
 
 Note: ur_rtde's bindings hold the Python GIL while they block, so a `URArm` must not run in
 the same process as a Python emulator of the controller (see
@@ -36,8 +43,9 @@ from typing import Any
 
 import numpy as np
 
-from hardware.emulate.kinematic_arm import HOME_Q, ik_dls, trapezoid
+from hardware.emulate.kinematic_arm import HOME_Q, trapezoid
 from hardware.envelope import SafetyEnvelope, tcp_transform
+from hardware.planner import TwinPlanner
 from twin.interface import (
     DEFAULT_CONTACT_FORCE,
     DEFAULT_JOINT_ACCEL,
@@ -49,7 +57,7 @@ from twin.interface import (
     MotionResult,
     check_contact_force,
 )
-from twin.transforms import T_to_pose, pose_to_T
+from twin.transforms import T_to_pose
 from twin.ur_kinematics import fk_dh
 
 log = logging.getLogger(__name__)
@@ -107,19 +115,22 @@ class PlannedMotion:
     accel: float
     duration_s: float
     q_end: list[float] = field(default_factory=list)
+    controller_ik_diff: float | None = None  # rad, max |q_controller_ik - q_end| (real runs)
 
 
 class URArm:
     """A UR arm over RTDE; implements `twin.interface.Arm`. Use as a context manager."""
 
     def __init__(self, config: URArmConfig | None = None, envelope: SafetyEnvelope | None = None,
-                 dry_run: bool = False, dry_run_q0: FloatArray | list[float] | None = None):
+                 dry_run: bool = False, dry_run_q0: FloatArray | list[float] | None = None,
+                 planner: TwinPlanner | None = None):
         self.config = config or URArmConfig()
         self.envelope = envelope or SafetyEnvelope()
         self.dry_run = dry_run
         self.T_flange_tcp = tcp_transform(self.config.tcp_offset)
         self.planned: list[PlannedMotion] = []
         self._q = np.array(HOME_Q if dry_run_q0 is None else dry_run_q0, dtype=np.float64)
+        self.planner = planner  # None: an empty cell (robot only), homed where the first plan starts
         self._stop = threading.Event()
         self.link_lost = False  # set by a CONNECTION failure; the clients are not used again
         self._c: Any = None
@@ -176,9 +187,21 @@ class URArm:
             time.sleep(0.01)
         return bool(c.isProgramRunning() and not r.isProtectiveStopped())
 
+    def start_recording(self, path: str) -> None:
+        """ur_rtde's own file recording of ``timestamp, target_q, actual_q`` (CSV) until `close`
+        — the log `clutternav replay` identifies the servo from."""
+        if not self._receive().startFileRecording(str(path), ["timestamp", "target_q", "actual_q"]):
+            raise ConnectionError(f"RTDE file recording to {path} could not start")
+        self._recording = True
+
+    _recording = False
+
     def close(self) -> None:
         """Stop the control script and disconnect; after a lost link, only disconnect
         (ur_rtde's own reconnect logic would block on a dead controller)."""
+        if self._recording and self._r is not None:
+            self._r.stopFileRecording()
+            self._recording = False
         for client in (self._c, self._r):
             if client is None:
                 continue
@@ -234,8 +257,9 @@ class URArm:
         q0 = self._q if self.dry_run else self.actual_q()
         self.envelope.check_move_j(q1, speed, accel, start_q=q0, T_flange_tcp=self.T_flange_tcp)
         duration, _ = trapezoid(float(np.max(np.abs(q1 - q0))), speed, accel)
+        self._plan("move_j", q1, speed, accel, duration, q1)
         if self.dry_run:
-            return self._plan("move_j", q1, speed, accel, duration, q1)
+            return MotionResult.success(duration)
         return self._execute("move_j", q1, speed, accel, duration)
 
     def move_l(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
@@ -244,11 +268,9 @@ class URArm:
         start = self.actual_tcp_pose()
         self.envelope.check_move_l(p1, speed, accel, start_pose=start)
         duration, _ = trapezoid(float(np.linalg.norm(p1[:3] - start[:3])), speed, accel)
-        if self.dry_run:
-            q_end = ik_dls(pose_to_T(p1), self._q, self.T_flange_tcp)
-            if q_end is None:
-                return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK for {p1.tolist()}")
-            return self._plan("move_l", p1, speed, accel, duration, q_end)
+        planned = self._plan_line("move_l", p1, speed, accel, duration)
+        if isinstance(planned, MotionResult) or self.dry_run:
+            return planned if isinstance(planned, MotionResult) else MotionResult.success(duration)
         return self._execute("move_l", p1, speed, accel, duration)
 
     def move_until_contact(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
@@ -263,11 +285,9 @@ class URArm:
         start = self.actual_tcp_pose()
         self.envelope.check_move_l(p1, speed, accel, start_pose=start)
         duration, _ = trapezoid(float(np.linalg.norm(p1[:3] - start[:3])), speed, accel)
-        if self.dry_run:
-            q_end = ik_dls(pose_to_T(p1), self._q, self.T_flange_tcp)
-            if q_end is None:
-                return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK for {p1.tolist()}")
-            return self._plan("move_until_contact", p1, speed, accel, duration, q_end)
+        planned = self._plan_line("move_until_contact", p1, speed, accel, duration)
+        if isinstance(planned, MotionResult) or self.dry_run:
+            return planned if isinstance(planned, MotionResult) else MotionResult.success(duration)
         d = p1[:3] - start[:3]
         if np.linalg.norm(d) < 1e-9:
             return MotionResult.success(0.0)
@@ -296,14 +316,35 @@ class URArm:
 
     _moving = False
 
+    def _plan_line(self, kind: str, p1: FloatArray, speed: float, accel: float,
+                   duration: float) -> PlannedMotion | MotionResult:
+        """Plan a line with the twin's planner from the present joints; a refusal is returned
+        (nothing is sent). In a real run the controller's IK cross-checks the end joints."""
+        q0 = self._q if self.dry_run else self.actual_q()
+        if self.planner is None:
+            self.planner = TwinPlanner([], q0)
+        plan = self.planner.plan_l(q0, p1, speed, accel, self.T_flange_tcp)
+        if isinstance(plan, MotionResult):
+            log.warning("URArm: %s to %s refused by the planner: %s", kind, np.round(p1, 4).tolist(), plan.message)
+            return plan
+        motion = self._plan(kind, p1, speed, accel, duration, plan.q[-1])
+        if not self.dry_run and not self.link_lost and self._link_alive():  # never block on a dead link
+            try:
+                q_ctrl = np.asarray(self._control().getInverseKinematics(list(p1), list(plan.q[-1])))
+                motion.controller_ik_diff = float(np.max(np.abs(q_ctrl - plan.q[-1])))
+            except RuntimeError as exc:  # the controller found no solution: reported, not fatal
+                log.warning("URArm: controller IK cross-check failed for %s: %s", kind, exc)
+        return motion
+
     def _plan(self, kind: str, target: FloatArray, speed: float, accel: float,
-              duration: float, q_end: FloatArray) -> MotionResult:
-        motion = PlannedMotion(kind, target.tolist(), speed, accel, duration, q_end.tolist())
+              duration: float, q_end: FloatArray) -> PlannedMotion:
+        motion = PlannedMotion(kind, target.tolist(), speed, accel, duration, np.asarray(q_end).tolist())
         self.planned.append(motion)
-        log.info("dry run %s -> %s (v=%s, a=%s, %.2f s)", kind, motion.target, speed, accel,
-                 duration)
-        self._q = np.array(q_end)
-        return MotionResult.success(duration)
+        log.info("%s %s -> %s (v=%s, a=%s, %.2f s)", "dry run" if self.dry_run else "plan", kind, motion.target,
+                 speed, accel, duration)
+        if self.dry_run:
+            self._q = np.array(q_end)
+        return motion
 
     def _execute(self, kind: str, target: FloatArray, speed: float, accel: float,
                  duration: float, guard: Guard | None = None) -> MotionResult:

@@ -2,8 +2,9 @@
 
 * `TwinWorld`: the emulator's world-state service (`hardware.twin_state`) — true boxes, object
   names, the target, whether the pile is at rest, and depth frames of the twin's camera.
-* `CameraWorld`: a depth camera only (`hardware.realsense.RealSenseSource`): no names, no
-  truth; disturbance is then measured on perceived centroids.
+* `CameraWorld`: a depth camera only (`hardware.realsense.RealSenseSource`): no truth; its
+  detections keep identities across observations (`hardware.identity`, names ``obj_<id>``), so
+  disturbance is measured per physical object on perceived centroids.
 
 `observe` turns either into the `twin.observe.Observation` the policy reads, the same way
 `twin.observe.Observer` does in-process: ``truth`` slots are the scenario's objects in scene
@@ -15,10 +16,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from hardware.identity import Tracks, Update
+from hardware.identity import update as identity_update
 from hardware.twin_state import TwinStateClient
 from twin import physics
 from twin.camera import CameraModel
@@ -81,9 +84,23 @@ class CameraWorld:
     def depth(self) -> tuple[np.ndarray, CameraModel]:
         return self.source()
 
+    settle_wait_s: float = 1.0  # s of wall time to give the pile after a removal (nothing to poll)
+    tracks: Tracks = field(default_factory=Tracks.empty)
+    last_update: Update | None = None
+    expected_gone: set[int] = field(default_factory=set)
+
     def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
-        time.sleep(min(settle_s, 1.0))  # nothing to poll: give the pile a second
+        time.sleep(min(settle_s, self.settle_wait_s))
         return False
+
+    def identify(self, dets: list[Box], gate: float) -> list[str | None]:
+        """Stable names ``obj_<id>`` for this observation's detections (`hardware.identity`);
+        the ids in ``expected_gone`` (the object just removed) are expected to vanish."""
+        pos = np.array([d.pos for d in dets]).reshape(-1, 3)
+        size = np.array([d.size for d in dets]).reshape(-1, 3)
+        upd = identity_update(self.tracks, pos, size, self.expected_gone, gate=gate)
+        self.tracks, self.last_update, self.expected_gone = upd.tracks, upd, set()
+        return [f"obj_{int(i)}" for i in upd.ids]
 
 
 def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0.05,
@@ -107,6 +124,9 @@ def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0
     grid = deproject(depth, cam, stride=4).reshape(-1, 3)
     cloud = grid[np.all(np.isfinite(grid), axis=1)]
     det_names: list[str | None] = [f"det_{k}" for k in range(len(dets))]
+    if isinstance(world, CameraWorld):  # a real cell: identities tracked across observations
+        det_names = world.identify(dets, match_gate)
+        dets = [replace(d, name=str(n)) for d, n in zip(dets, det_names, strict=True)]
     if not isinstance(world, CameraWorld):
         truth, removed, _ = world.truth()
         present = [n for n in world.names if n not in removed and n in truth]
@@ -120,15 +140,19 @@ def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0
             det_names.append(present[k] if ok else None)
             if ok:
                 taken.add(present[k])
-        tgt = world.target
-        if tgt is not None and tgt in present and tgt not in det_names and len(dets) < n_max:
-            dets.append(truth[tgt])
-            det_names.append(tgt)
+    # The target by colour (twin.perception.target), never from the truth: a world that gives
+    # a colour frame aligned to its depth (``colour()``) finds it; one that does not has none.
+    t_slot: int | None = None
+    colour = getattr(world, "colour", None)
+    if colour is not None:
+        from twin.perception.target import find_target
+
+        kt, _ = find_target(colour(), result)
+        t_slot = kt if kt is not None and kt < len(dets) else None
     feats, mask = build_state(dets, physics.TABLE_TOP_Z, None, n_max)
     out_boxes: list[Box | None] = list(dets) + [None] * (n_max - len(dets))
     det_names += [None] * (n_max - len(det_names))
-    t = det_names.index(world.target) if world.target in det_names else None
-    return Observation(observation(feats, mask), out_boxes, det_names, t), cloud
+    return Observation(observation(feats, mask), out_boxes, det_names, t_slot), cloud
 
 
 
@@ -162,6 +186,18 @@ class LocalWorld:
             self._renderer = mujoco.Renderer(scene.model, cam.height, cam.width)
         frame = render(self._renderer, scene.data, cam)  # type: ignore[arg-type]
         return frame.depth, cam
+
+    def colour(self) -> np.ndarray:
+        """RGB (H, W, 3) uint8 of the same camera, aligned to `depth` (same pinhole): the
+        target is found in it by colour."""
+        from twin.camera import render
+
+        self.depth()  # creates the renderer when needed
+        scene = self.rig.scene  # type: ignore[attr-defined]
+        cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
+        frame = render(self._renderer, scene.data, cam, rgb=True)  # type: ignore[arg-type]
+        assert frame.rgb is not None
+        return frame.rgb
 
     def pos(self, name: str) -> np.ndarray:
         return self.rig.scene.pos(name)  # type: ignore[attr-defined, no-any-return]

@@ -121,7 +121,7 @@ CASES: list[tuple[list[str], str]] = [
     ([*_E, "--weights", "{empty}"], "is a folder, expected a file"),
     (["eval", "--report", "{file}"], "is a file, expected a folder"),
     (["critic-eval", "--table", "{file}"], "is a file, expected a folder"),
-    (["critic-eval", "--out", "{file}"], "is not a folder"),
+    (["critic-eval", "--out", "{file}"], "is a file, expected a folder"),
     (["score", "--scenario", "stack", "--weights", "{empty}"], "is a folder, expected a .pt file"),
 ]
 

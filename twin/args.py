@@ -62,6 +62,20 @@ def float_range(lo: float | None = None, hi: float | None = None, *, lo_open: bo
     return parse
 
 
+def float_list(n: int, lo: float, hi: float, unit: str = "") -> Callable[[str], tuple[float, ...]]:
+    """``n`` comma-separated finite floats, each within ``[lo, hi]`` (e.g. six joint values)."""
+    one = float_range(lo, hi, unit=unit)
+
+    def parse(text: str) -> tuple[float, ...]:
+        parts = [t for t in text.split(",") if t.strip()]
+        if len(parts) != n:
+            raise argparse.ArgumentTypeError(f"must be {n} comma-separated numbers, got {text!r}")
+        return tuple(one(t) for t in parts)
+
+    parse.__name__ = "float list"
+    return parse
+
+
 def _span(lo: int | None, hi: int | None) -> str:
     if lo is not None and hi is not None:
         return f"in {lo}..{hi}"

@@ -36,6 +36,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("policies.commands.demo:add_args", "policies.commands.demo:run"),
     "emulate": ("hardware.commands.emulate:add_args", "hardware.commands.emulate:run"),
     "run": ("hardware.commands.run:add_args", "hardware.commands.run:run"),
+    "replay": ("hardware.commands.replay:add_args", "hardware.commands.replay:run"),
     "bench": ("twin.commands.bench:add_args", "twin.commands.bench:run"),
     "figures": ("twin.commands.figures:add_args", "twin.commands.figures:run"),
 }

@@ -155,9 +155,12 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         others: list[Box] = [b for i, b in enumerate(self.last.boxes) if b is not None and i != slot]
         cloud = self.last.extras.get("cloud")
         obstacles = obstacle_points(np.asarray(cloud), box) if cloud is not None else None
+        perceived = self.source == "perception"
+        # perception: the arm avoids the perceived boxes, not the true poses (`SimArm.obstacle_boxes`)
+        self.rig.arm.obstacle_boxes = [box, *others] if perceived else None
         return self.rig.remove(name, "physical", box=box, others=others, params=self.skill,
                                moved_threshold=self.moved_threshold, predict=self.predict, cloud=obstacles,
-                               reobserve=self._reobserver(box))
+                               reobserve=self._reobserver(box), truth_track=not perceived)
 
     def _reobserver(self, box: Box) -> Any:
         """What the skill calls after a push: observe again (same source) and return the
@@ -168,6 +171,8 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
             if not boxes:
                 return box, []
             k = int(np.argmin([np.linalg.norm(b.pos[:2] - box.pos[:2]) for b in boxes]))
+            if self.source == "perception":
+                self.rig.arm.obstacle_boxes = boxes
             return boxes[k], boxes[:k] + boxes[k + 1:]
 
         return again

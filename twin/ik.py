@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from twin.compose import ARM_PREFIX, GRIPPER_PREFIX, ObjectSpec, compile_model, compose
-from twin.interface import JOINT_NAMES
+from twin.interface import JOINT_NAMES, Box
 from twin.transforms import orientation_error
 from twin.ur_kinematics import JOINT_VEL_LIMIT
 
@@ -118,6 +118,24 @@ class ArmIK:
         self._present = [n for n in poses if n in self._mocap]
         self._ignore = frozenset(ignore)
         self._limits = self._make_limits()
+
+    def set_obstacle_boxes(self, boxes: list[Box], ignore: set[str]) -> None:
+        """Obstacles from *estimated* boxes (perception: no true poses or sizes): box k takes the
+        k-th mocap slot, whose box geom is resized to ``box.size`` (base frame, m); unused
+        slots go out of the way; boxes named in ``ignore`` (the grasped one) are left out.
+        Boxes beyond the number of slots are dropped (there is one slot per scene object)."""
+        m = self.model
+        use = [b for b in boxes if b.name not in ignore][: len(self._mocap)]
+        poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for slot, box in zip(self._mocap, use, strict=False):
+            for g in self._object_geoms[slot]:
+                if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+                    m.geom_size[g] = 0.5 * np.asarray(box.size, float)
+                    m.geom_rbound[g] = float(np.linalg.norm(m.geom_size[g]))
+                    m.geom_pos[g] = 0.0
+                    m.geom_quat[g] = (1.0, 0.0, 0.0, 0.0)
+            poses[slot] = (np.asarray(box.pos, float), np.asarray(box.quat, float))
+        self.set_obstacles(poses, set())
 
     def tcp(self, q: np.ndarray) -> np.ndarray:
         """T_base_tcp at joint angles ``q``."""

@@ -3,15 +3,16 @@
 ``source="truth"`` (the paper's setting): slot i is the scene's i-th object for the whole
 episode; removed objects are empty slots.
 
-``source="perception"``: the overhead camera is rendered, `twin.perception.perceive` returns the
-visible objects' boxes, slots are the detections in the pipeline's order (re-assigned at every
-observation: detections carry no identity). Only what the camera sees exists. Each detection is
-linked to the nearest present true object (within ``match_gate``) — used only to tell the twin
-which object a removal took, and to measure. The observation carries the segmented cloud (the
-non-table points above the table, base frame) in ``extras["cloud"]``, which grasp planning uses
-as obstacles. The target's position is known to the operator:
-when the camera does not see it, its true box is appended as an extra row (documented choice,
-so a buried target still attracts the planner).
+``source="perception"``: the overhead camera is rendered (depth and colour),
+`twin.perception.perceive` returns the visible objects' boxes, slots are the detections in the
+pipeline's order (re-assigned at every observation: detections carry no identity). Only what the
+camera sees exists. The target slot is the detection whose pixels have the target's colour
+(`twin.perception.target`, default black); when none does (the target is hidden) there is no
+target slot. The observation carries the segmented cloud (the non-table points above the table,
+base frame) in ``extras["cloud"]``, which grasp planning uses as obstacles.
+Ground truth in perception mode, for scoring only: each detection is linked to the nearest
+present true object (within ``match_gate``) in ``names`` — that tells the twin which body a
+removal took (success, disturbance) and feeds the metrics; the robot side never reads it.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from twin import physics
 from twin.errors import UsageError
 from twin.features import N_MAX, build_state, observation
 from twin.interface import Box
+from twin.perception.target import TargetColour
 from twin.scene import Scene
 
 SOURCES = ("truth", "perception")
@@ -72,6 +74,7 @@ class Observer:
         match_gate: float = 0.05,
         stride: int = 2,
         feature_set: str = "paper",
+        target_colour: TargetColour | None = None,
     ) -> None:
         if source not in SOURCES:
             raise UsageError(f"unknown observation source {source!r}; allowed: {', '.join(SOURCES)}")
@@ -80,6 +83,7 @@ class Observer:
         self.scene, self.source, self.n_max = scene, source, n_max
         self.noise, self.match_gate, self.stride = noise, match_gate, stride
         self.feature_set = feature_set
+        self.target_colour = target_colour if target_colour is not None else TargetColour()
         self.rng = np.random.default_rng(seed)
         self._renderer = None
         self.last_perception: object | None = None
@@ -103,19 +107,22 @@ class Observer:
         return Observation(observation(feats, mask), boxes, names, t)
 
     def _perceive(self, target: str | None) -> Observation:
+        """Boxes, target and cloud from the camera only; ``target`` (the true name) is unused."""
         import mujoco
 
         from twin.camera import CameraModel, DepthNoise, render
         from twin.perception import PerceptionParams, perceive
+        from twin.perception.target import find_target
 
         sc = self.scene
         cam = CameraModel.from_mujoco(sc.model, sc.data, "overhead")
         if self._renderer is None:
             self._renderer = mujoco.Renderer(sc.model, cam.height, cam.width)
-        frame = render(self._renderer, sc.data, cam, noise=DepthNoise() if self.noise else None, rng=self.rng)
+        frame = render(self._renderer, sc.data, cam, rgb=True,
+                       noise=DepthNoise() if self.noise else None, rng=self.rng)
         params = PerceptionParams.for_noisy_depth() if self.noise else PerceptionParams(stride=self.stride)
         exclude = None
-        if sc.with_robot:  # the robot's own links are not objects
+        if sc.with_robot:  # the robot's own links are not objects (robot-side data: joint angles)
             from twin.self_filter import inside_any, robot_volumes
 
             vols = robot_volumes(sc.model, sc.data, sc.arm_prefix)
@@ -123,6 +130,22 @@ class Observer:
         result = perceive(frame.depth, cam, params, exclude=exclude)
         self.last_perception, self.last_frame = result, frame
         dets = list(result.boxes)[: self.n_max]
+        assert frame.rgb is not None
+        k, score = find_target(frame.rgb, result, self.target_colour)
+        t = k if k is not None and k < len(dets) else None
+        names = self._link_truth(dets)  # scoring only
+        feats, mask = build_state(dets, physics.TABLE_TOP_Z, None, self.n_max, self.feature_set)
+        boxes: list[Box | None] = list(dets) + [None] * (self.n_max - len(dets))
+        names += [None] * (self.n_max - len(names))
+        pts = result.points.reshape(-1, 3)
+        cloud = pts[np.isfinite(pts).all(axis=1) & (pts[:, 2] > physics.TABLE_TOP_Z + CLOUD_ABOVE_TABLE)]
+        return Observation(observation(feats, mask), boxes, names, t,
+                           {"cloud": cloud, "target_score": score})
+
+    def _link_truth(self, dets: list[Box]) -> list[str | None]:
+        """The true object behind each detection (nearest present within ``match_gate``, each
+        at most once). Ground truth: for the twin's scoring and bookkeeping only."""
+        sc = self.scene
         present = sc.present
         P = sc.positions(present)
         names: list[str | None] = []
@@ -134,16 +157,7 @@ class Observer:
             names.append(present[k] if ok else None)
             if ok:
                 taken.add(present[k])
-        if target is not None and target in present and target not in names and len(dets) < self.n_max:
-            dets.append(sc.true_boxes([target])[0])
-            names.append(target)
-        feats, mask = build_state(dets, physics.TABLE_TOP_Z, None, self.n_max, self.feature_set)
-        boxes: list[Box | None] = list(dets) + [None] * (self.n_max - len(dets))
-        names += [None] * (self.n_max - len(names))
-        t = names.index(target) if target in names else None
-        pts = result.points.reshape(-1, 3)
-        cloud = pts[np.isfinite(pts).all(axis=1) & (pts[:, 2] > physics.TABLE_TOP_Z + CLOUD_ABOVE_TABLE)]
-        return Observation(observation(feats, mask), boxes, names, t, {"cloud": cloud})
+        return names
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -98,19 +98,23 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | 
                     others: list[Box] | None = None, params: SkillParams | None = None,
                     moved_threshold: float = 0.01, settle_s: float = 3.0, cloud: Any = None,
                     predictor: Predictor | None = None, reobserve: Reobserve | None = None,
-                    candidates: list[Grasp] | None = None) -> tuple[RemovalOutcome, SkillResult]:
+                    candidates: list[Grasp] | None = None, truth_track: bool = True
+                    ) -> tuple[RemovalOutcome, SkillResult]:
     """Run the removal skill on the twin. ``box``/``others`` are the estimates the skill plans
     with (ground truth when omitted); ``cloud``, ``predictor``, ``reobserve`` and ``candidates``
-    go to `twin.skill.remove_object`."""
+    go to `twin.skill.remove_object`. ``truth_track``: the skill may check a lift on the
+    object's true height (source "truth"); False (perception) leaves it the gripper status
+    only. ``name`` (the true object) otherwise only scores the removal."""
     scene.check_object(name)
     t_wall, t_sim = time.perf_counter(), scene.time
     box = box if box is not None else scene.true_boxes([name])[0]
     others = others if others is not None else scene.true_boxes([n for n in scene.present if n != name])
     before = {n: scene.pos(n) for n in scene.present if n != name}
     ignored = set(arm.ignore)
-    arm.ignore = ignored | {name}
+    arm.ignore = ignored | {name, box.name}
+    track = (lambda: scene.pos(name)) if truth_track else None
     try:
-        res = remove_object(arm, gripper, box, others, params, track=lambda: scene.pos(name), cloud=cloud,
+        res = remove_object(arm, gripper, box, others, params, track=track, cloud=cloud,
                             predictor=predictor, reobserve=reobserve, candidates=candidates)
     finally:
         arm.ignore = ignored  # as it was (a prediction runs inside the removal it predicts)

@@ -71,7 +71,8 @@ class Rig:
 
     def remove(self, name: str, mode: str = "physical", box: Box | None = None, others: list[Box] | None = None,
                params: SkillParams | None = None, moved_threshold: float = 0.01, predict: PredictParams | None = None,
-               cloud: np.ndarray | None = None, reobserve: Reobserve | None = None) -> RemovalOutcome:
+               cloud: np.ndarray | None = None, reobserve: Reobserve | None = None,
+               truth_track: bool = True) -> RemovalOutcome:
         """Remove ``name`` in ``mode`` (``physical`` or ``delete``) and report the outcome.
         ``box``/``others``: the estimates the skill plans with (ground truth when omitted);
         ``predict``: try the best candidates on a twin first (`twin.predict`)."""
@@ -88,7 +89,7 @@ class Rig:
             predictor = TwinPredictor(twin, target, box, others, params or SkillParams(), predict, moved_threshold)
         outcome, self.last_skill = remove_physical(self.scene, self.arm, self.gripper, name, box, others, params,
                                                    moved_threshold, cloud=cloud, predictor=predictor,
-                                                   reobserve=reobserve)
+                                                   reobserve=reobserve, truth_track=truth_track)
         skill = self.last_skill
         outcome.attempts = len(skill.attempts)
         outcome.pushed = skill.push is not None

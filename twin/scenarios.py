@@ -32,7 +32,7 @@ from twin.scene import Scene
 
 SIDE_RANGE = (0.070, 0.090)  # m
 GAP = 0.001  # m, initial clearance between stacked boxes
-TARGET_RGBA = (0.10, 0.10, 0.12, 1.0)  # the paper's black target cuboid
+TARGET_RGBA = (0.03, 0.03, 0.035, 1.0)  # the paper's black target cuboid (found by colour: twin.perception.target)
 
 
 @dataclass(frozen=True)

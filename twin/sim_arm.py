@@ -7,7 +7,9 @@ path length, one differential-IK tick per ``control_dt`` with joint, velocity an
 limits. A plan that strays from the line by more than ``line_tol`` or ends away from the goal is
 refused with a typed failure before anything moves. Execution plays the joint plan to the
 position servos (linear between ticks, every physics step) while the physics runs, then waits
-for the servos to converge.
+for the servos to converge. With ``set_servo`` (`twin.servo`: an identified robot's command
+latency and first-order joint bandwidth, ``--robot-params``) the plan passes through that model
+before the MuJoCo servos, and the wait for convergence grows by ``L + 5 / (2π f_min)``.
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ import numpy as np
 from twin import interface as itf
 from twin.contact import tool_geoms
 from twin.ik import ArmIK
-from twin.interface import MotionFailure, MotionRejected, MotionResult
+from twin.interface import Box, MotionFailure, MotionRejected, MotionResult
 from twin.profiles import joint_trajectory, trapezoid
 from twin.scene import Scene
+from twin.servo import ServoFilter, ServoParams
 from twin.transforms import (
     T_to_pose,
     matrix_to_rotvec,
@@ -78,8 +81,12 @@ class SimArm:
         self._plan: Plan | None = None
         self._t0 = 0.0
         self.ignore: set[str] = set()  # objects that are not obstacles (the one being grasped)
+        # Perception mode: the obstacles are these estimated boxes (set by the caller from the
+        # observation), never the scene's true poses; None: ground truth (source "truth").
+        self.obstacle_boxes: list[Box] | None = None
         self.last_plan: Plan | None = None
         self.executed: list[tuple[float, Plan]] = []  # (start sim time, plan) of every motion run
+        self._servo: ServoFilter | None = None
         self.ik_time_s = 0.0  # wall time spent planning (for benchmarks)
         self.tool = tool_geoms(scene.model, scene.gripper_prefix)  # geoms whose contacts load the TCP
         scene.controllers.append(self.update)
@@ -102,11 +109,33 @@ class SimArm:
         """Scene controller: feed the servo targets of the running plan (or hold q_cmd)."""
         if self._plan is not None:
             self.q_cmd = self._plan.at(t - self._t0)
-        self.scene.data.ctrl[self.scene.arm_actuators] = self.q_cmd
+        q = self.q_cmd if self._servo is None else self._servo(t, self.q_cmd)
+        self.scene.data.ctrl[self.scene.arm_actuators] = q
+
+    def set_servo(self, params: ServoParams | None) -> None:
+        """Model the robot's servo (latency, bandwidth) between the plan and the joints; None: off."""
+        self._servo = None if params is None else ServoFilter(params, self.q_cmd)
+        if params is not None and params.bandwidth_hz is not None:
+            self._servo_wait = params.latency_s + 5.0 / (2 * np.pi * min(params.bandwidth_hz))
+        else:
+            self._servo_wait = 0.0 if params is None else params.latency_s
+
+    _servo_wait = 0.0  # s added to settle_max_s by the servo model
 
     def stop(self) -> None:
         """Hold the current commanded position (a plan in progress is dropped)."""
         self._plan = None
+
+    def _update_obstacles(self) -> None:
+        """Collision model for planning: the estimated boxes when given, else the truth."""
+        if self.obstacle_boxes is not None:
+            self.ik.set_obstacle_boxes(self.obstacle_boxes, self.ignore)
+        else:
+            self.ik.set_obstacles(self._true_obstacle_poses(), self.ignore)
+
+    def _true_obstacle_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Ground truth (source "truth" only): every present object's pose."""
+        return {n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}
 
     # ---- motions --------------------------------------------------------------------------
     def move_j(self, q: np.ndarray | list[float], speed: float = itf.DEFAULT_JOINT_SPEED,
@@ -135,7 +164,7 @@ class SimArm:
         if pose.shape != (6,) or not np.all(np.isfinite(pose)):
             raise MotionRejected(f"move_j_pose needs a pose [x, y, z, rx, ry, rz], got {pose.tolist()}")
         _check_speed(speed, accel, itf.MAX_JOINT_SPEED, itf.MAX_JOINT_ACCEL, "rad")
-        self.ik.set_obstacles({n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}, self.ignore)
+        self._update_obstacles()
         found = [r for r in (self.ik.solve(pose_to_T(pose), seed, collisions=False)
                              for seed in (self.q_cmd, self.ik.home_q)) if r.ok]
         if not found:
@@ -163,41 +192,9 @@ class SimArm:
 
         t_wall = time.perf_counter()
         try:
-            ik = self.ik
             poses = {n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}
-            ik.set_obstacles(poses, self.ignore)
-            T0 = ik.tcp(self.q_cmd)
-            p0, p1 = T0[:3, 3], T_goal[:3, 3]
-            w = matrix_to_rotvec(T0[:3, :3].T @ T_goal[:3, :3])
-            length = max(float(np.linalg.norm(p1 - p0)), float(np.linalg.norm(w)) * ROT_LEVER)
-            prof = trapezoid(length, speed, accel)
-            n = max(int(np.ceil(prof.duration / self.control_dt)), 1)
-            dt = prof.duration / n if prof.duration > 0 else self.control_dt
-            q = self.q_cmd.copy()
-            qs, path = [q.copy()], [p0.copy()]
-            for k in range(1, n + 1):
-                s = prof.s(k * dt) / length if length > 0 else 1.0
-                Tk = np.eye(4)
-                Tk[:3, :3] = T0[:3, :3] @ rotvec_to_matrix(s * w)
-                Tk[:3, 3] = p0 + s * (p1 - p0)
-                q = ik.step(q, Tk, dt)
-                T = ik.tcp(q)
-                dev = float(np.linalg.norm(T[:3, 3] - Tk[:3, 3]))
-                if dev > self.line_tol:
-                    free = ik.step(qs[-1], Tk, dt, collisions=False)
-                    blocked = float(np.linalg.norm(ik.tcp(free)[:3, 3] - Tk[:3, 3])) < dev * 0.5
-                    why = MotionFailure.COLLISION if blocked else MotionFailure.UNREACHABLE
-                    return MotionResult.failed(why, f"line leaves the path by {dev * 1000:.1f} mm at s={s:.2f}")
-                qs.append(q.copy())
-                path.append(T[:3, 3].copy())
-            res = ik.solve(T_goal, q, iters=60, dt=dt if dt > 0 else self.control_dt)
-            if not res.ok and (res.pos_err > self.goal_tol or res.rot_err > np.radians(0.5)):
-                msg = f"goal missed by {res.pos_err * 1000:.1f} mm / {np.degrees(res.rot_err):.2f}°"
-                return MotionResult.failed(MotionFailure.UNREACHABLE, msg)
-            qs[-1] = res.q
-            if np.any(res.q < JOINT_LOWER) or np.any(res.q > JOINT_UPPER):
-                return MotionResult.failed(MotionFailure.JOINT_LIMIT, "the line needs a joint beyond its limit")
-            return Plan(dt if dt > 0 else self.control_dt, np.array(qs), np.array(path))
+            return plan_line(self.ik, self.q_cmd, poses, self.ignore, T_goal, speed, accel,
+                             self.control_dt, self.line_tol, self.goal_tol)
         finally:
             self.ik_time_s += time.perf_counter() - t_wall
 
@@ -245,7 +242,7 @@ class SimArm:
     def finish(self, T_goal: np.ndarray, t_start: float) -> MotionResult:
         """Wait (bounded) for the servos to converge on the goal, then judge the motion."""
         sc = self.scene
-        t_end = sc.time + self.settle_max_s
+        t_end = sc.time + self.settle_max_s + self._servo_wait
         while sc.time < t_end and not self.converged(T_goal):
             sc.step(5)
         err = float(np.linalg.norm(self.T_base_tcp()[:3, 3] - T_goal[:3, 3]))
@@ -264,3 +261,47 @@ class SimArm:
         sc.step(int(np.ceil(plan.duration / sc.model.opt.timestep)))
         self.end(plan)
         return self.finish(T_goal, t_start)
+
+
+def plan_line(ik: ArmIK, q0: np.ndarray, poses: dict[str, tuple[np.ndarray, np.ndarray]], ignore: set[str],
+              T_goal: np.ndarray, speed: float, accel: float, control_dt: float = 0.02, line_tol: float = 0.002,
+              goal_tol: float = 0.001) -> Plan | MotionResult:
+    """The straight TCP line from joints ``q0`` (rad) to ``T_goal`` (T_base_tcp, m) with the
+    objects at ``poses`` (name -> (pos m, quat wxyz), base frame) as obstacles, less ``ignore``:
+    one `ArmIK.step` per ``control_dt`` along the trapezoid; a typed failure if the line strays
+    by more than ``line_tol`` m or the goal is missed. The one planner of `SimArm` and of the
+    hardware arm (`hardware.planner.TwinPlanner`)."""
+    ik.set_obstacles(poses, ignore)
+    q_start = np.asarray(q0, float).copy()
+    T0 = ik.tcp(q_start)
+    p0, p1 = T0[:3, 3], T_goal[:3, 3]
+    w = matrix_to_rotvec(T0[:3, :3].T @ T_goal[:3, :3])
+    length = max(float(np.linalg.norm(p1 - p0)), float(np.linalg.norm(w)) * ROT_LEVER)
+    prof = trapezoid(length, speed, accel)
+    n = max(int(np.ceil(prof.duration / control_dt)), 1)
+    dt = prof.duration / n if prof.duration > 0 else control_dt
+    q = q_start.copy()
+    qs, path = [q.copy()], [p0.copy()]
+    for k in range(1, n + 1):
+        s = prof.s(k * dt) / length if length > 0 else 1.0
+        Tk = np.eye(4)
+        Tk[:3, :3] = T0[:3, :3] @ rotvec_to_matrix(s * w)
+        Tk[:3, 3] = p0 + s * (p1 - p0)
+        q = ik.step(q, Tk, dt)
+        T = ik.tcp(q)
+        dev = float(np.linalg.norm(T[:3, 3] - Tk[:3, 3]))
+        if dev > line_tol:
+            free = ik.step(qs[-1], Tk, dt, collisions=False)
+            blocked = float(np.linalg.norm(ik.tcp(free)[:3, 3] - Tk[:3, 3])) < dev * 0.5
+            why = MotionFailure.COLLISION if blocked else MotionFailure.UNREACHABLE
+            return MotionResult.failed(why, f"line leaves the path by {dev * 1000:.1f} mm at s={s:.2f}")
+        qs.append(q.copy())
+        path.append(T[:3, 3].copy())
+    res = ik.solve(T_goal, q, iters=60, dt=dt if dt > 0 else control_dt)
+    if not res.ok and (res.pos_err > goal_tol or res.rot_err > np.radians(0.5)):
+        msg = f"goal missed by {res.pos_err * 1000:.1f} mm / {np.degrees(res.rot_err):.2f}°"
+        return MotionResult.failed(MotionFailure.UNREACHABLE, msg)
+    qs[-1] = res.q
+    if np.any(res.q < JOINT_LOWER) or np.any(res.q > JOINT_UPPER):
+        return MotionResult.failed(MotionFailure.JOINT_LIMIT, "the line needs a joint beyond its limit")
+    return Plan(dt if dt > 0 else control_dt, np.array(qs), np.array(path))

@@ -30,9 +30,21 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime-factor", type=types.float_range(0.1, 10), default=1.0,
                    help="sim seconds per wall second (0.1..10)")
     add_ports(p)
+    p.add_argument("--servo-latency", type=types.float_range(0, 0.5, unit="s"), default=None,
+                   help="inject a command latency (s) into the emulated arm (known truth for `replay`)")
+    p.add_argument("--servo-bandwidth", type=types.float_list(6, 0.1, 200, unit="Hz"), default=None,
+                   help="inject first-order joint servos: six bandwidths in Hz, comma-separated")
     p.add_argument("--duration", type=types.float_range(0, lo_open=True, unit="s"), default=None,
                    help="serve this many seconds, then exit (default: until Ctrl-C)")
     p.add_argument("--json", action="store_true")
+
+
+def _servo(args: argparse.Namespace) -> Any:
+    from twin.servo import ServoParams
+
+    if args.servo_latency is None and args.servo_bandwidth is None:
+        return None
+    return ServoParams(args.servo_latency or 0.0, args.servo_bandwidth)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -43,7 +55,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.scenario not in SCENARIOS:
         raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")
     cfg = TwinServerConfig(args.scenario, args.seed, args.objects, args.host, args.rtde_port, args.dashboard_port,
-                           args.script_port, args.modbus_port, args.state_port, args.realtime_factor)
+                           args.script_port, args.modbus_port, args.state_port, args.realtime_factor,
+                           servo=_servo(args))
     server = TwinServer(cfg).start()
     t0 = time.perf_counter()
     served = {"host": cfg.host, "ports": cfg.ports(), "scenario": cfg.scenario, "seed": cfg.seed,

@@ -47,6 +47,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", default=None, help="Rerun recording: real/ and twin/ side by side")
     p.add_argument("--timeout", type=types.float_range(0.1, 60, unit="s"), default=3.0,
                    help="s; the bound of every network step (connect, handshake, reply), 0.1..60")
+    p.add_argument("--robot-params", default=None,
+                   help="servo parameters fitted by `clutternav replay` (.json): the twin predicts with them")
+    p.add_argument("--rtde-log", default=None,
+                   help="ur_rtde file recording of the run (.csv: timestamp, target_q, actual_q) for `replay`")
     p.add_argument("--json", action="store_true")
     from twin.commands.skill_args import add_skill_args
 
@@ -112,6 +116,7 @@ def _policy(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from hardware.envelope import EnvelopeViolation, SafetyEnvelope
     from hardware.hw_episode import EpisodeConfig, HardwareFault, run_hardware_episode
+    from hardware.planner import TwinPlanner
     from hardware.robotiq3f import GripperError, Robotiq3F, Robotiq3FConfig
     from hardware.shadow import PredictedArm, PredictedGripper, Tracking
     from hardware.ur_arm import URArm, URArmConfig
@@ -172,6 +177,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         twin = _build_twin(args.scenario or "pyramid", args.seed, args.objects)
     if args.dry_run:
         world = LocalWorld(twin)
+    if args.robot_params is not None:
+        from hardware.identify import load_params
+        from twin.servo import residual
+
+        twin.arm.set_servo(residual(load_params(args.robot_params)))  # on top of the twin's own servos
+    if args.rtde_log is not None:
+        check_writable(args.rtde_log, ".csv", what="--rtde-log")
     tcp_offset = _twin_tcp_offset(twin)
     tracking = Tracking(pose_to_T(np.array(tcp_offset)))
     envelope = SafetyEnvelope(max_tcp_speed=args.max_tcp_speed) if args.max_tcp_speed > 0 else None
@@ -179,7 +191,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--max-tcp-speed must be > 0 m/s, got {args.max_tcp_speed}")
     ur = URArm(URArmConfig(host=args.robot, tcp_offset=tcp_offset, connect_timeout_s=args.timeout,
                            position_tol=0.005, joint_tol=0.01), envelope=envelope, dry_run=args.dry_run,
-               dry_run_q0=twin.arm.actual_q())
+               dry_run_q0=twin.arm.actual_q(), planner=TwinPlanner.from_rig(twin))
     recorder = None
     log = None
     try:
@@ -191,6 +203,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"robot {args.robot}: RTDE setup failed (protocol version mismatch or unsupported "
                              f"controller): {' '.join(str(exc).split())[:200]}") from None
         cleanup.append(ur)
+        if args.rtde_log is not None and not args.dry_run:
+            ur.start_recording(args.rtde_log)
         if args.dry_run:
             grip: Any = _EchoGripper(twin)
         else:
@@ -238,6 +252,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out["tracking"] = report
     out["dry_run"] = bool(args.dry_run)
     out["planned_motions"] = len(ur.planned)
+    out["planned"] = [{"kind": m.kind, "target": [round(v, 6) for v in m.target],
+                       "q_end": [round(v, 6) for v in m.q_end], "duration_s": round(m.duration_s, 4),
+                       "controller_ik_diff_rad": m.controller_ik_diff} for m in ur.planned]
+    diffs = [m.controller_ik_diff for m in ur.planned if m.controller_ik_diff is not None]
+    out["controller_ik_max_diff_rad"] = max(diffs) if diffs else None
     if rrd is not None:
         out["rrd"] = str(rrd)
     if not args.json:

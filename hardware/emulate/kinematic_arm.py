@@ -15,6 +15,12 @@ does when nothing gets in the way:
 * ``stop``: decelerates along the current path at ``stop_decel`` (path units/s²) and returns
   `MotionFailure.STOPPED` from the interrupted motion.
 
+Servo (``servo``, `ServoParams`; default ideal): the trajectory above is the controller's
+*target* ``q_t``; the joints follow it through a command latency ``L`` (s) and a first-order
+position servo per joint of bandwidth ``ω_j = 2π f_j`` (rad/s): ``q̇_a = ω (q_t(t − L) − q_a)``,
+integrated exactly per tick. A motion ends when the target has arrived and the joints are within
+``SETTLE_TOL`` of it (or ``SETTLE_MAX_S`` later). Known truth for `hardware.identify`.
+
 Time runs at ``time_scale`` × wall clock (1.0: real time). State reads are lock-free (each
 tick swaps in a new array); pass the controller's ``lock`` to serialise writes with its reads.
 The TCP is the flange composed with ``tcp_offset`` (UR pose, flange frame).
@@ -40,12 +46,14 @@ from twin.interface import (
     MotionResult,
     check_contact_force,
 )
+from twin.servo import ServoParams as ServoParams  # re-exported: the emulator's injected truth
 from twin.transforms import T_to_pose, matrix_to_rotvec, pose_to_T, rotvec_to_matrix
 from twin.ur_kinematics import JOINT_LOWER, JOINT_UPPER, fk_dh_frames
 
 HOME_Q: FloatArray = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
 IK_POS_TOL = 1e-6  # m
 IK_ROT_TOL = 1e-5  # rad
+SETTLE_TOL, SETTLE_MAX_S = 1e-5, 2.0  # rad, s: the servo's convergence at the end of a motion
 
 
 def trapezoid(distance: float, v: float, a: float) -> tuple[float, Callable[[float], float]]:
@@ -112,6 +120,7 @@ class KinematicArmEmulator:
         tick_s: float = 0.002,
         time_scale: float = 1.0,
         stop_decel: float = 4.0,
+        servo: ServoParams | None = None,
     ) -> None:
         if tick_s <= 0.0 or time_scale <= 0.0 or stop_decel <= 0.0:
             raise UsageError("tick_s, time_scale and stop_decel must be positive")
@@ -119,6 +128,10 @@ class KinematicArmEmulator:
         if self._q.shape != (6,):
             raise UsageError(f"q0 must be 6 joint angles (rad), got shape {self._q.shape}")
         self._qd = np.zeros(6)
+        self._qt = self._q.copy()  # the trajectory generator's target (= actual when ideal)
+        self.servo = servo or ServoParams()
+        self._history: list[tuple[float, FloatArray]] = []  # (motion clock s, target) for the latency
+        self._clock = self._t_change = 0.0  # s: motion clock, when the target last changed
         self._lock = lock or threading.RLock()
         self.tick_s, self.time_scale, self.stop_decel = tick_s, time_scale, stop_decel
         self.T_flange_tcp = np.eye(4)
@@ -130,6 +143,10 @@ class KinematicArmEmulator:
 
     def actual_qd(self) -> FloatArray:
         return self._qd.copy()
+
+    def target_q(self) -> FloatArray:
+        """The trajectory generator's joint target (rad), RTDE's ``target_q``."""
+        return self._qt.copy()
 
     def actual_tcp_pose(self) -> FloatArray:
         return T_to_pose(fk_dh_frames(self._q)[6] @ self.T_flange_tcp)
@@ -153,7 +170,7 @@ class KinematicArmEmulator:
             raise UsageError(f"move_j target must be 6 finite joint angles (rad), got {q!r}")
         if np.any(q1 < JOINT_LOWER) or np.any(q1 > JOINT_UPPER):
             return MotionResult.failed(MotionFailure.JOINT_LIMIT, f"target {q1} beyond limits")
-        q0 = self._q.copy()
+        q0 = self._qt.copy()
         delta = q1 - q0
         span = float(np.max(np.abs(delta)))
         total, x = trapezoid(span, speed, accel)
@@ -166,12 +183,12 @@ class KinematicArmEmulator:
         accel: float = DEFAULT_TOOL_ACCEL,
     ) -> MotionResult:
         T1 = pose_to_T(pose)
-        T0 = fk_dh_frames(self._q)[6] @ self.T_flange_tcp
+        T0 = fk_dh_frames(self._qt)[6] @ self.T_flange_tcp
         dp = T1[:3, 3] - T0[:3, 3]
         r01 = matrix_to_rotvec(T0[:3, :3].T @ T1[:3, :3])
         length = float(np.linalg.norm(dp)) or float(np.linalg.norm(r01))
         total, x = trapezoid(length, speed, accel)
-        seed = [self._q.copy()]
+        seed = [self._qt.copy()]
 
         def at(s: float) -> FloatArray | None:
             f = s / length if length else 1.0
@@ -183,7 +200,7 @@ class KinematicArmEmulator:
                 seed[0] = q
             return q
 
-        if self.solve_ik(T1, self._q) is None:
+        if self.solve_ik(T1, self._qt) is None:
             return MotionResult.failed(MotionFailure.UNREACHABLE, f"no IK solution for {pose}")
         return self._run(total, x, length, at)
 
@@ -221,17 +238,55 @@ class KinematicArmEmulator:
                 sd = (s_new - s) / dt if dt > 0 else 0.0
             q = q_of_s(s_new)
             if q is None:
-                self._set(self._q, np.zeros(6))
+                self._servo(self._qt, dt, rest=True)
                 return MotionResult.failed(MotionFailure.UNREACHABLE, "IK lost the path", t)
-            self._set(q, (q - self._q) / dt if dt > 0 else np.zeros(6))
+            self._servo(q, dt)
             s = s_new
             if stopping and sd <= 0.0:
-                self._set(self._q, np.zeros(6))
+                self._settle(t)
                 return MotionResult.failed(MotionFailure.STOPPED, "stopped", t)
             if not stopping and t >= total:
-                self._set(self._q, np.zeros(6))
-                return MotionResult.success(t)
+                return MotionResult.success(self._settle(t))
 
-    def _set(self, q: FloatArray, qd: FloatArray) -> None:
+    def _settle(self, t: float) -> float:
+        """Hold the target until the servo has converged on it; returns the motion time (s)."""
+        t_end, t0 = t + SETTLE_MAX_S, time.perf_counter() - t / self.time_scale
+        while self.servo.bandwidth_hz is not None and t < t_end:
+            if float(np.max(np.abs(self._q - self._qt))) < SETTLE_TOL and not self._latency_pending():
+                break
+            time.sleep(self.tick_s / self.time_scale)
+            t_now = (time.perf_counter() - t0) * self.time_scale
+            self._servo(self._qt, t_now - t)
+            t = t_now
+        self._servo(self._qt, 0.0, rest=True)
+        return t
+
+    def _latency_pending(self) -> bool:
+        return self._clock - self._t_change < self.servo.latency_s + self.tick_s
+
+    def _servo(self, q_target: FloatArray, dt: float, rest: bool = False) -> None:
+        """Advance the target to ``q_target`` and the joints by ``dt`` s of the servo model."""
+        sp = self.servo
+        qt = np.array(q_target, dtype=np.float64)
+        if sp.bandwidth_hz is None:  # ideal: the joints are the target
+            self._set(qt, np.zeros(6) if rest or dt <= 0 else (qt - self._q) / dt, qt)
+            return
+        self._clock += max(dt, 0.0)
+        if not np.array_equal(qt, self._qt):
+            self._t_change = self._clock
+        self._history.append((self._clock, qt))
+        t_cmd = self._clock - sp.latency_s
+        while len(self._history) > 2 and self._history[1][0] <= t_cmd:
+            self._history.pop(0)
+        (ta, qa), (tb, qb) = self._history[0], self._history[min(1, len(self._history) - 1)]
+        w = 0.0 if tb <= ta else min(max((t_cmd - ta) / (tb - ta), 0.0), 1.0)
+        q_cmd = qa if t_cmd <= ta else (1 - w) * qa + w * qb
+        alpha = 1.0 - np.exp(-2.0 * np.pi * np.asarray(sp.bandwidth_hz) * max(dt, 0.0))
+        q = self._q + alpha * (q_cmd - self._q)
+        self._set(q, np.zeros(6) if rest or dt <= 0 else (q - self._q) / dt, qt)
+
+    def _set(self, q: FloatArray, qd: FloatArray, qt: FloatArray | None = None) -> None:
         with self._lock:
             self._q, self._qd = np.array(q), np.array(qd)
+            if qt is not None:
+                self._qt = np.array(qt)

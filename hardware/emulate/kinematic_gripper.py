@@ -155,7 +155,8 @@ class KinematicGripperEmulator:
         self._advance()
         det = (*self._det, int(ObjectDetection.AT_REQUEST))
         if not self._go or self._imc != 3:
-            motion = MotionStatus.MOVING  # gSTA is only meaningful with gGTO = 1
+            motion = MotionStatus.MOVING  # gSTA and gDTx are only meaningful with gGTO = 1: 0
+            det = (0, 0, 0, 0)
         elif any(d == ObjectDetection.MOVING for d in self._det):
             motion = MotionStatus.MOVING
         elif all(d == ObjectDetection.AT_REQUEST for d in self._det):

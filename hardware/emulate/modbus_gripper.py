@@ -21,6 +21,10 @@ backend's non-blocking calls and under ``lock`` (shared with whoever steps the p
 Per-finger requests (rICF/rICS), rGLV and rATR are decoded but not forwarded (the `Gripper`
 protocol has one position for all fingers).
 
+Status bytes follow the manual exactly (`manual_status`): without rGTO the motion and
+object-status bits read 0, so a client written from the manual's example sees 0x11 -> 0x31 on
+activation and 0x39 -> 0xF9 (or 0xB9) on a go-to.
+
 Fault injection: `inject_fault` (gFLT reported until a reset), `drop_connections` (close the
 client sockets), `set_offline` (stop listening: connects are refused), `stall_activation`
 (activation requests are swallowed: gACT = 1, gIMC = 1 forever).
@@ -51,6 +55,19 @@ from twin.errors import UsageError
 from twin.interface import Gripper, GripperMode, GripperStatus, MotionStatus
 
 log = logging.getLogger(__name__)
+
+
+def manual_status(st: GripperStatus) -> GripperStatus:
+    """The status image as the 3-Finger manual's register tables and Modbus TCP example show it:
+    gSTA (motion) and the object-status bytes gDTA/B/C/S are only meaningful with gGTO = 1, and
+    the device reports them as 0 otherwise (activating 0x11 0x00, activated 0x31 0x00; with a
+    go-to 0x39 0xC0 while moving, 0xF9 0xFF at the request, 0xB9 0xEA when all fingers stopped on
+    an object while closing). Applied to every backend's status before it is encoded."""
+    if st.go_to and st.activated and st.init_status == 3:
+        return st
+    return replace(st, motion=MotionStatus.MOVING, detection=(0, 0, 0, 0))
+
+
 FC_READ_INPUT, FC_WRITE_SINGLE, FC_WRITE_MULTIPLE = 4, 6, 16
 
 
@@ -222,6 +239,7 @@ class ModbusGripperServer:
             ]
             self._req_regs = image
             self._forward(decode_request(image))
+            self._refresh()  # the next read shows the request's effect (no stale pre-write image)
 
     # -- request edges -> backend --------------------------------------------------------------
     def _guard(self, what: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
@@ -310,4 +328,4 @@ class ModbusGripperServer:
         elif self._pending is not None and not fault:
             busy = st.init_status == 1 or self._stalled
             fault = FaultCode.ACTIVATION_DELAYED if busy else FaultCode.MODE_CHANGE_DELAYED
-        self._status_regs = encode_status(replace(st, fault=int(fault)))
+        self._status_regs = encode_status(manual_status(replace(st, fault=int(fault))))

@@ -48,6 +48,7 @@ READY, DONE = 1, 2
 MOVEJ, MOVEJ_IK, MOVEL, MOVEL_FK = 1, 2, 3, 4
 STOPL, STOPJ, STOP_SCRIPT = 33, 34, 255
 ZERO_FTSENSOR = 8
+GET_IK_ARGS = 30
 NO_OPS = {17, 20, 21, 35}  # set_payload, force damping/gain, set_watchdog
 _OFFSET = re.compile(r"global reg_offset_(int|float)\s*=\s*(?:#[^\n]*\n)?\s*(\d+)")
 
@@ -153,6 +154,8 @@ class ControlScript:
             self.c.set_tcp(self._in_float(0, 6))
         elif cmd == 31:  # protective_stop
             self.c.protective_stop()
+        elif cmd == GET_IK_ARGS:  # get_inverse_kin(x, qnear, max errors): the controller's own DH IK
+            self._out_floats(0, self._inverse_kin(self._in_float(0, 6), self._in_float(6, 6)))
         elif cmd == 40:  # get_tcp_offset
             self._out_floats(0, T_to_pose(self.c.T_flange_tcp))
         elif cmd in (43, 44):  # get_forward_kin (default / q, tcp)
@@ -165,6 +168,16 @@ class ControlScript:
             raise ProgramError(f"emulator: control script command {cmd} is not emulated")
         self._out_int(0, DONE)
         return True
+
+    def _inverse_kin(self, pose: np.ndarray, qnear: np.ndarray) -> np.ndarray:
+        """The controller's IK: DH + damped least squares (`ik_dls`) from ``qnear``; a runtime
+        error (the program ends) when there is no solution, as on the controller."""
+        from hardware.emulate.kinematic_arm import ik_dls
+
+        q = ik_dls(pose_to_T(pose), qnear, self.c.T_flange_tcp)
+        if q is None:
+            raise ProgramError(f"get_inverse_kin: no solution for p{pose.tolist()}")
+        return q
 
     def _fk(self, cmd: int) -> np.ndarray:
         if cmd == 43:

@@ -191,6 +191,8 @@ class URControllerEmulator:
             pose = np.asarray(self.arm.actual_tcp_pose(), dtype=np.float64)
             qd_fn = getattr(self.arm, "actual_qd", None)
             qd = np.asarray(qd_fn(), dtype=np.float64) if qd_fn else None
+            tq_fn = getattr(self.arm, "target_q", None)  # the trajectory target, when the arm has a servo
+            qt = np.asarray(tq_fn(), dtype=np.float64) if tq_fn else q
             f_fn = getattr(self.arm, "actual_tcp_force", None)
             wrench = np.asarray(f_fn(), dtype=np.float64) if f_fn else np.zeros(6)
         prev = self._snapshot
@@ -208,7 +210,7 @@ class URControllerEmulator:
             safety_bits |= 1 << 2 | 1 << 10  # IS_PROTECTIVE_STOPPED, STOPPED_DUE_TO_SAFETY
         ql, pl, qdl, sl = q.tolist(), pose.tolist(), qd.tolist(), tcp_speed.tolist()
         self._snapshot = {
-            "timestamp": now, "actual_q": ql, "target_q": ql, "actual_qd": qdl, "target_qd": qdl,
+            "timestamp": now, "actual_q": ql, "target_q": qt.tolist(), "actual_qd": qdl, "target_qd": qdl,
             "actual_TCP_pose": pl, "target_TCP_pose": pl, "actual_TCP_speed": sl,
             "target_TCP_speed": sl, "robot_mode": int(self.robot_mode),
             "safety_mode": int(self.safety_mode), "safety_status": int(self.safety_mode),

@@ -108,6 +108,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+def _rho(v: float) -> str:
+    """ρ to two decimals; "–" where it is undefined (every true cost tied)."""
+    return "–" if v != v else f"{v:.2f}"
+
+
 def markdown(results: list[dict[str, Any]]) -> str:
     """The README table: a row per (critic, judged mode), Spearman ρ / ρ with 1 cm ties / share of
     scenes whose best object is among the three truly cheapest, per scenario."""
@@ -119,7 +124,7 @@ def markdown(results: list[dict[str, Any]]) -> str:
         cells = []
         for s in scen:
             r = by.get(s)
-            cells.append("–" if r is None else f"{r['spearman_mean']:.2f} / {r['spearman_ties_mean']:.2f} / "
+            cells.append("–" if r is None else f"{_rho(r['spearman_mean'])} / {_rho(r['spearman_ties_mean'])} / "
                          f"{r['best_in_top3']:.0%}")
         lines.append(f"| `{Path(res['weights']).name}` | {res.get('features', 'paper')} | {res['judged_mode']} | "
                      + " | ".join(cells) + " |")

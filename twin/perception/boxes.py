@@ -55,6 +55,7 @@ class BoxFitParams:
     extent_prior: tuple[float, float] | None = (0.07, 0.09)
     split_extent: float | None = 0.115
     min_cap_points: int = 30
+    duplicate_m: float | None = 0.045  # < half the smallest cuboid side (70 mm)
 
 
 def _adjacent_pairs(labels: IntArray, reach: int = 2) -> list[tuple[int, int]]:
@@ -141,8 +142,9 @@ def fit_boxes(points: FloatArray, scene_points: FloatArray, rays: FloatArray, or
                 rect = grow_hidden(rect, lo, (lo + hi) / 2)
             box, aabb = _box(rect, plane, s_h, h_side, params)
             cands.append((box.pos, box, aabb, np.concatenate([m, *[members[s] for s in sides]])))
-    order_k = sorted(range(len(cands)), key=lambda k: (round(float(cands[k][0][0]), 4),
-                                                       round(float(cands[k][0][1]), 4)))
+    keep = _unique(cands, params.duplicate_m)
+    order_k = sorted(keep, key=lambda k: (round(float(cands[k][0][0]), 4),
+                                          round(float(cands[k][0][1]), 4)))
     obj = np.full(h_grid * w_grid, -1, dtype=np.int64)
     boxes, aabbs = [], []
     for new, k in enumerate(order_k):
@@ -152,6 +154,19 @@ def fit_boxes(points: FloatArray, scene_points: FloatArray, rays: FloatArray, or
         aabbs.append(aabb)
         obj[idx] = new
     return boxes, aabbs, obj.reshape(h_grid, w_grid)
+
+
+def _unique(cands: list[tuple[FloatArray, Box, Box, IntArray]], dist: float | None) -> list[int]:
+    """Indices of the candidates left after dropping duplicates: a box tilted so that two of its
+    faces pass as caps yields two candidates with nearly the same centre; the one with more
+    points (cap and sides) stays. ``None`` keeps all."""
+    if dist is None:
+        return list(range(len(cands)))
+    kept: list[int] = []
+    for k in sorted(range(len(cands)), key=lambda k: -len(cands[k][3])):
+        if all(np.linalg.norm(cands[k][0] - cands[j][0]) >= dist for j in kept):
+            kept.append(k)
+    return kept
 
 
 def _split(p: FloatArray, rect: Rect, split_extent: float | None) -> list[FloatArray | None]:

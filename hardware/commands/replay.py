@@ -1,0 +1,56 @@
+"""`clutternav replay`: a recorded run's joints replayed through the twin's servo model; fit it.
+
+Input: ur_rtde's own file recording (`RTDEReceiveInterface.startFileRecording` with
+``timestamp``, ``target_q``, ``actual_q``). Report (rad): the tracking error of the nominal twin
+(which follows its target exactly) per joint and per motion, the fitted command latency (s) and
+per-joint servo bandwidth (Hz) (`hardware.identify.fit`), and the error of the replay with the
+fitted model. ``--robot-params`` writes the fitted parameters (`hardware.identify.write_params`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """Replay a ur_rtde recording through the twin's servo model and fit latency and bandwidth."""
+    from twin import args as types
+
+    p.add_argument("log", type=types.non_empty, help="ur_rtde CSV recording (timestamp, target_q, actual_q)")
+    p.add_argument("--robot-params", type=types.non_empty, default=None,
+                   help="write the fitted servo parameters here (.json)")
+    p.add_argument("--json", action="store_true")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from pathlib import Path
+
+    from hardware.identify import fit, read_rtde_csv, simulate, tracking_rms, write_params
+    from twin.errors import UsageError
+    from twin.io import check_writable
+
+    if Path(args.log).suffix == ".rrd":
+        raise UsageError("replay reads ur_rtde CSV recordings; replaying a .rrd is not supported yet")
+    if args.robot_params is not None:
+        check_writable(args.robot_params, ".json", what="--robot-params")
+    log = read_rtde_csv(args.log)
+    before = tracking_rms(log, simulate(log, None))
+    params = fit(log)
+    after = tracking_rms(log, simulate(log, params))
+    out: dict[str, Any] = {
+        "log": str(args.log), "samples": len(log.t), "duration_s": round(float(log.t[-1]), 4),
+        "before": before, "fitted": {"latency_s": params.latency_s, "bandwidth_hz": list(params.bandwidth_hz or ())},
+        "after": after, "model": "first-order position servo per joint + command latency",
+    }
+    if args.robot_params is not None:
+        summary = {"before_rms_rad": before["rms_rad"], "after_rms_rad": after["rms_rad"]}
+        write_params(args.robot_params, params, summary)
+        out["robot_params"] = str(args.robot_params)
+    if not args.json:
+        f = out["fitted"]
+        print(f"{out['samples']} samples, {out['duration_s']} s")
+        bw = " ".join(f"{v:.2f}" for v in f["bandwidth_hz"])
+        print(f"latency {f['latency_s'] * 1000:.1f} ms; bandwidth (Hz) {bw}")
+        print(f"joint RMS before {before['rms_rad'] * 1000:.3f} mrad, after {after['rms_rad'] * 1000:.3f} mrad")
+    return out
