@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -85,9 +84,8 @@ def save_calibration(path: str | os.PathLike[str], T_base_cam: Any, camera_seria
     T = validate_transform(T_base_cam)
     p = Path(path)
     blob = {"format": FORMAT, "T_base_cam": T.tolist(), "camera_serial": camera_serial, "note": note}
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        json.dump(blob, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, p)
+    from twin.io import atomic_path  # temp file beside, the umask's mode, renamed when complete
+
+    with atomic_path(p) as tmp:
+        tmp.write_text(json.dumps(blob, indent=2) + "\n", encoding="utf-8")
     return p

@@ -67,7 +67,7 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
     if steps < 1 or checkpoint_every < 1:
         raise UsageError(f"steps and checkpoint_every must be >= 1, got {steps}, {checkpoint_every}")
     torch.set_num_threads(torch_threads)
-    t0 = time.perf_counter()
+    t0, commit = time.perf_counter(), code_commit()  # the code this run starts from
     log_dir = Path(log_dir)
     ckpt_dir = log_dir / "checkpoints"
     ckpt_dir.mkdir(parents=True, exist_ok=True)
@@ -110,7 +110,7 @@ def train_her(env_fn: Callable[[], gym.Env], steps: int, seed: int = 0, out: str
         "learning_rate": learning_rate, "ent_coef": ent_coef, "learning_starts": learning_starts,
         "n_sampled_goal": n_sampled_goal,
         "disturbance_weight": float(vec.get_attr("disturbance_weight", indices=[0])[0]),
-        "wall_time_s": round(time.perf_counter() - t0, 1), "torch_threads": torch_threads, "commit": code_commit(),
+        "wall_time_s": round(time.perf_counter() - t0, 1), "torch_threads": torch_threads, "commit": commit,
         "train_success_rate_last_episodes": round(float(np.mean(success)), 3) if success else None,
     }
     vec.close()

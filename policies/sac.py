@@ -258,7 +258,7 @@ def train(
     networks from a critic file (e.g. fine-tuning the deletion critic on physical removals)."""
     if steps < 1 or checkpoint_every < 1:
         raise UsageError(f"steps and checkpoint_every must be >= 1, got {steps}, {checkpoint_every}")
-    t0 = time.perf_counter()
+    t0, commit = time.perf_counter(), code_commit()  # the code this run starts from
     torch.set_num_threads(torch_threads)
     log_dir = Path(log_dir)
     ckpt_dir = log_dir / "checkpoints"
@@ -307,7 +307,7 @@ def train(
         gamma=float(model.gamma), steps=int(model.num_timesteps),
         extra={"n_envs": n_envs, "tau_softmax": tau_softmax, "batch_size": batch_size, "backend": backend,
                "wall_time_s": round(time.perf_counter() - t0, 1), "resumed_from": str(resume_from or ""),
-               "init_critic": str(init_critic or ""), "commit": code_commit()},
+               "init_critic": str(init_critic or ""), "commit": commit},
     )
     vec.close()
     return save_critic(out, critic, meta)
