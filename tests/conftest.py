@@ -25,3 +25,14 @@ def scenario_factory():
         return _CACHE[key]
 
     return get
+
+
+@pytest.fixture
+def strict_rerun():
+    """Make Rerun raise on malformed data instead of only warning (the recording tests use it)."""
+    import rerun as rr
+
+    before = rr.strict_mode()
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(before)

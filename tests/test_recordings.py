@@ -27,13 +27,7 @@ from twin.viz.decision_log import CHART_PATHS, ramp
 from twin.viz.framing import EYE_POSITION, LOOK_TARGET
 from twin.viz.readback import read_blueprint
 
-
-@pytest.fixture(autouse=True)
-def strict_rerun() -> object:
-    before = rr.strict_mode()
-    rr.set_strict_mode(True)
-    yield
-    rr.set_strict_mode(before)
+pytestmark = pytest.mark.usefixtures("strict_rerun")  # tests/conftest.py
 
 
 def spatial_positions(path: Path) -> np.ndarray:

@@ -8,7 +8,6 @@ from types import SimpleNamespace
 import mujoco
 import numpy as np
 import pytest
-import rerun as rr
 from rerun.chunk import RrdReader
 
 from twin.errors import UsageError
@@ -68,13 +67,7 @@ MJCF = """
 """
 
 
-@pytest.fixture(autouse=True)
-def strict_rerun() -> object:
-    """Make Rerun raise on malformed data instead of only warning."""
-    before = rr.strict_mode()
-    rr.set_strict_mode(True)
-    yield
-    rr.set_strict_mode(before)
+pytestmark = pytest.mark.usefixtures("strict_rerun")  # tests/conftest.py
 
 
 @pytest.fixture
