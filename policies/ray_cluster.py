@@ -72,6 +72,9 @@ def connect(address: str | None, num_cpus: int, connect_timeout_s: float = 10.0)
         check_reachable(address, connect_timeout_s)
     else:
         os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # loopback only
+        # Ray starts its workers at niceness 15; on one busy machine the embedded instance's trials
+        # would then crawl behind any other work, where the local backend's processes do not
+        os.environ.setdefault("RAY_worker_niceness", "0")
     ray = import_ray()
     kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
     if address:

@@ -21,6 +21,7 @@ from policies.evaluation import EvalConfig, run_all
 from twin.cli import main
 
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # Ray on 127.0.0.1 only (FACTS.md)
+os.environ.setdefault("RAY_worker_niceness", "0")  # workers at the test's priority, not Ray's 15 (busy machines)
 ray = pytest.importorskip("ray")
 VOLATILE = {"wall_time_s", "starts", "traceback"}  # machine timing, and who ran it
 
