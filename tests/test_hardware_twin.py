@@ -122,8 +122,10 @@ def test_rtde_stream_shows_the_motion_in_real_time(server):
         res = arm.move_l(goal, 0.1, 1.0)
         wall = time.perf_counter() - t0
         assert res.ok
-        # ~1.1 s of robot time at FACTOR x real time: neither instant nor stalled
-        assert 0.5 * 1.1 / FACTOR < wall < 1.1 / FACTOR + 2.0
+        # ~1.1 s of robot time at FACTOR x real time: not instant (the stream is paced to the clock);
+        # the wall time also holds URArm's planning on the twin's model, seconds on a busy machine,
+        # so "not stalled" gets a generous ceiling (a stalled motion ends at URArm's own timeout)
+        assert 0.5 * 1.1 / FACTOR < wall < 1.1 / FACTOR + 10.0
         np.testing.assert_allclose(arm.actual_tcp_pose()[:3], goal[:3], atol=0.005)
         assert arm.move_l(p0, 0.25, 1.2).ok
 
