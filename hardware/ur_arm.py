@@ -330,8 +330,9 @@ class URArm:
         motion = self._plan(kind, p1, speed, accel, duration, plan.q[-1])
         if not self.dry_run and not self.link_lost and self._link_alive():  # never block on a dead link
             try:
-                q_ctrl = np.asarray(self._control().getInverseKinematics(list(p1), list(plan.q[-1])))
-                motion.controller_ik_diff = float(np.max(np.abs(q_ctrl - plan.q[-1])))
+                q_ctrl = np.asarray(self._control().getInverseKinematics(list(p1), list(plan.q[-1])), float)
+                if q_ctrl.shape == (6,):  # an empty answer (controller stopped, script not running): no check
+                    motion.controller_ik_diff = float(np.max(np.abs(q_ctrl - plan.q[-1])))
             except RuntimeError as exc:  # the controller found no solution: reported, not fatal
                 log.warning("URArm: controller IK cross-check failed for %s: %s", kind, exc)
         return motion
