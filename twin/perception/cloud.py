@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from twin.camera import CameraModel
 from twin.errors import UsageError
-from twin.perception.deproject import known_table_plane
+from twin.perception.deproject import known_table_plane, table_candidates
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -113,9 +113,7 @@ def table_plane(points: FloatArray, table_z: float, band: float = 0.03, tol: flo
                 max_tilt_deg: float = 10.0, iterations: int = 200, min_inliers: int = 200,
                 seed: int = 0) -> FloatArray:
     """Plane (nx, ny, nz, d), normal up, of the table seen among ``points`` (..., 3)."""
-    p = points.reshape(-1, 3)
-    with np.errstate(invalid="ignore"):
-        cand = p[np.abs(p[:, 2] - table_z) < band]
+    cand = table_candidates(points, table_z, band)
     nominal = known_table_plane(table_z)
     if len(cand) < min_inliers:
         return nominal

@@ -93,9 +93,7 @@ def fit_table_plane(points: FloatArray, table_z: float, band: float = 0.03,
     seed 0).
     """
     rng = rng if rng is not None else np.random.default_rng(0)
-    p = points.reshape(-1, 3)
-    with np.errstate(invalid="ignore"):
-        cand = p[np.abs(p[:, 2] - table_z) < band]
+    cand = table_candidates(points, table_z, band)
     nominal = known_table_plane(table_z)
     if len(cand) < min_inliers:
         return nominal
@@ -120,3 +118,10 @@ def fit_table_plane(points: FloatArray, table_z: float, band: float = 0.03,
     normal = np.linalg.svd(inl - centre, full_matrices=False)[2][-1]
     normal = normal if normal[2] > 0 else -normal
     return np.array([*normal, -float(normal @ centre)])
+
+
+def table_candidates(points: FloatArray, table_z: float, band: float) -> FloatArray:
+    """The points (N, 3) within ``band`` (m) of the nominal table height: where a plane fit looks."""
+    p = points.reshape(-1, 3)
+    with np.errstate(invalid="ignore"):
+        return p[np.abs(p[:, 2] - table_z) < band]
