@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
+from hardware.drivers.robotiq3f import Robotiq3F, Robotiq3FConfig
+from hardware.drivers.robotiq_registers import RobotiqRequest, encode_request
 from hardware.emulate.kinematic_gripper import KinematicGripperConfig, KinematicGripperEmulator
 from hardware.emulate.modbus_gripper import ModbusGripperServer
-from hardware.robotiq3f import Robotiq3F, Robotiq3FConfig
-from hardware.robotiq_registers import RobotiqRequest, encode_request
 
 
 def _free_port() -> int:

@@ -1,4 +1,4 @@
-"""Benchmark the hardware path against the twin served as hardware (`hardware.twin_server`).
+"""Benchmark the hardware path against the twin served as hardware (`hardware.emulate.twin_server`).
 
 Measures, with the real ur_rtde and pymodbus clients on loopback:
 * moveL round trip through `URArm.move_l` on the twin's arm: a 1 cm line at 0.1 m/s (UR
@@ -46,11 +46,11 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from hardware.robotiq3f import Robotiq3F, Robotiq3FConfig
-    from hardware.twin_server import TwinServerConfig, TwinServerProcess
-    from hardware.ur_arm import URArm, URArmConfig
+    from hardware.drivers.robotiq3f import Robotiq3F, Robotiq3FConfig
+    from hardware.drivers.ur_arm import URArm, URArmConfig
+    from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
     from twin.cli import main as cli
-    from twin.interface import MotionStatus
+    from twin.robot.interface import MotionStatus
 
     modbus, state = _port(), _port()
     cfg = TwinServerConfig("pyramid", 0, host=args.host, modbus_port=modbus, state_port=state,

@@ -28,13 +28,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 
-from twin.camera import DepthNoise, render
-from twin.features import build_state
 from twin.perception import PerceptionParams, perceive
+from twin.perception.camera import DepthNoise, render
 from twin.perception.cloud import warm_up
 from twin.perception.evaluate import evaluate, visibility
 from twin.perception.target import find_target
-from twin.scenarios import make_scenario
+from twin.rl.features import build_state
+from twin.sim.scenarios import make_scenario
 
 STAGES = ("render", "cloud", "normals", "segment", "boxes", "features", "total")
 

@@ -62,7 +62,7 @@ def bench_memory() -> dict[str, Any]:
 def bench_train(steps: int) -> dict[str, Any]:
     from policies.ray_cluster import connect
     from policies.sac import train
-    from twin.env import RemovalEnv
+    from twin.rl.env import RemovalEnv
 
     env_fn = functools.partial(RemovalEnv, mode="delete", scenarios=("stack",), max_steps=10)
     out: dict[str, Any] = {"steps": steps}

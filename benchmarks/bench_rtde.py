@@ -49,8 +49,8 @@ def _measure(args: argparse.Namespace) -> dict[str, object]:
     import rtde_control
     import rtde_receive
 
+    from hardware.drivers.ur_arm import URArm, URArmConfig
     from hardware.emulate.ur_controller import ControllerConfig, EmulatorProcess
-    from hardware.ur_arm import URArm, URArmConfig
 
     out: dict[str, object] = {"host": args.host, "requested_hz": 500.0}
     with EmulatorProcess(ControllerConfig(host=args.host)) as emu:

@@ -1,7 +1,7 @@
 """Does sleeping change what a removal measures? Same scenes, same removals, sleep on vs off.
 
 For each scenario and seed, every k-th object is deleted from a snapshot of the settled scene
-(``twin.removal.remove_delete``, which keeps the pile awake for the first 0.3 s) with MuJoCo's
+(``twin.skill.removal.remove_delete``, which keeps the pile awake for the first 0.3 s) with MuJoCo's
 sleeping enabled and disabled; prints the disturbance D and moved count O_d of both, their
 agreement, and the wall time of each. Usage: ``python benchmarks/bench_sleep.py [--json]``.
 """
@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from twin.removal import remove_delete
-from twin.scenarios import make_scenario
+from twin.sim.scenarios import make_scenario
+from twin.skill.removal import remove_delete
 
 
 def compare(name: str, seed: int, every: int) -> list[dict]:

@@ -1,7 +1,7 @@
 """The top object of fresh piles, removed physically: how often it comes out, and why not.
 
 For every seed of a range, the scenario (default: the 30-cuboid clutter) is built and settled,
-and its highest object is removed by the physical skill (`twin.rig.Rig.remove_top`, ground-truth
+and its highest object is removed by the physical skill (`twin.skill.rig.Rig.remove_top`, ground-truth
 boxes). Prints successes, failure reasons, the tilt of the object (degrees from level) and of
 the approach used, disturbance and wall time per seed, and the totals; ``--json`` for scripts.
 
@@ -21,9 +21,9 @@ from collections import Counter
 import numpy as np
 
 from twin.errors import UsageError
-from twin.predict import PredictParams
-from twin.rig import Rig
-from twin.transforms import quat_to_matrix
+from twin.geometry.transforms import quat_to_matrix
+from twin.skill.predict import PredictParams
+from twin.skill.rig import Rig
 
 
 def seed_range(text: str) -> list[int]:

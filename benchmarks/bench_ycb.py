@@ -18,9 +18,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from twin.rig import Rig
-from twin.scenarios import make_scenario
-from twin.ycb import ENV_DIR
+from twin.sim.scenarios import make_scenario
+from twin.sim.ycb import ENV_DIR
+from twin.skill.rig import Rig
 
 
 def main() -> None:

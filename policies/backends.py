@@ -1,9 +1,10 @@
 """Where evaluation trials run: local worker processes, or Ray tasks on a cluster.
 
-A trial is `policies.evaluation.run_task(task)`: scenario seed + policy → one episode record
-(it never raises; an error becomes a record). Both backends run the same function on the same
-tasks, so the same configuration gives the same records whichever runs it; they differ only in
-who calls it:
+A trial is a `Job`: ``init(cfg)`` prepares a worker process once (idempotent: it re-initialises
+only for a new configuration), ``run(task, attempt)`` turns one task into one record and never
+raises (an error becomes a record) — for evaluation `policies.evaluation.JOB`. Both backends run
+the same functions on the same tasks, so the same configuration gives the same records
+whichever runs it; they differ only in who calls it:
 
 * `LocalBackend` — a ``multiprocessing`` pool of ``workers`` processes (forkserver), or this
   process when ``workers == 1``;
@@ -30,21 +31,27 @@ OnResult = Callable[[dict[str, Any]], None]
 BACKENDS = ("local", "ray")
 
 
+@dataclass(frozen=True)
+class Job:
+    """The two module-level functions a backend calls in its workers (picklable by reference)."""
+
+    init: Callable[[Any], None]  # init(cfg): ready this process for cfg (no-op when it already is)
+    run: Callable[..., dict[str, Any]]  # run(task, attempt=1) -> record; never raises
+
+
 @dataclass
 class LocalBackend:
     workers: int = 1
 
-    def run(self, cfg: Any, todo: list[Any], on_result: OnResult) -> None:
-        from policies.evaluation import _init_worker, run_task
-
+    def run(self, job: Job, cfg: Any, todo: list[Any], on_result: OnResult) -> None:
         if self.workers <= 1:
-            _init_worker(cfg)
+            job.init(cfg)
             for t in todo:
-                on_result(run_task(t))
+                on_result(job.run(t))
             return
         ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
-        with ctx.Pool(self.workers, initializer=_init_worker, initargs=(cfg,)) as pool:
-            for r in pool.imap_unordered(run_task, todo, chunksize=1):
+        with ctx.Pool(self.workers, initializer=job.init, initargs=(cfg,)) as pool:
+            for r in pool.imap_unordered(job.run, todo, chunksize=1):
                 on_result(r)
 
 
@@ -59,15 +66,12 @@ class _Ledger:
         return self.starts[key]
 
 
-def _ray_trial(cfg: Any, task: Any, ledger: Any) -> dict[str, Any]:
+def _ray_trial(job: Job, cfg: Any, task: Any, ledger: Any) -> dict[str, Any]:
     import ray
 
-    from policies.evaluation import _WORKER, _init_worker, run_task
-
     attempt = ray.get(ledger.start.remote(f"{task.scenario}|{task.policy}|{task.trial}"))
-    if _WORKER.get("cfg") != cfg:
-        _init_worker(cfg)
-    return {**run_task(task, attempt=attempt), "starts": attempt}
+    job.init(cfg)
+    return {**job.run(task, attempt=attempt), "starts": attempt}
 
 
 @dataclass
@@ -77,14 +81,14 @@ class RayBackend:
     retries: int = 2
     connect_timeout_s: float = 10.0
 
-    def run(self, cfg: Any, todo: list[Any], on_result: OnResult) -> None:
+    def run(self, job: Job, cfg: Any, todo: list[Any], on_result: OnResult) -> None:
         if not todo:
             return
         with connect(self.address, self.workers, self.connect_timeout_s) as conn:
             ray = conn.ray
             ledger = ray.remote(num_cpus=0)(_Ledger).remote()
             trial = ray.remote(num_cpus=1, max_retries=self.retries, retry_exceptions=False)(_ray_trial)
-            refs = {trial.remote(cfg, t, ledger): t for t in todo}
+            refs = {trial.remote(job, cfg, t, ledger): t for t in todo}
             pending = list(refs)
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)

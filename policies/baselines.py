@@ -1,6 +1,10 @@
-"""Policies as plain callables sharing one signature with the ClutterNav planner.
+"""The policies' array core: plain callables sharing one signature with the ClutterNav planner.
 
-    policy(obs, target, boxes, feasible, rng) -> slot
+    slot_policy(obs, target, boxes, feasible, rng) -> slot
+
+A `SlotPolicy` is a pure function on arrays (testable without a scene); the episode runner calls
+the one policy type of the project, `twin.rl.episode.Policy` (an `Observation` in, a slot out),
+and `policies.registry.as_episode_policy` turns a `SlotPolicy` into one.
 
 ``obs``: padded state (n_max, F+1), last column the mask; ``target``: target slot; ``boxes``:
 `SlotBoxes` with per-slot centres ``pos`` (n_max, 3) in the base frame (m), full extents
@@ -31,7 +35,7 @@ from numpy.typing import NDArray
 from policies.critic import Critic
 from policies.planner import K_SAMPLES, LAMBDA_PER_M, PlannerDecision, check_inputs, plan
 from twin.errors import UsageError
-from twin.interface import Box
+from twin.geometry.box import Box
 
 FloatArray = NDArray[np.float64]
 
@@ -57,7 +61,9 @@ class SlotBoxes:
         return SlotBoxes(pos, size, yaw)
 
 
-class Policy(Protocol):
+class SlotPolicy(Protocol):
+    """See the module docstring: the array form every policy here implements."""
+
     def __call__(
         self,
         obs: NDArray[np.floating],

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from policies.backends import Job, LocalBackend
 from policies.stats import bootstrap_ci, paired_test
 
 # The paper's Tables I and II (100 trials each), for the side-by-side columns.
@@ -106,15 +107,15 @@ class EvalConfig:
     fault_kill_once: str = ""  # test hook "scenario|policy|trial": that trial's first start kills its process
 
     def skill(self) -> Any:
-        """The removal skill's parameters for physical episodes (`twin.skill.SkillParams`)."""
-        from twin.push import PushParams
-        from twin.skill import SkillParams
+        """The removal skill's parameters for physical episodes (`twin.skill.skill.SkillParams`)."""
+        from twin.skill.push import PushParams
+        from twin.skill.skill import SkillParams
 
         return SkillParams(contact_force=self.contact_force,
                            push=PushParams(length=self.push_length) if self.push else None)
 
     def predictor(self) -> Any:
-        from twin.predict import PredictParams
+        from twin.skill.predict import PredictParams
 
         return PredictParams(candidates=self.predict, mode=self.predict_mode) if self.predict > 0 else None
 
@@ -135,9 +136,13 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(cfg: EvalConfig) -> None:
+    """Ready this process for ``cfg`` (one torch thread, no env yet); a no-op when it already is."""
     import torch
 
+    if "cfg" in _WORKER and _WORKER["cfg"] == cfg:
+        return
     torch.set_num_threads(1)
+    _WORKER.clear()
     _WORKER["cfg"] = cfg
     _WORKER["env"] = None
 
@@ -154,8 +159,8 @@ def _critic(cfg: EvalConfig) -> Any:
 def run_task(task: Task, attempt: int = 1) -> dict[str, Any]:
     """One trial (in a worker). Never raises: errors become a record with ``error``."""
     from policies.registry import make_policy
-    from twin.env import RemovalEnv
-    from twin.episode import run_episode
+    from twin.rl.env import RemovalEnv
+    from twin.rl.episode import run_episode
 
     cfg: EvalConfig = _WORKER["cfg"]
     base = {"scenario": task.scenario, "policy": task.policy, "trial": task.trial, "scenario_seed": task.scenario_seed}
@@ -178,6 +183,9 @@ def run_task(task: Task, attempt: int = 1) -> dict[str, Any]:
         return {**base, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=3)}
 
 
+JOB = Job(_init_worker, run_task)  # what a backend runs in its workers
+
+
 def run_all(cfg: EvalConfig, workers: int, progress: bool = True, backend: Any = None,
             done: dict[Any, dict[str, Any]] | None = None,
             on_record: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
@@ -185,8 +193,6 @@ def run_all(cfg: EvalConfig, workers: int, progress: bool = True, backend: Any =
     (default: `LocalBackend` with ``workers``), handing each new record to ``on_record`` (the
     trial log) as it arrives; returns all records in task order."""
     from tqdm import tqdm
-
-    from policies.backends import LocalBackend
 
     done = dict(done or {})
     every = tasks(cfg)
@@ -201,7 +207,7 @@ def run_all(cfg: EvalConfig, workers: int, progress: bool = True, backend: Any =
         bar.update(1)
 
     try:
-        (backend or LocalBackend(workers)).run(cfg, todo, collect)
+        (backend or LocalBackend(workers)).run(JOB, cfg, todo, collect)
     finally:
         bar.close()
     key = {(t.scenario, t.policy, t.trial): i for i, t in enumerate(every)}

@@ -18,7 +18,7 @@ Networks (SB3 ``MultiInputPolicy`` on `policies.her_env.GoalRemovalEnv`'s Dict o
 
 Shipped weights: the actor only, ``torch.save({"format", "metadata", "state_dict"})`` in a ``.pt``
 (loaded with ``weights_only=True``) plus a ``.json`` sidecar with the training command, seed and
-numbers. `load_her_policy` acts on an `twin.observe.Observation` with the target's row as goal
+numbers. `load_her_policy` acts on an `twin.rl.observe.Observation` with the target's row as goal
 and never picks an invalid or infeasible slot.
 """
 
@@ -42,7 +42,7 @@ from policies.her_env import goal_reached
 from policies.sac import straight_through_onehot
 from twin.errors import UsageError
 from twin.io import atomic_path, write_json
-from twin.observe import Observation
+from twin.rl.observe import Observation
 
 FORMAT = "clutternav-sac-her/1"
 SHIPPED = Path(__file__).resolve().parent / "weights" / "sac_her_delete.pt"

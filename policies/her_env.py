@@ -1,6 +1,6 @@
 """Goal variant of `ClutterNav/Removal-v0` for SAC + hindsight experience replay (paper, Sec. III).
 
-A `gymnasium` GoalEnv-style environment around `twin.env.RemovalEnv` (same scenarios, modes,
+A `gymnasium` GoalEnv-style environment around `twin.rl.env.RemovalEnv` (same scenarios, modes,
 action and removal); only the observation and the reward change:
 
 * ``observation``: the padded state ``(N_max, F+1)`` with the mask last, as the base env.
@@ -33,8 +33,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from twin.env import RemovalEnv
 from twin.errors import UsageError
+from twin.rl.env import RemovalEnv
 
 GOAL_TOL = 1e-4  # max abs difference of two feature rows that are the same object's
 DISTURBANCE_WEIGHT = 0.2

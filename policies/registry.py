@@ -1,4 +1,4 @@
-"""Policies by name, as the episode runner's callables ``policy(observation, feasible, rng)``.
+"""Policies by name, as the episode runner's `twin.rl.episode.Policy` (observation, feasible, rng).
 
 ``clutternav`` (the planner), ``random``, ``conservative`` (argmax Q), ``geometric`` (occlusion
 heuristic), ``sac_her`` (goal-conditioned SAC+HER, shipped weights) and ``oracle`` (one-step
@@ -14,29 +14,37 @@ from typing import Any
 
 import numpy as np
 
-from policies.baselines import ClutterNavPolicy, ConservativePolicy, GeometricPolicy, RandomPolicy, SlotBoxes
+from policies.baselines import (
+    ClutterNavPolicy,
+    ConservativePolicy,
+    GeometricPolicy,
+    RandomPolicy,
+    SlotBoxes,
+    SlotPolicy,
+)
 from policies.critic import Critic
-from twin.env import RemovalEnv
 from twin.errors import UsageError
-from twin.observe import Observation
+from twin.rl.env import RemovalEnv
+from twin.rl.episode import Policy
+from twin.rl.observe import Observation
 
 
 @dataclass
 class NamedPolicy:
     name: str
-    fn: Callable[[Observation, np.ndarray, np.random.Generator], int]
+    fn: Policy
     info: Callable[[], dict[str, Any]] = field(default=lambda: {})
 
     def __call__(self, obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
         return self.fn(obs, feasible, rng)
 
 
-def _slot_policy(base: Any, n_max: int, feature_set: str | None = None
-                 ) -> Callable[[Observation, np.ndarray, np.random.Generator], int]:
+def as_episode_policy(base: SlotPolicy, n_max: int, feature_set: str | None = None
+                      ) -> Policy:
     """``base`` on the slot view of an observation; ``feature_set``: the columns a critic reads —
     rebuilt from the observed boxes when the observation carries another set."""
-    from twin.features import feature_names, state_from_boxes
-    from twin.physics import TABLE_TOP_Z
+    from twin.rl.features import feature_names, state_from_boxes
+    from twin.sim.physics import TABLE_TOP_Z
 
     def call(obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
         target = obs.target_slot if obs.target_slot is not None else int(np.flatnonzero(obs.valid)[0])
@@ -69,25 +77,26 @@ def _needs(critic: Critic | None, name: str) -> Critic:
 
 
 def _random(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
-    return NamedPolicy("random", _slot_policy(RandomPolicy(), env.n_max))
+    return NamedPolicy("random", as_episode_policy(RandomPolicy(), env.n_max))
 
 
 def _geometric(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
-    return NamedPolicy("geometric", _slot_policy(GeometricPolicy(), env.n_max))
+    return NamedPolicy("geometric", as_episode_policy(GeometricPolicy(), env.n_max))
 
 
 def _conservative(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
     q = _needs(critic, "conservative")
-    return NamedPolicy("conservative", _slot_policy(ConservativePolicy(q), env.n_max, q.feature_set))
+    return NamedPolicy("conservative", as_episode_policy(ConservativePolicy(q), env.n_max, q.feature_set))
 
 
 def _clutternav(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
     planner = ClutterNavPolicy(_needs(critic, "clutternav"))
-    return NamedPolicy("clutternav", _slot_policy(planner, env.n_max, planner.critic.feature_set), _decision(planner))
+    fn = as_episode_policy(planner, env.n_max, planner.critic.feature_set)
+    return NamedPolicy("clutternav", fn, _decision(planner))
 
 
 def _oracle(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
-    from twin.oracle import OraclePolicy
+    from policies.oracle import OraclePolicy
 
     oracle = OraclePolicy(env)
     return NamedPolicy("oracle", oracle, lambda: dict(oracle.last))

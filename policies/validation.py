@@ -23,8 +23,8 @@ import torch
 from scipy.stats import spearmanr
 
 from policies.critic import Critic
-from twin.env import RemovalEnv
-from twin.episode import feasible_slots
+from twin.rl.env import RemovalEnv
+from twin.rl.episode import feasible_slots
 
 TIE_RESOLUTION = 0.001  # reward units: 1 cm of disturbance (O_d steps are 1)
 

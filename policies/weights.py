@@ -146,7 +146,7 @@ def load_critic(
         raise UsageError(
             f"critic weights {path}: tensors do not match the metadata ({exc})"
         ) from None
-    from twin.features import feature_set_of
+    from twin.rl.features import feature_set_of
 
     critic.feature_set = feature_set_of(meta.feature_names)  # which columns it reads
     return critic.to(device).eval(), meta

@@ -1,11 +1,11 @@
 """Tracking error of an emulated episode before and after identification (numbers for the docs).
 
-0. The same with nothing injected: the twin's own servo chain, fitted (`twin.servo.TWIN_NOMINAL`).
+0. The same with nothing injected: the twin's own servo chain, fitted (`twin.robot.servo.TWIN_NOMINAL`).
 1. `clutternav emulate`-equivalent twin server on 127.0.38.5 with an injected robot servo
    (latency 30 ms, bandwidth 8, 8, 8, 10, 10, 10 Hz); `clutternav run --max-steps 1 --rtde-log`:
    the twin predicts without a servo model -> tracking error "before".
 2. `clutternav replay` on that ur_rtde recording -> fitted parameters (--robot-params).
-3. A fresh server, the same episode with `--robot-params` (the twin adds `twin.servo.residual` of
+3. A fresh server, the same episode with `--robot-params` (the twin adds `twin.robot.servo.residual` of
    the fitted chain over its own) -> tracking error "after".
 Usage: python scripts/identify_emulated_episode.py [OUT_DIR]  (prints one JSON object)"""
 
@@ -40,8 +40,8 @@ def _cli(args: list[str]) -> dict:
 
 
 def _episode(out: Path, extra: list[str], inject: bool = True) -> dict:
-    from hardware.twin_server import TwinServerConfig, TwinServerProcess
-    from twin.servo import ServoParams
+    from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
+    from twin.robot.servo import ServoParams
 
     modbus, state = _port(), _port()
     cfg = TwinServerConfig("pyramid", 0, host=HOST, modbus_port=modbus, state_port=state, realtime_factor=1.0,

@@ -17,9 +17,11 @@ HOST = "127.0.38.4"
 def main() -> None:
     import rtde_receive
 
-    from hardware.emulate.kinematic_arm import HOME_Q, KinematicArmEmulator, ServoParams
+    from hardware.drivers.ur_arm import URArm, URArmConfig
+    from hardware.emulate.kinematic_arm import KinematicArmEmulator
     from hardware.emulate.ur_controller import ControllerConfig, EmulatorProcess
-    from hardware.ur_arm import URArm, URArmConfig
+    from twin.robot.servo import ServoParams
+    from twin.robot.ur_kinematics import HOME_Q
 
     servo = ServoParams(0.05, (2.0, 2.5, 3.0, 4.0, 5.0, 6.0))
     swing = np.array([0.3, -0.2, 0.25, 0.3, -0.35, 0.4])

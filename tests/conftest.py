@@ -8,7 +8,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pytest
 
-from twin.scenarios import Scenario, make_scenario
+from twin.sim.scenarios import Scenario, make_scenario
 
 _CACHE: dict[tuple, Scenario] = {}
 

@@ -11,15 +11,15 @@ from policies.baselines import (
     ClutterNavPolicy,
     ConservativePolicy,
     GeometricPolicy,
-    Policy,
     RandomPolicy,
     SlotBoxes,
+    SlotPolicy,
     footprint,
     rectangles_overlap,
 )
 from policies.critic import Critic
 from twin.errors import UsageError
-from twin.interface import Box
+from twin.geometry.box import Box
 
 
 def critic_for(env: StackEnv) -> Critic:
@@ -33,7 +33,7 @@ def boxes_of(env: StackEnv) -> SlotBoxes:
     return SlotBoxes(env.positions(), env.sizes(), np.zeros(env.n_max))
 
 
-def run_episode(env: StackEnv, policy: Policy, seed: int) -> list[int]:
+def run_episode(env: StackEnv, policy: SlotPolicy, seed: int) -> list[int]:
     obs, info = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     removed: list[int] = []
@@ -54,7 +54,7 @@ def run_episode(env: StackEnv, policy: Policy, seed: int) -> list[int]:
 def test_each_policy_runs_an_episode_to_the_target(name: str) -> None:
     env = StackEnv(stacks=(3, 2, 3), target="bottom")
     critic = critic_for(env)
-    policies: dict[str, Policy] = {
+    policies: dict[str, SlotPolicy] = {
         "random": RandomPolicy(),
         "conservative": ConservativePolicy(critic),
         "geometric": GeometricPolicy(),

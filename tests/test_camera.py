@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.camera import CameraModel, DepthNoise, apply_depth_noise, render
 from twin.errors import UsageError
+from twin.perception.camera import CameraModel, DepthNoise, apply_depth_noise, render
 from twin.perception.deproject import deproject
 
 # A minimal scene of our own (table plane z = 0, two boxes, the project's camera), so the camera

@@ -189,7 +189,7 @@ def _greeting(conn: socket.socket) -> None:
 
 @pytest.mark.parametrize("silent", ["state", "dashboard", "rtde"])
 def test_a_peer_that_accepts_and_never_answers_fails_within_the_timeout(silent, monkeypatch, capsys):
-    import hardware.ur_arm as ur_arm
+    import hardware.drivers.ur_arm as ur_arm
 
     state = _Peer(None if silent == "state" else _state_service)
     dash = _Peer(None if silent == "dashboard" else _greeting)

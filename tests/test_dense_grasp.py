@@ -7,18 +7,18 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import physics
-from twin.compose import ObjectSpec
-from twin.grasp import GraspParams, cuboid_candidates
-from twin.grasp_rank import plan_grasp, rank_grasps
-from twin.interface import Box
-from twin.obb import OBB, penetration, retreat, stack
-from twin.pinch_model import volumes_at
-from twin.rig import Rig
-from twin.scenarios import Scenario
-from twin.scene import Scene
-from twin.skill import SkillParams, remove_object
-from twin.transforms import matrix_to_quat, quat_to_matrix, rotvec_to_matrix
+from twin.geometry.box import Box
+from twin.geometry.obb import OBB, penetration, retreat, stack
+from twin.geometry.transforms import matrix_to_quat, quat_to_matrix, rotvec_to_matrix
+from twin.robot.pinch_model import volumes_at
+from twin.sim import physics
+from twin.sim.compose import ObjectSpec
+from twin.sim.scenarios import Scenario
+from twin.sim.scene import Scene
+from twin.skill.grasp import GraspParams, cuboid_candidates
+from twin.skill.grasp_rank import plan_grasp, rank_grasps
+from twin.skill.rig import Rig
+from twin.skill.skill import SkillParams, remove_object
 
 SIDE = 0.08
 TOP = physics.TABLE_TOP_Z + SIDE
@@ -77,8 +77,8 @@ def test_retreat_is_the_smallest_move_that_separates():
 
 
 def test_pinch_volumes_bound_every_finger_geom_of_the_model():
-    from twin.assets import asset_path
-    from twin.sim_gripper import J1_CLOSED, J1_OPEN
+    from twin.robot.sim_gripper import J1_CLOSED, J1_OPEN
+    from twin.sim.assets import asset_path
 
     m = mujoco.MjModel.from_xml_path(str(asset_path("robotiq_3f")))
     d = mujoco.MjData(m)
@@ -196,9 +196,9 @@ def test_a_tilted_box_on_an_empty_table_is_lifted_without_slipping(rotvec):
 
 def test_bad_skill_parameters_are_refused_before_anything_moves():
     from twin.errors import UsageError
-    from twin.interface import MotionRejected
-    from twin.predict import PredictParams
-    from twin.push import PushParams
+    from twin.robot.interface import MotionRejected
+    from twin.skill.predict import PredictParams
+    from twin.skill.push import PushParams
 
     with pytest.raises(UsageError, match="contact force"):
         SkillParams(contact_force=0.0)

@@ -8,10 +8,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import twin.env  # noqa: F401  (registers the id)
-from twin.env import ENV_ID, RemovalEnv
-from twin.episode import feasible_slots, run_episode
+import twin.rl.env  # noqa: F401  (registers the id)
 from twin.errors import UsageError
+from twin.rl.env import ENV_ID, RemovalEnv
+from twin.rl.episode import feasible_slots, run_episode
 
 
 @pytest.fixture(scope="module")

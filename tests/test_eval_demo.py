@@ -9,8 +9,8 @@ import pytest
 from policies.registry import POLICIES, make_policy
 from policies.weights import load_critic, shipped_weights
 from twin.cli import main
-from twin.env import RemovalEnv
-from twin.episode import run_episode
+from twin.rl.env import RemovalEnv
+from twin.rl.episode import run_episode
 
 
 @pytest.fixture(scope="module")

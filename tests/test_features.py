@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from twin.errors import UsageError
-from twin.features import (
+from twin.geometry.box import Box
+from twin.rl.features import (
     FEATURE_NAMES,
     N_FEATURES,
     N_MAX,
@@ -15,7 +16,6 @@ from twin.features import (
     raw_features,
     split_observation,
 )
-from twin.interface import Box
 
 TABLE_Z = -0.30
 

@@ -1,4 +1,4 @@
-"""The extended feature set (support and room, `twin.support`): equivariance, determinism, a
+"""The extended feature set (support and room, `twin.rl.support`): equivariance, determinism, a
 hand-built pyramid that the support columns tell apart, and critics trained on a synthetic
 env with a known cost that rank it with both feature sets."""
 
@@ -16,10 +16,10 @@ from scipy.stats import spearmanr
 
 from policies.sac import train
 from policies.weights import load_critic
-from twin.features import FEATURE_SETS, build_state, feature_names, observation, raw_features
-from twin.interface import Box
-from twin.physics import TABLE_TOP_Z
-from twin.support import SUPPORT_NAMES
+from twin.geometry.box import Box
+from twin.rl.features import FEATURE_SETS, build_state, feature_names, observation, raw_features
+from twin.rl.support import SUPPORT_NAMES
+from twin.sim.physics import TABLE_TOP_Z
 
 H = 0.08  # m, box side
 

@@ -5,18 +5,18 @@ place."""
 
 from __future__ import annotations
 
-import socket
-
 import numpy as np
 import pytest
+from loopback import free_port
+from requires import require
 
-from twin import physics
-from twin.compose import ObjectSpec
-from twin.contact import external_force
-from twin.pinch_model import volumes_at
-from twin.rig import Rig
-from twin.scenarios import Scenario
-from twin.scene import Scene
+from twin.robot.contact import external_force
+from twin.robot.pinch_model import volumes_at
+from twin.sim import physics
+from twin.sim.compose import ObjectSpec
+from twin.sim.scenarios import Scenario
+from twin.sim.scene import Scene
+from twin.skill.rig import Rig
 
 SIDE = 0.08
 SPOT = (0.55, 0.25)  # an empty spot of the table
@@ -67,22 +67,16 @@ def test_guarded_move_without_contact_reaches_its_goal():
 
 
 # --- the same motion through the emulated controller and the unmodified ur_rtde client -----
-pytest.importorskip("rtde_control")
+require("rtde_control")
 HOST = "127.0.35.1"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def test_ur_rtde_guarded_move_on_the_emulated_twin_stops_on_the_table():
-    from hardware.twin_server import TwinServerConfig, TwinServerProcess
-    from hardware.ur_arm import URArm, URArmConfig
-    from twin.physics import TABLE_TOP_Z
+    from hardware.drivers.ur_arm import URArm, URArmConfig
+    from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
+    from twin.sim.physics import TABLE_TOP_Z
 
-    cfg = TwinServerConfig("stack", 0, objects=1, host=HOST, modbus_port=_free_port(), state_port=_free_port(),
+    cfg = TwinServerConfig("stack", 0, objects=1, host=HOST, modbus_port=free_port(), state_port=free_port(),
                            realtime_factor=2.5)
     with TwinServerProcess(cfg) as server, \
             URArm(URArmConfig(host=HOST, tcp_offset=(0, 0, 0.2185, 0, 0, 0), position_tol=0.003)) as arm:

@@ -8,11 +8,12 @@ import json
 import mujoco
 import numpy as np
 import pytest
+from requires import require
 
-from hardware.calibration import FORMAT, load_calibration, save_calibration, validate_transform
+from hardware.drivers.calibration import FORMAT, load_calibration, save_calibration, validate_transform
 from twin.errors import UsageError
 
-rs = pytest.importorskip("pyrealsense2")
+rs = require("pyrealsense2")
 
 
 def _rigid(yaw: float = 0.3, t=(0.5, -0.1, 1.2)) -> np.ndarray:
@@ -59,9 +60,9 @@ def test_bad_files_are_refused(tmp_path):
 
 
 def test_software_device_carries_twin_depth_and_intrinsics(scenario_factory):
-    from hardware.realsense import SoftwareRealSense
-    from twin.camera import CameraModel, render
+    from hardware.drivers.realsense import SoftwareRealSense
     from twin.perception import PerceptionParams, deproject, perceive
+    from twin.perception.camera import CameraModel, render
 
     sc = scenario_factory("stack", 0)
     scene = sc.scene
@@ -94,8 +95,8 @@ def test_software_device_carries_twin_depth_and_intrinsics(scenario_factory):
 
 
 def test_software_device_rejects_wrong_image_size():
-    from hardware.realsense import SoftwareRealSense
-    from twin.camera import CameraModel
+    from hardware.drivers.realsense import SoftwareRealSense
+    from twin.perception.camera import CameraModel
 
     dev = SoftwareRealSense(CameraModel(32, 24, 30.0, 30.0, 15.5, 11.5))
     try:

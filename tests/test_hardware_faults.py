@@ -7,25 +7,20 @@ and pymodbus ones.
 
 from __future__ import annotations
 
-import socket
 import time
 
 import pytest
+from loopback import free_port
+from requires import require
 
-from hardware.twin_server import TwinServerConfig, TwinServerProcess
+from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
 from twin.cli import main
 
-pytest.importorskip("rtde_control")
+require("rtde_control")
 
 HOST = "127.0.34.1"
 FACTOR = 3.0
 MOVES = {1, 2, 3, 4}  # ur_rtde command ids of moveJ / moveL
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 MODBUS, STATE = free_port(), free_port()

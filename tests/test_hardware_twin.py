@@ -10,29 +10,24 @@ running between commands, and gripper polling shifts timings by a few ms).
 from __future__ import annotations
 
 import json
-import socket
 
 import numpy as np
 import pytest
+from loopback import free_port
 from pymodbus.client import ModbusTcpClient
+from requires import require
 
-from hardware.robotiq3f import Robotiq3F, Robotiq3FConfig
-from hardware.robotiq_registers import decode_status
-from hardware.twin_server import TwinServerConfig, TwinServerProcess
-from hardware.twin_state import TwinStateClient
+from hardware.drivers.robotiq3f import Robotiq3F, Robotiq3FConfig
+from hardware.drivers.robotiq_registers import decode_status
+from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
+from hardware.emulate.twin_state import TwinStateClient
 from twin.cli import main
 
-pytest.importorskip("rtde_control")
+require("rtde_control")
 
 HOST = "127.0.33.1"
 SCENARIO, SEED = "pyramid", 0
 FACTOR = 2.5  # sim seconds per wall second in the emulator
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 MODBUS = free_port()
@@ -62,8 +57,8 @@ def _run(tmp_path, *extra: str) -> tuple[int, dict]:
 
 def test_episode_through_the_hardware_drivers_matches_the_in_process_twin(server, tmp_path):
     from policies.registry import make_policy
-    from twin.env import RemovalEnv
-    from twin.episode import run_episode
+    from twin.rl.env import RemovalEnv
+    from twin.rl.episode import run_episode
     from twin.viz import read_recording
 
     rrd = tmp_path / "ep.rrd"
@@ -112,7 +107,7 @@ def test_modbus_register_round_trips_through_the_twin_gripper(server):
 def test_rtde_stream_shows_the_motion_in_real_time(server):
     import time
 
-    from hardware.ur_arm import URArm, URArmConfig
+    from hardware.drivers.ur_arm import URArm, URArmConfig
 
     with URArm(URArmConfig(host=HOST, tcp_offset=(0, 0, 0.2185, 0, 0, 0), position_tol=0.005)) as arm:
         p0 = arm.actual_tcp_pose()

@@ -20,10 +20,10 @@ from policies.her_env import GoalRemovalEnv, goal_reached
 from policies.her_train import plot_her_training, train_her
 from policies.registry import make_policy
 from policies.sac import RemovalSAC, replay_path_for
-from twin.env import RemovalEnv
-from twin.episode import run_episode
 from twin.errors import UsageError
-from twin.observe import Observation
+from twin.rl.env import RemovalEnv
+from twin.rl.episode import run_episode
+from twin.rl.observe import Observation
 
 SMALL: dict[str, Any] = {"mode": "delete", "objects": (10, 12)}
 

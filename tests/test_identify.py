@@ -1,4 +1,4 @@
-"""Replay and identification (`hardware.identify`): the UR emulator with injected command latency
+"""Replay and identification (`hardware.episode.identify`): the UR emulator with injected command latency
 and per-joint servo bandwidth (`hardware.emulate.kinematic_arm.ServoParams`) is driven through
 the real ur_rtde clients while ur_rtde's own file recording logs it; the fit recovers the
 injected parameters within 10 % and the replay error after the fit is below the one before.
@@ -13,14 +13,17 @@ import json
 
 import numpy as np
 import pytest
+from requires import require
 
-from hardware.emulate.kinematic_arm import HOME_Q, KinematicArmEmulator, ServoParams
+from hardware.drivers.ur_arm import URArm, URArmConfig
+from hardware.emulate.kinematic_arm import KinematicArmEmulator
 from hardware.emulate.ur_controller import ControllerConfig, EmulatorProcess
-from hardware.identify import JointLog, fit, read_rtde_csv, simulate, tracking_rms
-from hardware.ur_arm import URArm, URArmConfig
+from hardware.episode.identify import JointLog, fit, read_rtde_csv, simulate, tracking_rms
 from twin.cli import main
+from twin.robot.servo import ServoParams
+from twin.robot.ur_kinematics import HOME_Q
 
-pytest.importorskip("rtde_control")
+require("rtde_control")
 
 HOST = "127.0.38.3"
 TRUE = ServoParams(0.05, (2.0, 2.5, 3.0, 4.0, 5.0, 6.0))
@@ -75,7 +78,7 @@ def test_shipped_example_log_replays_and_fits(tmp_path) -> None:
     """hardware/examples/emulated_rtde_log.csv (made by the emulator with TRUE injected, 125 Hz)."""
     from pathlib import Path
 
-    from hardware.identify import load_params, write_params
+    from hardware.episode.identify import load_params, write_params
 
     path = Path(__file__).resolve().parents[1] / "hardware" / "examples" / "emulated_rtde_log.csv"
     log = read_rtde_csv(path)
@@ -98,9 +101,9 @@ def test_replay_bad_input_is_one_line_exit_2(tmp_path, capsys) -> None:
 
 
 def test_servo_filter_is_the_identified_model_and_residual_subtracts_the_twin() -> None:
-    """`twin.servo.ServoFilter` (what SimArm applies) and `hardware.identify.simulate` agree; the
+    """`twin.robot.servo.ServoFilter` (what SimArm applies) and `hardware.episode.identify.simulate` agree; the
     residual of a robot over the twin adds the latency and time-constant differences."""
-    from twin.servo import ServoFilter, residual
+    from twin.robot.servo import ServoFilter, residual
 
     t = np.arange(0.0, 1.0, 0.002)
     target = np.stack([0.2 * np.sin(2 * np.pi * 1.0 * t + j) for j in range(6)], axis=1)

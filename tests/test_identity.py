@@ -1,5 +1,5 @@
-"""Object identity across observations (`hardware.identity`) and the real-cell disturbance path
-(`hardware.world.CameraWorld` + `hardware.hw_episode.perceived_positions`) with the twin as the
+"""Object identity across observations (`hardware.episode.identity`) and the real-cell disturbance path
+(`hardware.episode.world.CameraWorld` + `hardware.episode.hw_episode.perceived_positions`) with the twin as the
 camera: depth frames of the twin's overhead camera go through `twin.perception` exactly as a
 RealSense frame would; the twin's truth is used only to check the answer."""
 
@@ -13,13 +13,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from hardware.hw_episode import confirm_on_camera, perceived_positions
-from hardware.identity import Tracks, assign, disturbance, pile_region, removal_confirmed, update
-from hardware.world import CameraWorld, observe
-from twin.camera import CameraModel, render
-from twin.compose import ObjectSpec
-from twin.physics import TABLE_TOP_Z
-from twin.scene import Scene
+from hardware.episode.hw_episode import confirm_on_camera, perceived_positions
+from hardware.episode.identity import Tracks, assign, disturbance, pile_region, removal_confirmed, update
+from hardware.episode.world import CameraWorld, observe
+from twin.perception.camera import CameraModel, render
+from twin.sim.compose import ObjectSpec
+from twin.sim.physics import TABLE_TOP_Z
+from twin.sim.scene import Scene
 
 GATE, THRESHOLD = 0.05, 0.01  # m: assignment gate, "moved" threshold (EpisodeConfig defaults)
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.compose import ObjectSpec
-from twin.interface import MAX_JOINT_SPEED, MotionFailure, MotionRejected
-from twin.scene import Scene
-from twin.sim_arm import SimArm
-from twin.transforms import T_to_pose, orientation_error, pose_to_T
-from twin.ur_kinematics import JOINT_VEL_LIMIT
+from twin.geometry.transforms import T_to_pose, orientation_error, pose_to_T
+from twin.robot.interface import MAX_JOINT_SPEED, MotionFailure, MotionRejected
+from twin.robot.sim_arm import SimArm
+from twin.robot.ur_kinematics import JOINT_VEL_LIMIT
+from twin.sim.compose import ObjectSpec
+from twin.sim.scene import Scene
 
 
 @pytest.fixture(scope="module")

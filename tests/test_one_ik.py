@@ -1,4 +1,4 @@
-"""One IK (`hardware.planner.TwinPlanner`): a dry run and an emulated run of the same episode
+"""One IK (`hardware.drivers.planner.TwinPlanner`): a dry run and an emulated run of the same episode
 plan the same motions with the twin's planner — the URArm plans every line with the mink IK of
 `SimArm` on the twin's model before sending it, and the emulated controller's own
 ``getInverseKinematics`` (DH) only cross-checks the planned end joints.
@@ -10,29 +10,24 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import socket
 
 import numpy as np
 import pytest
+from loopback import free_port
+from requires import require
 
-from hardware.planner import TwinPlanner
-from hardware.twin_server import TwinServerConfig, TwinServerProcess
+from hardware.drivers.planner import TwinPlanner
+from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
 from twin.cli import main
-from twin.interface import MotionResult
-from twin.rig import Rig
-from twin.transforms import T_to_pose
+from twin.geometry.transforms import T_to_pose
+from twin.robot.interface import MotionResult
+from twin.skill.rig import Rig
 
-pytest.importorskip("rtde_control")
+require("rtde_control")
 
 HOST = "127.0.38.2"
 SCENARIO, SEED = "pyramid", 0
 FIRST = 4  # motions compared: the approach and descent of the first pick, before the gripper closes
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind((HOST, 0))
-        return int(s.getsockname()[1])
 
 
 def _run(*args: str) -> dict:
@@ -60,7 +55,7 @@ def test_planner_is_the_sim_arms_planner() -> None:
 
 @pytest.mark.slow
 def test_dry_run_and_emulated_run_plan_the_same_first_motions() -> None:
-    modbus, state = _free_port(), _free_port()
+    modbus, state = free_port(), free_port()
     dry = _run("--dry-run", "--scenario", SCENARIO, "--seed", str(SEED))
     assert dry["steps"][0]["outcome"]["outcome"] == "success"  # was "unreachable" with the old DH IK
     cfg = TwinServerConfig(SCENARIO, SEED, host=HOST, modbus_port=modbus, state_port=state, realtime_factor=2.5)

@@ -10,16 +10,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.camera import CameraModel, DepthNoise, Frame, render
-from twin.compose import ObjectSpec
 from twin.errors import UsageError
 from twin.perception import PerceptionParams, deproject, perceive, project
 from twin.perception.boxes import BoxFitParams
+from twin.perception.camera import CameraModel, DepthNoise, Frame, render
 from twin.perception.deproject import fit_table_plane
 from twin.perception.evaluate import Evaluation, evaluate, visibility
 from twin.perception.footprint import Rect, grow_hidden
-from twin.physics import TABLE_TOP_Z
-from twin.scene import Scene
+from twin.sim.compose import ObjectSpec
+from twin.sim.physics import TABLE_TOP_Z
+from twin.sim.scene import Scene
 
 T = TABLE_TOP_Z
 

@@ -11,14 +11,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.camera import CameraModel, DepthNoise, render
 from twin.errors import UsageError
 from twin.perception import PerceptionParams, deproject, perceive
+from twin.perception.camera import CameraModel, DepthNoise, render
 from twin.perception.cloud import organised_cloud
 from twin.perception.denoise import decimate, denoise_depth, guarded_mean
 from twin.perception.evaluate import evaluate, visibility
 from twin.perception.target import TargetColour, colour_mask, find_target
-from twin.scenarios import make_scenario
+from twin.sim.scenarios import make_scenario
 
 SEEDS = (0, 1, 2)
 _FRAMES: dict[tuple[str, int], dict[str, object]] = {}
@@ -150,16 +150,16 @@ def test_no_target_when_nothing_has_its_colour():
 def test_perception_episode_runs_without_ground_truth(monkeypatch):
     """Physical episode, source perception: the robot side never reads the truth (the truth
     accessors raise); the truth still scores the removals."""
-    import twin.skill
-    from twin.env import RemovalEnv
-    from twin.episode import run_episode
-    from twin.scene import Scene
-    from twin.sim_arm import SimArm
+    import twin.skill.skill
+    from twin.rl.env import RemovalEnv
+    from twin.rl.episode import run_episode
+    from twin.robot.sim_arm import SimArm
+    from twin.sim.scene import Scene
 
     def no_truth(*_a: object, **_k: object) -> None:
         raise AssertionError("ground truth read on the robot side")
 
-    real_pick = twin.skill.try_pick
+    real_pick = twin.skill.skill.try_pick
 
     def pick(arm, gripper, g, p, track, *rest):  # type: ignore[no-untyped-def]
         assert track is None, "the lift check used the true object height"
@@ -168,7 +168,7 @@ def test_perception_episode_runs_without_ground_truth(monkeypatch):
 
     monkeypatch.setattr(SimArm, "_true_obstacle_poses", no_truth)
     monkeypatch.setattr(Scene, "true_boxes", no_truth)
-    monkeypatch.setattr(twin.skill, "try_pick", pick)
+    monkeypatch.setattr(twin.skill.skill, "try_pick", pick)
     env = RemovalEnv(mode="physical", source="perception")
 
     def top(obs, feas, rng):  # type: ignore[no-untyped-def]

@@ -8,15 +8,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import physics
-from twin.compose import ObjectSpec
-from twin.env import RemovalEnv
-from twin.episode import run_episode
-from twin.grasp_rank import rank_grasps
-from twin.predict import PredictParams, TwinPredictor
-from twin.rig import Rig
-from twin.scenarios import ALL_SCENARIOS, ScenarioInfo
-from twin.skill import SkillParams
+from twin.rl.env import RemovalEnv
+from twin.rl.episode import run_episode
+from twin.sim import physics
+from twin.sim.compose import ObjectSpec
+from twin.sim.scenarios import ALL_SCENARIOS, ScenarioInfo
+from twin.skill.grasp_rank import rank_grasps
+from twin.skill.predict import PredictParams, TwinPredictor
+from twin.skill.rig import Rig
+from twin.skill.skill import SkillParams
 
 SIDE = 0.08
 

@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from requires import require
 
 from policies.evaluation import EvalConfig, run_all
 from twin.cli import main
 
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # Ray on 127.0.0.1 only (FACTS.md)
 os.environ.setdefault("RAY_worker_niceness", "0")  # workers at the test's priority, not Ray's 15 (busy machines)
-ray = pytest.importorskip("ray")
+ray = require("ray")
 VOLATILE = {"wall_time_s", "starts", "traceback"}  # machine timing, and who ran it
 
 
@@ -128,7 +129,7 @@ def test_ray_vec_env_steps_like_the_local_vector_env_and_trains(cluster, tmp_pat
 
     from policies.ray_cluster import connect
     from policies.sac import make_vec_env, train
-    from twin.env import RemovalEnv
+    from twin.rl.env import RemovalEnv
 
     env_fn = functools.partial(RemovalEnv, mode="delete", scenarios=("stack",), max_steps=6)
     with connect(cluster.address, 2):

@@ -19,13 +19,13 @@ from rerun.chunk import RrdReader
 
 from twin.cli import main
 from twin.errors import UsageError
-from twin.interface import Box
-from twin.recording import SceneRecording
-from twin.scenarios import make_scenario
+from twin.geometry.box import Box
+from twin.sim.scenarios import make_scenario
 from twin.viz import CELL, KINDS, DecisionStep, MujocoLogger, Recorder, log_decision, read_recording
 from twin.viz.decision_log import CHART_PATHS, ramp
 from twin.viz.framing import EYE_POSITION, LOOK_TARGET
 from twin.viz.readback import read_blueprint
+from twin.viz.recording import SceneRecording
 
 pytestmark = pytest.mark.usefixtures("strict_rerun")  # tests/conftest.py
 

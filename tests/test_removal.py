@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin import physics
-from twin.compose import ObjectSpec
 from twin.errors import UsageError
-from twin.grasp import top_z
-from twin.rig import Rig
-from twin.scenarios import Scenario, make_scenario
-from twin.scene import Scene
+from twin.sim import physics
+from twin.sim.compose import ObjectSpec
+from twin.sim.scenarios import Scenario, make_scenario
+from twin.sim.scene import Scene
+from twin.skill.grasp import top_z
+from twin.skill.rig import Rig
 
 
 def single_box_rig(side: float) -> Rig:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from dm_control import mjcf
 
-from twin.interface import (
+from twin.robot.interface import (
     Gripper,
     GripperMode,
     GripperStatus,
@@ -25,7 +25,8 @@ from twin.interface import (
     MotionStatus,
     ObjectDetection,
 )
-from twin.sim_gripper import (
+from twin.robot.profiles import trapezoid
+from twin.robot.sim_gripper import (
     PINCH_GAP_CLOSED_M,
     PINCH_GAP_OPEN_M,
     PINCH_GAP_TABLE,
@@ -107,20 +108,11 @@ def build_rig(box_size: float | None, noslip: int = 0) -> Rig:
     return holder[0]
 
 
-def trapezoid(distance: float, accel: float, vmax: float, dt: float) -> np.ndarray:
-    """Rest-to-rest trapezoidal (or triangular) profile sampled every ``dt``: rows s, v, a."""
-    t_acc = min(vmax / accel, np.sqrt(distance / accel))
-    v = accel * t_acc
-    t_cruise = (distance - accel * t_acc**2) / v
-    total = 2 * t_acc + t_cruise
-    t = np.arange(0.0, total + dt, dt)
-    t_dec = np.clip(total - t, 0.0, None)
-    s = np.where(t < t_acc, 0.5 * accel * t**2,
-                 np.where(t < t_acc + t_cruise, 0.5 * accel * t_acc**2 + v * (t - t_acc),
-                          distance - 0.5 * accel * t_dec**2))
-    vel = np.where(t < t_acc, accel * t, np.where(t < t_acc + t_cruise, v, accel * t_dec))
-    acc = np.where(t < t_acc, accel, np.where(t < t_acc + t_cruise, 0.0, -accel))
-    return np.stack([np.minimum(s, distance), vel, np.where(t <= total, acc, 0.0)])
+def sampled(distance: float, accel: float, vmax: float, dt: float) -> np.ndarray:
+    """The UR trapezoid (`twin.robot.profiles.trapezoid`) sampled every ``dt``: rows s, v, a."""
+    prof = trapezoid(distance, vmax, accel)
+    t = np.arange(0.0, prof.duration + dt, dt)
+    return np.array([[prof.s(x) for x in t], [prof.speed(x) for x in t], [prof.acceleration(x) for x in t]])
 
 
 def shake(rig: Rig, accel: float, moves: list[tuple[np.ndarray, float]],
@@ -132,7 +124,7 @@ def shake(rig: Rig, accel: float, moves: list[tuple[np.ndarray, float]],
     slip, peak = 0.0, 0.0
     for direction, distance in moves:
         start = rig.ref[0].copy()
-        for s, v, a in trapezoid(distance, accel, vmax, rig.model.opt.timestep).T:
+        for s, v, a in sampled(distance, accel, vmax, rig.model.opt.timestep).T:
             rig.ref = np.stack([start + s * direction, v * direction, a * direction])
             rig.step(1)
             slip = max(slip, float(np.linalg.norm(rig.box_in_tcp() - p0)))

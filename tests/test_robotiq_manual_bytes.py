@@ -15,12 +15,13 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from loopback import free_port
 
+from hardware.drivers.robotiq3f import Robotiq3F, Robotiq3FConfig
+from hardware.drivers.robotiq_registers import encode_status
 from hardware.emulate.kinematic_gripper import KinematicGripperConfig, KinematicGripperEmulator
 from hardware.emulate.modbus_gripper import ModbusGripperServer, manual_status
-from hardware.robotiq3f import Robotiq3F, Robotiq3FConfig
-from hardware.robotiq_registers import encode_status
-from twin.interface import GripperMode, GripperStatus, MotionStatus
+from twin.robot.interface import GripperMode, GripperStatus, MotionStatus
 
 HOST = "127.0.38.1"
 ACTIVATE = bytes.fromhex("339A 0000 000D 02 10 0000 0003 06 0100 0000 0000")
@@ -30,12 +31,6 @@ CLOSE = bytes.fromhex("71EE 0000 000D 02 10 0000 0003 06 0900 00FF FFFF")
 CLOSE_ACK = bytes.fromhex("71EE 0000 0006 02 10 0000 0003")
 READ_EIGHT = bytes.fromhex("776B 0000 0006 02 04 0000 0008")
 DEADLINE_S = 10.0  # documented bound: activation 0.3 s, a full close < 1 s at speed 255
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind((HOST, 0))
-        return int(s.getsockname()[1])
 
 
 def _transact(sock: socket.socket, frame: bytes) -> bytes:
@@ -68,7 +63,7 @@ def _poll(sock: socket.socket, frame: bytes, done: bytes) -> list[bytes]:
 @pytest.fixture(params=[None, 0.06], ids=["empty", "object"])
 def manual_socket(request: pytest.FixtureRequest) -> Iterator[tuple[socket.socket, float | None]]:
     emu = KinematicGripperEmulator(KinematicGripperConfig(activation_s=0.3, object_width_m=request.param))
-    server = ModbusGripperServer(emu, host=HOST, port=_free_port()).start()
+    server = ModbusGripperServer(emu, host=HOST, port=free_port()).start()
     sock = socket.create_connection((HOST, server.port), timeout=2.0)
     yield sock, request.param
     sock.close()
@@ -93,7 +88,7 @@ def test_manual_byte_sequences(manual_socket: tuple[socket.socket, float | None]
 
 
 def test_driver_still_works_with_manual_bytes(manual_socket: tuple[socket.socket, float | None]) -> None:
-    """hardware.robotiq3f on the corrected emulator: activate, pinch, close, open."""
+    """hardware.drivers.robotiq3f on the corrected emulator: activate, pinch, close, open."""
     sock, width = manual_socket
     port = sock.getpeername()[1]
     with Robotiq3F(Robotiq3FConfig(HOST, port, timeout_s=0.5, poll_hz=100)) as g:

@@ -3,7 +3,6 @@ the `ModbusGripperServer` emulator, all on 127.0.0.1 with a free high port per t
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -13,19 +12,18 @@ from typing import Any
 
 import numpy as np
 import pytest
+from loopback import free_port
 from polling import until
 from pymodbus.client import ModbusTcpClient
 
-from hardware.emulate.kinematic_gripper import KinematicGripperConfig, KinematicGripperEmulator
-from hardware.emulate.modbus_gripper import ModbusGripperServer
-from hardware.robotiq3f import (
+from hardware.drivers.robotiq3f import (
     GripperActivationTimeout,
     GripperConnectionError,
     GripperFaultError,
     Robotiq3F,
     Robotiq3FConfig,
 )
-from hardware.robotiq_registers import (
+from hardware.drivers.robotiq_registers import (
     STATUS_READY_BYTE0,
     FaultCode,
     RobotiqRequest,
@@ -36,8 +34,10 @@ from hardware.robotiq_registers import (
     encode_request,
     encode_status,
 )
+from hardware.emulate.kinematic_gripper import KinematicGripperConfig, KinematicGripperEmulator
+from hardware.emulate.modbus_gripper import ModbusGripperServer
 from twin.errors import UsageError
-from twin.interface import (
+from twin.robot.interface import (
     Gripper,
     GripperMode,
     GripperStatus,
@@ -48,12 +48,6 @@ from twin.interface import (
 
 FAST = KinematicGripperConfig(activation_s=0.2, mode_change_s=0.1)
 WIDTH = 0.06  # m, object between the fingers: contact at 255 (1 - 0.06 / 0.155) ≈ 156
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -351,18 +345,14 @@ SCENE = Path(__file__).resolve().parents[1] / "assets" / "robotiq_3f" / "scene.x
 def test_sim_gripper_backend() -> None:
     """The twin's SimGripper (MuJoCo, gripper on a fixed mount) behind the Modbus server, physics
     stepped at about real time in a background thread under the shared lock."""
-    sim = pytest.importorskip(
-        "twin.sim_gripper", reason="twin/sim_gripper.py (SimGripper) does not exist yet"
-    )
     import mujoco
+
+    from twin.robot import sim_gripper as sim
 
     model = mujoco.MjModel.from_xml_path(str(SCENE))
     data = mujoco.MjData(model)
     lock = threading.Lock()
-    try:
-        backend = sim.SimGripper(model, data, "robotiq_3f/", lambda n: mj_steps(model, data, n))
-    except TypeError as exc:
-        pytest.skip(f"SimGripper(model, data, prefix, step) has a different signature: {exc}")
+    backend = sim.SimGripper(model, data, "robotiq_3f/", lambda n: mj_steps(model, data, n))
     stop = threading.Event()
 
     def physics() -> None:

@@ -15,17 +15,18 @@ import time
 import numpy as np
 import pytest
 from polling import until
+from requires import require
 
 from hardware.emulate.dashboard import DashboardServer
-from hardware.emulate.kinematic_arm import KinematicArmEmulator, trapezoid
+from hardware.emulate.kinematic_arm import KinematicArmEmulator
 from hardware.emulate.rtde_server import output_type
 from hardware.emulate.script_server import _program_end, parse_control_script
 from hardware.emulate.ur_controller import ControllerConfig, EmulatorProcess, URControllerEmulator
-from twin.transforms import pose_to_T
+from twin.geometry.transforms import pose_to_T
 
-rtde_control = pytest.importorskip("rtde_control")
-rtde_receive = pytest.importorskip("rtde_receive")
-dashboard_client = pytest.importorskip("dashboard_client")
+rtde_control = require("rtde_control")
+rtde_receive = require("rtde_receive")
+dashboard_client = require("dashboard_client")
 
 HOST = "127.0.31.1"
 
@@ -154,13 +155,6 @@ def test_protective_stop_fails_the_motion_then_recovers(emu, clients):
 
 
 # pieces, without ur_rtde ------------------------------------------------------------------
-def test_trapezoid_durations():
-    total, x = trapezoid(1.0, 1.0, 2.0)  # reaches v: T = D/v + v/a
-    assert total == pytest.approx(1.5) and x(total) == pytest.approx(1.0)
-    total, x = trapezoid(0.1, 1.0, 2.0)  # triangle: T = 2 sqrt(D/a)
-    assert total == pytest.approx(2 * np.sqrt(0.05)) and x(total / 2) == pytest.approx(0.05)
-
-
 def test_control_script_recognition_and_register_offsets():
     body = "def rtde_control():\n    global reg_offset_float = # float register offset\n24" \
            "    global reg_offset_int = # int register offset\n24\n# NODE_CONTROL_LOOP_BEGINS\n" \

@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import physics
 from twin.errors import UsageError
-from twin.scenarios import SCENARIOS, SIDE_RANGE, layout
+from twin.sim import physics
+from twin.sim.scenarios import SCENARIOS, SIDE_RANGE, layout
 
 EXPECTED = {"clutter": 30, "pyramid": 30, "stack": 10, "wall": 30, "hw_surface": 12, "hw_occluded": 15,
             "hw_perimeter": 12}
@@ -43,7 +43,7 @@ def test_no_interpenetration_after_settling(scenario_factory, name):
 
 @pytest.mark.parametrize("name", ["clutter", "pyramid", "wall"])
 def test_same_seed_same_poses_other_seed_different(scenario_factory, name):
-    from twin.scenarios import make_scenario
+    from twin.sim.scenarios import make_scenario
 
     a = scenario_factory(name, 0).scene.positions()
     b = make_scenario(name, 0, with_robot=False).scene.positions()
@@ -79,8 +79,8 @@ def test_wall_target_is_embedded(scenario_factory):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_hardware_settings_put_the_target_where_the_paper_says(scenario_factory, seed):
-    from twin.grasp import covering
-    from twin.grasp_rank import plan_grasp
+    from twin.skill.grasp import covering
+    from twin.skill.grasp_rank import plan_grasp
 
     def split(name: str) -> tuple[object, list]:
         sc = scenario_factory(name, seed)

@@ -7,7 +7,7 @@ from pathlib import Path
 import mujoco
 import pytest
 
-from twin.compose import compile_model, compose
+from twin.sim.compose import compile_model, compose
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 SCENES = sorted(ASSETS.glob("*/scene.xml"))

@@ -1,4 +1,4 @@
-"""twin.transforms: round trips, MuJoCo's own conversions as the reference, angles near 0 and pi."""
+"""twin.geometry.transforms: round trips, MuJoCo's own conversions as the reference, angles near 0 and pi."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import transforms as tf
 from twin.errors import UsageError
+from twin.geometry import transforms as tf
 
 N_SAMPLES = 500
 

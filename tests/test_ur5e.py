@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 from dm_control import mjcf
 
-from twin import physics
 from twin.errors import UsageError
-from twin.interface import JOINT_NAMES
-from twin.transforms import T_to_pose, orientation_error
-from twin.ur_kinematics import (
+from twin.geometry.transforms import T_to_pose, orientation_error
+from twin.robot.interface import JOINT_NAMES
+from twin.robot.ur_kinematics import (
     JOINT_LOWER,
     JOINT_TORQUE_LIMIT,
     JOINT_UPPER,
@@ -23,6 +22,7 @@ from twin.ur_kinematics import (
     fk_dh_frames,
     within_limits,
 )
+from twin.sim import physics
 
 ASSET_DIR = Path(__file__).resolve().parents[1] / "assets" / "ur5e"
 ARM_XML = ASSET_DIR / "ur5e.xml"
@@ -265,3 +265,13 @@ def test_within_limits_and_bad_input() -> None:
         within_limits([0, 0, np.inf, 0, 0, 0])
     with pytest.raises(UsageError, match="margin"):
         within_limits(np.zeros(6), margin=-1.0)
+
+
+def test_the_composed_scene_finds_the_arm_joints_in_the_interface_order() -> None:
+    """`Scene` reads the arm's joints off the composed model; they must be the interface's six, in
+    its order (q vectors are indexed by that order everywhere)."""
+    from twin.sim.scene import Scene
+
+    scene = Scene.build([])
+    assert scene.arm_joint_names == JOINT_NAMES
+    assert len(set(scene.arm_qadr.tolist())) == 6

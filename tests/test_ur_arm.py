@@ -7,16 +7,17 @@ import time
 
 import numpy as np
 import pytest
+from requires import require
 
-from hardware.emulate.kinematic_arm import HOME_Q
+from hardware.drivers.envelope import EnvelopeViolation, SafetyEnvelope
+from hardware.drivers.ur_arm import URArm, URArmConfig
 from hardware.emulate.ur_controller import ControllerConfig, EmulatorProcess
-from hardware.envelope import EnvelopeViolation, SafetyEnvelope
-from hardware.ur_arm import URArm, URArmConfig
 from twin.errors import UsageError
-from twin.interface import Arm, MotionFailure, MotionRejected
-from twin.physics import TABLE_TOP_Z
+from twin.robot.interface import Arm, MotionFailure, MotionRejected
+from twin.robot.ur_kinematics import HOME_Q
+from twin.sim.physics import TABLE_TOP_Z
 
-pytest.importorskip("rtde_control")
+require("rtde_control")
 
 HOST = "127.0.32.1"
 TCP_OFFSET = (0.0, 0.0, 0.15, 0.0, 0.0, 0.0)  # a 15 cm tool along flange z
@@ -128,7 +129,7 @@ def test_protective_stop_is_reported_within_bounded_time_and_recovered(emu, arm)
 
 def test_dry_run_plans_and_logs_without_a_controller(caplog):
     arm = URArm(URArmConfig(host="127.0.32.99"), dry_run=True).connect()
-    caplog.set_level("INFO", logger="hardware.ur_arm")
+    caplog.set_level("INFO", logger="hardware.drivers.ur_arm")
     goal = arm.actual_tcp_pose()
     goal[2] -= 0.1
     assert arm.move_l(goal, 0.25, 1.2).ok

@@ -11,7 +11,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from twin.errors import UsageError
-from twin.interface import Box
+from twin.geometry.box import Box
 from twin.viz import (
     SIM_TIME,
     MujocoLogger,
@@ -250,7 +250,7 @@ def test_helpers_write_what_they_are_given(tmp_path: Path):
     T_base_cam = np.eye(4)
     T_base_cam[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down
     T_base_cam[:3, 3] = [0.5, 0.0, 1.0]
-    # Duck-typed like twin.camera.CameraModel.
+    # Duck-typed like twin.perception.camera.CameraModel.
     camera = SimpleNamespace(width=8, height=6, fx=10.0, fy=11.0, cx=3.5, cy=2.5, T_base_cam=T_base_cam)
     scores = np.array([0.1, 0.7, 0.3, 0.9])
     with Recorder(path) as rec:

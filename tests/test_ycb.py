@@ -10,15 +10,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from requires import require
 
-from twin import physics, ycb
 from twin.errors import UsageError
-from twin.grasp import GraspParams
-from twin.grasp_rank import plan_grasp
-from twin.interface import Box
-from twin.scenarios import SCENARIOS, layout, make_scenario
-from twin.scene import Scene
-from twin.sim_gripper import PINCH_GAP_OPEN_M
+from twin.geometry.box import Box
+from twin.robot.sim_gripper import PINCH_GAP_OPEN_M
+from twin.sim import physics, ycb
+from twin.sim.scenarios import SCENARIOS, layout, make_scenario
+from twin.sim.scene import Scene
+from twin.skill.grasp import GraspParams
+from twin.skill.grasp_rank import plan_grasp
 
 SHARED = Path(os.environ.get(ycb.ENV_DIR) or Path(__file__).resolve().parents[1] / "../shared/ycb").resolve()
 needs_shared = pytest.mark.skipif(not (SHARED / "YcbHammer").is_dir(),
@@ -66,7 +67,7 @@ def test_loader_on_two_hull_mesh(tmp_path):
 
 
 def test_official_layout_decomposed_and_cached(tmp_path):
-    pytest.importorskip("coacd")
+    require("coacd")
     src = write_t_object(tmp_path / "raw") / "collision_vhacd.obj"
     mesh_dir = tmp_path / "ycb" / "099_tee_shape" / "google_16k"
     mesh_dir.mkdir(parents=True)
@@ -84,22 +85,44 @@ def test_official_layout_decomposed_and_cached(tmp_path):
     assert cache.stat().st_mtime_ns == stamp, "the cached decomposition must be reused"
 
 
-def test_read_only_source_caches_elsewhere(tmp_path, monkeypatch):
-    pytest.importorskip("coacd")
+def _read_only_block(tmp_path):
     mesh_dir = tmp_path / "ycb" / "098_block" / "google_16k"
     mesh_dir.mkdir(parents=True)
     (mesh_dir / "nontextured.obj").write_text("\n".join(_box_hull((0, 0, 0), (0.05, 0.03, 0.02)) + _box_faces(0)))
+    return mesh_dir
+
+
+def test_read_only_source_caches_elsewhere(tmp_path, monkeypatch):
+    """A source folder that reports itself unwritable (os.access): the decomposition is cached in
+    $CLUTTERNAV_CACHE_DIR. Simulated through os.access, so it runs as root too (root may write
+    a chmod 555 folder, CI runs as root)."""
+    require("coacd")
+    mesh_dir = _read_only_block(tmp_path)
     monkeypatch.setenv(ycb.ENV_CACHE, str(tmp_path / "cache"))
-    mesh_dir.chmod(0o555)
-    try:
-        if os.access(mesh_dir, os.W_OK):
-            pytest.skip("running as a user who can write read-only folders (root)")
-        m = ycb.load(tmp_path / "ycb", "block")
-    finally:
-        mesh_dir.chmod(0o755)
+    real_access = os.access
+    monkeypatch.setattr(ycb.os, "access", lambda p, mode: False if Path(p) == mesh_dir else real_access(p, mode))
+    m = ycb.load(tmp_path / "ycb", "block")
     assert m.source.parent == tmp_path / "cache" and not (mesh_dir / "collision_coacd.obj").exists()
     assert m.visual is None
     np.testing.assert_allclose(m.size, [0.05, 0.03, 0.02], atol=2e-3)
+
+
+def test_read_only_mount_that_access_does_not_report_caches_elsewhere(tmp_path, monkeypatch):
+    """A write beside the source that fails although os.access said yes (a read-only mount):
+    the decomposition goes to the cache folder instead of failing the load."""
+    require("coacd")
+    mesh_dir = _read_only_block(tmp_path)
+    monkeypatch.setenv(ycb.ENV_CACHE, str(tmp_path / "cache"))
+    real_write = ycb._write
+
+    def write(out, text):
+        if out.parent == mesh_dir:
+            raise OSError(30, "Read-only file system", str(out))
+        return real_write(out, text)
+
+    monkeypatch.setattr(ycb, "_write", write)
+    m = ycb.load(tmp_path / "ycb", "block")
+    assert m.source.parent == tmp_path / "cache" and not (mesh_dir / "collision_coacd.obj").exists()
 
 
 def test_bad_inputs(tmp_path, monkeypatch):
@@ -197,7 +220,7 @@ def test_shape_grasp_takes_the_handle_and_avoids_neighbours(tmp_path):
 @needs_shared
 @pytest.mark.parametrize("obj", ["hammer", "mustard_bottle"])
 def test_physical_removal_alone_on_the_table(obj):
-    from twin.rig import Rig
+    from twin.skill.rig import Rig
 
     rig = Rig.from_scenario(make_scenario("ycb", 0, 1, with_robot=True, ycb_dir=str(SHARED), objects=obj))
     name = rig.scene.present[0]

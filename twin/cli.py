@@ -1,8 +1,11 @@
 """`clutternav` command line: wires the packages together; the logic lives in the modules.
 
-Each sub-command is registered in `COMMANDS` as ``name -> "module:function"``; the module is
-imported only when that command runs (so `clutternav scene` never imports torch). A command
-function takes the parsed `argparse.Namespace` and returns a JSON-able dict (printed with
+Sub-commands are discovered, not listed here: every installed package may register modules
+under the entry-point group ``clutternav.commands`` (``name = "package.module"`` in its
+``[project.entry-points."clutternav.commands"]``), so `twin` knows nothing of the packages built
+on it. A command module has ``add_args(parser)`` (its docstring's first line is the help) and
+``run(args)``, imported only when that command runs (so `clutternav scene` never imports
+torch). ``run`` takes the parsed `argparse.Namespace` and returns a JSON-able dict (printed with
 ``--json``) or None. Bad values are refused by the argument types of `twin.args` while parsing;
 `UsageError` and `OSError` (a file, a folder or a peer that failed) become one line on stderr and
 exit code 2. SIGINT and SIGTERM end a command the same way (temporary files removed on the way
@@ -17,50 +20,39 @@ import json
 import os
 import signal
 import sys
-from collections.abc import Callable
+from importlib.metadata import entry_points
 from typing import Any
 
 from twin.args import OneLineParser
 from twin.errors import UsageError
 
-COMMANDS: dict[str, tuple[str, str]] = {
-    # name: (module:function that adds arguments, module:function that runs). A command whose
-    # module is missing (optional extras not installed) is simply not offered.
-    "scene": ("twin.commands.scene:add_args", "twin.commands.scene:run"),
-    "remove": ("twin.commands.remove:add_args", "twin.commands.remove:run"),
-    "perceive": ("twin.commands.perceive:add_args", "twin.commands.perceive:run"),
-    "train": ("policies.commands.train:add_args", "policies.commands.train:run"),
-    "critic-eval": ("policies.commands.critic_eval:add_args", "policies.commands.critic_eval:run"),
-    "score": ("policies.commands.score:add_args", "policies.commands.score:run"),
-    "eval": ("policies.commands.evaluate:add_args", "policies.commands.evaluate:run"),
-    "demo": ("policies.commands.demo:add_args", "policies.commands.demo:run"),
-    "emulate": ("hardware.commands.emulate:add_args", "hardware.commands.emulate:run"),
-    "run": ("hardware.commands.run:add_args", "hardware.commands.run:run"),
-    "replay": ("hardware.commands.replay:add_args", "hardware.commands.replay:run"),
-    "bench": ("twin.commands.bench:add_args", "twin.commands.bench:run"),
-    "figures": ("twin.commands.figures:add_args", "twin.commands.figures:run"),
-}
+GROUP = "clutternav.commands"  # the entry-point group sub-commands register under
 
 
-def _resolve(ref: str) -> Callable[..., Any]:
-    module, func = ref.split(":")
-    return getattr(importlib.import_module(module), func)  # type: ignore[no-any-return]
+def commands() -> dict[str, str]:
+    """Registered sub-commands, ``name -> module``, in registration order."""
+    return {ep.name: ep.value for ep in entry_points(group=GROUP)}
 
 
 def build_parser(names: list[str] | None = None) -> argparse.ArgumentParser:
     parser = OneLineParser(prog="clutternav", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in names or list(COMMANDS):
-        add_args_ref, run_ref = COMMANDS[name]
+    registered = commands()
+    if not registered:
+        raise UsageError(f"no sub-commands are registered under {GROUP!r}: install the project "
+                         "(pip install -e .) so its entry points exist")
+    for name in names or list(registered):
+        module_name = registered[name]
         try:
-            add_args = _resolve(add_args_ref)
+            module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
-            if exc.name and add_args_ref.startswith(exc.name):
-                continue  # the command's module is not there (yet)
-            raise  # a command whose optional dependencies are missing is simply not offered
+            if exc.name and module_name.startswith(exc.name):
+                continue  # the command's package is not installed (optional extras)
+            raise
+        add_args = module.add_args
         p = sub.add_parser(name, help=(add_args.__doc__ or "").strip().splitlines()[0])
         add_args(p)
-        p.set_defaults(_run=run_ref)
+        p.set_defaults(_run=module.run)
     return parser
 
 
@@ -109,16 +101,17 @@ def _main(argv: list[str] | None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     _quiet_libraries()
     previous = _terminate_as_interrupt()  # before the (slow) imports: SIGTERM is Ctrl-C from now on
-    command = argv[0] if argv and argv[0] in COMMANDS else "clutternav"
+    known = commands()
+    command = argv[0] if argv and argv[0] in known else "clutternav"
     try:
         # Build only the requested sub-command's parser when it is known (fast start-up).
-        names = [argv[0]] if argv and argv[0] in COMMANDS else None
+        names = [argv[0]] if argv and argv[0] in known else None
         parser = build_parser(names)
         try:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # argparse exits 2 on bad usage already (one line: OneLineParser)
             return int(exc.code or 0)
-        result = _resolve(args._run)(args)
+        result = args._run(args)
     except UsageError as exc:
         print(f"clutternav {command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2

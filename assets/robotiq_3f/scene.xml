@@ -1,5 +1,5 @@
 <!-- Viewing scene for the Robotiq 3F alone, with the project's physics options
-     (twin/physics.py): timestep 0.002 s, implicitfast, elliptic cones, impratio 10.
+     (twin/sim/physics.py): timestep 0.002 s, implicitfast, elliptic cones, impratio 10.
      The gripper hangs from a fixed mount 0.4 m above the floor, fingers pointing down; its
      names carry the prefix "robotiq_3f/" as they do when PyMJCF attaches it. -->
 <mujoco model="robotiq_3f_scene">

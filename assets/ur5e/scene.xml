@@ -1,5 +1,5 @@
 <!--
-  Viewing scene for the UR5e alone: the project's physics options (twin/physics.py), a floor at
+  Viewing scene for the UR5e alone: the project's physics options (twin/sim/physics.py), a floor at
   the table-top height z = 0, lights, and the arm included unchanged. World frame = UR base.
 -->
 <mujoco model="ur5e_scene">

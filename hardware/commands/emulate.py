@@ -20,7 +20,7 @@ def add_ports(p: argparse.ArgumentParser) -> None:
 def add_args(p: argparse.ArgumentParser) -> None:
     """Serve the twin over RTDE/dashboard/script (UR) and Modbus TCP (Robotiq 3F)."""
     from twin import args as types
-    from twin.scenarios import SCENARIOS
+    from twin.sim.scenarios import SCENARIOS
 
     p.add_argument("--host", type=types.non_empty, default="127.0.0.1",
                    help="address to listen on (a 127.x.y.z address per twin)")
@@ -40,7 +40,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
 
 
 def _servo(args: argparse.Namespace) -> Any:
-    from twin.servo import ServoParams
+    from twin.robot.servo import ServoParams
 
     if args.servo_latency is None and args.servo_bandwidth is None:
         return None
@@ -48,9 +48,9 @@ def _servo(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from hardware.twin_server import TwinServer, TwinServerConfig
+    from hardware.emulate.twin_server import TwinServer, TwinServerConfig
     from twin.errors import UsageError
-    from twin.scenarios import SCENARIOS
+    from twin.sim.scenarios import SCENARIOS
 
     if args.scenario not in SCENARIOS:
         raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")

@@ -3,8 +3,8 @@
 Input: ur_rtde's own file recording (`RTDEReceiveInterface.startFileRecording` with
 ``timestamp``, ``target_q``, ``actual_q``). Report (rad): the tracking error of the nominal twin
 (which follows its target exactly) per joint and per motion, the fitted command latency (s) and
-per-joint servo bandwidth (Hz) (`hardware.identify.fit`), and the error of the replay with the
-fitted model. ``--robot-params`` writes the fitted parameters (`hardware.identify.write_params`).
+per-joint servo bandwidth (Hz) (`hardware.episode.identify.fit`), and the error of the replay with the
+fitted model. ``--robot-params`` writes the fitted parameters (`hardware.episode.identify.write_params`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from pathlib import Path
 
-    from hardware.identify import fit, read_rtde_csv, simulate, tracking_rms, write_params
+    from hardware.episode.identify import fit, read_rtde_csv, simulate, tracking_rms, write_params
     from twin.errors import UsageError
     from twin.io import check_writable
 

@@ -1,9 +1,9 @@
 """`clutternav run`: ClutterNav episodes on the robot (or its emulator) with the twin's prediction.
 
-Wiring only: `hardware.ur_arm.URArm` + `hardware.robotiq3f.Robotiq3F`, wrapped by
-`hardware.shadow` (the twin predicts every command), the world from `hardware.world` (the
-emulator's twin state, or a RealSense camera), `hardware.hw_episode.run_hardware_episode`, and a
-Rerun recording (`hardware.episode_log`). Faults and bad input: one line, exit code 2, the
+Wiring only: `hardware.drivers.ur_arm.URArm` + `hardware.drivers.robotiq3f.Robotiq3F`, wrapped by
+`hardware.episode.shadow` (the twin predicts every command), the world from `hardware.episode.world` (the
+emulator's twin state, or a RealSense camera), `hardware.episode.hw_episode.run_hardware_episode`, and a
+Rerun recording (`hardware.episode.episode_log`). Faults and bad input: one line, exit code 2, the
 recording closed with everything logged up to the fault.
 """
 
@@ -21,7 +21,7 @@ HARDWARE_POLICIES = ("clutternav", "random", "conservative", "geometric")
 def add_args(p: argparse.ArgumentParser) -> None:
     """Run ClutterNav episodes through URArm + Robotiq3F (real robot or `clutternav emulate`)."""
     from twin import args as types
-    from twin.scenarios import SCENARIOS
+    from twin.sim.scenarios import SCENARIOS
 
     p.add_argument("--robot", type=types.non_empty, required=True,
                    help="UR controller address (ports 30004/29999/30003)")
@@ -81,15 +81,15 @@ class _EchoGripper:
 
 def _twin_tcp_offset(rig: Any) -> tuple[float, ...]:
     """The twin's TCP in the flange frame (UR pose) — the ``tcp_offset`` URArm must use."""
-    from twin.transforms import T_to_pose
-    from twin.ur_kinematics import fk_dh
+    from twin.geometry.transforms import T_to_pose
+    from twin.robot.ur_kinematics import fk_dh
 
     T = np.linalg.inv(fk_dh(rig.arm.actual_q())) @ rig.arm.T_base_tcp()
     return tuple(float(round(v, 6)) for v in T_to_pose(T))
 
 
 def _build_twin(scenario: str | None, seed: int, objects: int | None) -> Any:
-    from twin.rig import Rig
+    from twin.skill.rig import Rig
 
     if scenario is not None:
         return Rig.build(scenario, seed, objects)
@@ -100,8 +100,8 @@ def _build_twin(scenario: str | None, seed: int, objects: int | None) -> Any:
 
 def _policy(args: argparse.Namespace) -> Any:
     from policies.registry import make_policy
-    from twin.env import RemovalEnv
     from twin.errors import UsageError
+    from twin.rl.env import RemovalEnv
 
     if args.policy not in HARDWARE_POLICIES:
         raise UsageError(f"policy {args.policy!r} cannot run on hardware; allowed: {', '.join(HARDWARE_POLICIES)}")
@@ -114,16 +114,16 @@ def _policy(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from hardware.envelope import EnvelopeViolation, SafetyEnvelope
-    from hardware.hw_episode import EpisodeConfig, HardwareFault, run_hardware_episode
-    from hardware.planner import TwinPlanner
-    from hardware.robotiq3f import GripperError, Robotiq3F, Robotiq3FConfig
-    from hardware.shadow import PredictedArm, PredictedGripper, Tracking
-    from hardware.ur_arm import URArm, URArmConfig
-    from hardware.world import CameraWorld, LocalWorld, TwinWorld
+    from hardware.drivers.envelope import EnvelopeViolation, SafetyEnvelope
+    from hardware.drivers.planner import TwinPlanner
+    from hardware.drivers.robotiq3f import GripperError, Robotiq3F, Robotiq3FConfig
+    from hardware.drivers.ur_arm import URArm, URArmConfig
+    from hardware.episode.hw_episode import EpisodeConfig, HardwareFault, run_hardware_episode
+    from hardware.episode.shadow import PredictedArm, PredictedGripper, Tracking
+    from hardware.episode.world import CameraWorld, LocalWorld, TwinWorld
     from twin.errors import UsageError
+    from twin.geometry.transforms import pose_to_T
     from twin.io import check_writable
-    from twin.transforms import pose_to_T
 
     logging.basicConfig(level=logging.WARNING)
     source = args.source or ("truth" if args.camera == "twin" else "perception")
@@ -146,8 +146,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     world: Any
     if args.camera == "realsense":
-        from hardware.calibration import load_calibration
-        from hardware.realsense import RealSenseSource
+        from hardware.drivers.calibration import load_calibration
+        from hardware.drivers.realsense import RealSenseSource
 
         T_base_cam = load_calibration(args.calibration)
         twin = _build_twin(args.scenario, args.seed, args.objects)
@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             cleanup.append(cam)
             world = CameraWorld(cam.read)
     elif not args.dry_run:
-        from hardware.twin_state import TwinStateClient
+        from hardware.emulate.twin_state import TwinStateClient
 
         try:
             client = TwinStateClient(args.robot, args.state_port, args.timeout)
@@ -178,8 +178,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.dry_run:
         world = LocalWorld(twin)
     if args.robot_params is not None:
-        from hardware.identify import load_params
-        from twin.servo import residual
+        from hardware.episode.identify import load_params
+        from twin.robot.servo import residual
 
         twin.arm.set_servo(residual(load_params(args.robot_params)))  # on top of the twin's own servos
     if args.rtde_log is not None:
@@ -217,7 +217,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             except GripperError as exc:
                 raise UsageError(f"gripper {args.gripper}:{args.gripper_port}: {exc}") from None
         if rrd is not None:
-            from hardware.episode_log import EpisodeLog
+            from hardware.episode.episode_log import EpisodeLog
             from twin.viz import Recorder, recording_blueprint
 
             recorder = Recorder(rrd, application_id="clutternav_hardware", blueprint=recording_blueprint("run"))

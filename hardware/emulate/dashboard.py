@@ -1,5 +1,4 @@
-"""Emulator of the UR dashboard server (TCP port 29999), and the accept loop the emulator's
-plain-TCP servers share.
+"""Emulator of the UR dashboard server (TCP port 29999).
 
 The dashboard is a line protocol: the server greets with
 ``Connected: Universal Robots Dashboard Server``; each request is one line ending in ``\\n``
@@ -12,84 +11,32 @@ from __future__ import annotations
 
 import logging
 import socket
-import threading
-import time
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-if TYPE_CHECKING:
-    from hardware.emulate.ur_controller import URControllerEmulator
+from hardware.emulate.modes import RobotMode, RuntimeState, SafetyMode
+from hardware.emulate.tcp_service import TcpService
 
 log = logging.getLogger(__name__)
 
 
-class TcpService:
-    """Accepts clients on ``(host, port)``, one thread each; `handle` serves one client."""
+class DashboardHost(Protocol):
+    """What the dashboard may read and ask of its controller (`URControllerEmulator` is one)."""
 
-    name = "tcp"
+    config: Any  # serial_number, model
+    controller_version: tuple[int, int, int, int]
+    robot_mode: RobotMode
+    safety_mode: SafetyMode
+    runtime_state: RuntimeState
+    program: Any
+    messages: list[str]
 
-    def __init__(self, host: str, port: int) -> None:
-        self.host, self.port = host, port
-        self.refuse_until = 0.0  # perf_counter time; connections before it are closed at once
-        self._listener: socket.socket | None = None
-        self._clients: list[socket.socket] = []
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    def start(self) -> None:
-        self._listener = socket.create_server((self.host, self.port))
-        self._listener.settimeout(0.1)
-        self.port = self._listener.getsockname()[1]
-        self._thread = threading.Thread(target=self._accept_loop, name=self.name, daemon=True)
-        self._thread.start()
-
-    def close(self) -> None:
-        self._stop.set()
-        self.drop_clients()
-        if self._listener is not None:
-            self._listener.close()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-
-    def drop_clients(self) -> None:
-        with self._lock:
-            clients, self._clients = self._clients, []
-        for c in clients:
-            try:
-                c.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            c.close()
-
-    def _accept_loop(self) -> None:
-        assert self._listener is not None
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._listener.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            if time.perf_counter() < self.refuse_until:
-                conn.close()
-                continue
-            with self._lock:
-                self._clients.append(conn)
-            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
-
-    def _serve(self, conn: socket.socket) -> None:
-        try:
-            self.handle(conn)
-        except OSError:
-            pass
-        finally:
-            with self._lock:
-                if conn in self._clients:
-                    self._clients.remove(conn)
-            conn.close()
-
-    def handle(self, conn: socket.socket) -> None:
-        raise NotImplementedError
+    @property
+    def program_running(self) -> bool: ...
+    def set_robot_mode(self, mode: RobotMode) -> None: ...
+    def unlock_protective_stop(self) -> bool: ...
+    def stop_program(self) -> None: ...
+    def play(self) -> bool: ...
+    def pause(self) -> bool: ...
 
 
 class DashboardServer(TcpService):
@@ -98,7 +45,7 @@ class DashboardServer(TcpService):
     name = "ur-dashboard"
     GREETING = "Connected: Universal Robots Dashboard Server"
 
-    def __init__(self, controller: URControllerEmulator, host: str, port: int = 29999) -> None:
+    def __init__(self, controller: DashboardHost, host: str, port: int = 29999) -> None:
         super().__init__(host, port)
         self.controller = controller
         self.requests: list[str] = []  # every request line, for tests and logs
@@ -118,7 +65,6 @@ class DashboardServer(TcpService):
 
     def reply(self, line: str) -> str:
         """The reply line to one request line."""
-        from hardware.emulate.ur_controller import RobotMode
 
         c = self.controller
         cmd = line.lower()
@@ -188,7 +134,6 @@ class DashboardServer(TcpService):
 
 
 def _program_state(state: Any) -> str:
-    from hardware.emulate.ur_controller import RuntimeState
 
     if state == RuntimeState.PLAYING:
         return "PLAYING"

@@ -1,6 +1,6 @@
 """A kinematic UR5e, advancing in real time: the emulator's stand-in for the physical arm.
 
-Implements `twin.interface.Arm` without dynamics — what a UR controller's trajectory generator
+Implements `twin.robot.interface.Arm` without dynamics — what a UR controller's trajectory generator
 does when nothing gets in the way:
 
 * ``move_j``: joint-space trapezoid. The joint with the largest displacement ``D`` sets the
@@ -19,7 +19,7 @@ Servo (``servo``, `ServoParams`; default ideal): the trajectory above is the con
 *target* ``q_t``; the joints follow it through a command latency ``L`` (s) and a first-order
 position servo per joint of bandwidth ``ω_j = 2π f_j`` (rad/s): ``q̇_a = ω (q_t(t − L) − q_a)``,
 integrated exactly per tick. A motion ends when the target has arrived and the joints are within
-``SETTLE_TOL`` of it (or ``SETTLE_MAX_S`` later). Known truth for `hardware.identify`.
+``SETTLE_TOL`` of it (or ``SETTLE_MAX_S`` later). Known truth for `hardware.episode.identify`.
 
 Time runs at ``time_scale`` × wall clock (1.0: real time). State reads are lock-free (each
 tick swaps in a new array); pass the controller's ``lock`` to serialise writes with its reads.
@@ -35,7 +35,8 @@ from collections.abc import Callable
 import numpy as np
 
 from twin.errors import UsageError
-from twin.interface import (
+from twin.geometry.transforms import T_to_pose, matrix_to_rotvec, pose_to_T, rotvec_to_matrix
+from twin.robot.interface import (
     DEFAULT_CONTACT_FORCE,
     DEFAULT_JOINT_ACCEL,
     DEFAULT_JOINT_SPEED,
@@ -45,69 +46,15 @@ from twin.interface import (
     MotionFailure,
     MotionResult,
     check_contact_force,
+    check_joints,
+    check_pose,
+    check_speed,
 )
-from twin.servo import ServoParams as ServoParams  # re-exported: the emulator's injected truth
-from twin.transforms import T_to_pose, matrix_to_rotvec, pose_to_T, rotvec_to_matrix
-from twin.ur_kinematics import JOINT_LOWER, JOINT_UPPER, fk_dh_frames
+from twin.robot.profiles import trapezoid
+from twin.robot.servo import ServoParams as ServoParams  # re-exported: the emulator's injected truth
+from twin.robot.ur_kinematics import HOME_Q, JOINT_LOWER, JOINT_UPPER, fk_dh_frames, ik_dls
 
-HOME_Q: FloatArray = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
-IK_POS_TOL = 1e-6  # m
-IK_ROT_TOL = 1e-5  # rad
 SETTLE_TOL, SETTLE_MAX_S = 1e-5, 2.0  # rad, s: the servo's convergence at the end of a motion
-
-
-def trapezoid(distance: float, v: float, a: float) -> tuple[float, Callable[[float], float]]:
-    """Duration (s) and position ``x(t)`` of a rest-to-rest trapezoid over ``distance``."""
-    if distance <= 0.0:
-        return 0.0, lambda t: 0.0
-    if distance <= v * v / a:  # triangle: never reaches v
-        t_acc = float(np.sqrt(distance / a))
-        v, t_flat = a * t_acc, 0.0
-    else:
-        t_acc, t_flat = v / a, distance / v - v / a
-    total = 2.0 * t_acc + t_flat
-
-    def x(t: float) -> float:
-        t = min(max(t, 0.0), total)
-        if t < t_acc:
-            return 0.5 * a * t * t
-        if t < t_acc + t_flat:
-            return 0.5 * a * t_acc**2 + v * (t - t_acc)
-        rest = total - t
-        return distance - 0.5 * a * rest * rest
-
-    return total, x
-
-
-def jacobian(q: FloatArray, T_flange_tcp: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``T_base_tcp`` and the 6×6 geometric Jacobian ``[v; ω]`` of the TCP in the base frame."""
-    frames = fk_dh_frames(q)
-    T = frames[6] @ T_flange_tcp
-    p = T[:3, 3]
-    J = np.empty((6, 6))
-    for i in range(6):
-        z, o = frames[i][:3, 2], frames[i][:3, 3]
-        J[:3, i] = np.cross(z, p - o)
-        J[3:, i] = z
-    return T, J
-
-
-def ik_dls(T_target: FloatArray, q_seed: FloatArray, T_flange_tcp: FloatArray | None = None,
-           iters: int = 60, damping: float = 1e-3) -> FloatArray | None:
-    """Damped least squares from ``q_seed`` to the TCP pose ``T_target`` (base frame); None if
-    it does not converge to ``IK_POS_TOL`` / ``IK_ROT_TOL`` or ends outside the joint limits."""
-    T_tcp = np.eye(4) if T_flange_tcp is None else T_flange_tcp
-    q = np.array(q_seed, dtype=np.float64)
-    for _ in range(iters):
-        T, J = jacobian(q, T_tcp)
-        e_p = T_target[:3, 3] - T[:3, 3]
-        e_r = T[:3, :3] @ matrix_to_rotvec(T[:3, :3].T @ T_target[:3, :3])
-        if np.linalg.norm(e_p) < IK_POS_TOL and np.linalg.norm(e_r) < IK_ROT_TOL:
-            inside = np.all(q >= JOINT_LOWER) and np.all(q <= JOINT_UPPER)
-            return q if inside else None
-        e = np.concatenate([e_p, e_r])
-        q = q + J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
-    return None
 
 
 class KinematicArmEmulator:
@@ -165,15 +112,15 @@ class KinematicArmEmulator:
         speed: float = DEFAULT_JOINT_SPEED,
         accel: float = DEFAULT_JOINT_ACCEL,
     ) -> MotionResult:
-        q1 = np.asarray(q, dtype=np.float64)
-        if q1.shape != (6,) or not np.all(np.isfinite(q1)):
-            raise UsageError(f"move_j target must be 6 finite joint angles (rad), got {q!r}")
+        q1 = check_joints(q, "move_j")
+        check_speed(speed, accel, joint_space=True)
         if np.any(q1 < JOINT_LOWER) or np.any(q1 > JOINT_UPPER):
             return MotionResult.failed(MotionFailure.JOINT_LIMIT, f"target {q1} beyond limits")
         q0 = self._qt.copy()
         delta = q1 - q0
         span = float(np.max(np.abs(delta)))
-        total, x = trapezoid(span, speed, accel)
+        prof = trapezoid(span, speed, accel)
+        total, x = prof.duration, prof.s
         return self._run(total, x, span, lambda s: q0 + (s / span) * delta if span else q0)
 
     def move_l(
@@ -182,12 +129,14 @@ class KinematicArmEmulator:
         speed: float = DEFAULT_TOOL_SPEED,
         accel: float = DEFAULT_TOOL_ACCEL,
     ) -> MotionResult:
-        T1 = pose_to_T(pose)
+        T1 = pose_to_T(check_pose(pose, "move_l"))
+        check_speed(speed, accel, joint_space=False)
         T0 = fk_dh_frames(self._qt)[6] @ self.T_flange_tcp
         dp = T1[:3, 3] - T0[:3, 3]
         r01 = matrix_to_rotvec(T0[:3, :3].T @ T1[:3, :3])
         length = float(np.linalg.norm(dp)) or float(np.linalg.norm(r01))
-        total, x = trapezoid(length, speed, accel)
+        prof = trapezoid(length, speed, accel)
+        total, x = prof.duration, prof.s
         seed = [self._qt.copy()]
 
         def at(s: float) -> FloatArray | None:

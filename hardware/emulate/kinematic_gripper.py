@@ -23,14 +23,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hardware.robotiq_registers import BLOCKING_FAULTS, FaultCode
+from hardware.drivers.robotiq_registers import BLOCKING_FAULTS, FaultCode
 from twin.errors import UsageError
-from twin.interface import (
+from twin.robot.interface import (
     GripperCommand,
     GripperMode,
     GripperStatus,
     MotionStatus,
     ObjectDetection,
+    check_timeout,
+    check_wait,
     parse_mode,
 )
 
@@ -59,7 +61,7 @@ class KinematicGripperConfig:
 
 
 class KinematicGripperEmulator:
-    """Implements `twin.interface.Gripper` (``timeout_s=0`` = start and return at once)."""
+    """Implements `twin.robot.interface.Gripper` (``timeout_s=0`` = start and return at once)."""
 
     def __init__(
         self,
@@ -107,8 +109,9 @@ class KinematicGripperEmulator:
         self._advance()
         self._go = False
 
-    # -- twin.interface.Gripper ----------------------------------------------------------------
+    # -- twin.robot.interface.Gripper ----------------------------------------------------------------
     def activate(self, timeout_s: float = 5.0) -> GripperStatus:
+        check_timeout(timeout_s)
         self._advance()
         if not self._act or self._fault:
             self._act, self._imc, self._fault, self._go = True, 1, 0, False
@@ -118,6 +121,7 @@ class KinematicGripperEmulator:
 
     def set_mode(self, mode: GripperMode | str, timeout_s: float = 5.0) -> GripperStatus:
         m = parse_mode(mode)
+        check_timeout(timeout_s)
         self._advance()
         if not self._act:
             self._fault = int(FaultCode.ACTIVATION_BIT_NOT_SET)
@@ -136,6 +140,8 @@ class KinematicGripperEmulator:
         timeout_s: float = 5.0,
     ) -> GripperStatus:
         cmd = GripperCommand(position, speed, force)
+        check_timeout(timeout_s)
+        check_wait(wait)
         self._advance()
         self._cmd = cmd
         if not self._act:

@@ -1,5 +1,5 @@
 """`ModbusGripperServer`: a Modbus TCP server that plays the Robotiq 3F, backed by any
-`twin.interface.Gripper` (the twin's `SimGripper`, or `KinematicGripperEmulator`).
+`twin.robot.interface.Gripper` (the twin's `SimGripper`, or `KinematicGripperEmulator`).
 
 Register map as the device (../../../shared/FACTS.md): FC16 writes to holding registers 0-7 are
 the request image (partial writes such as the 3-register activation update just those
@@ -42,7 +42,7 @@ from typing import Any
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from hardware.robotiq_registers import (
+from hardware.drivers.robotiq_registers import (
     REQUEST_REGISTER_COUNT,
     STATUS_REGISTER_COUNT,
     FaultCode,
@@ -52,7 +52,7 @@ from hardware.robotiq_registers import (
     encode_status,
 )
 from twin.errors import UsageError
-from twin.interface import Gripper, GripperMode, GripperStatus, MotionStatus
+from twin.robot.interface import Gripper, GripperMode, GripperStatus, MotionStatus
 
 log = logging.getLogger(__name__)
 

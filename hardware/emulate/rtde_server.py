@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from hardware.emulate.dashboard import TcpService
+from hardware.emulate.tcp_service import TcpService
 
 log = logging.getLogger(__name__)
 

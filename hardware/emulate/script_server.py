@@ -29,17 +29,35 @@ import re
 import socket
 import threading
 import time
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
-from hardware.emulate.dashboard import TcpService
-from twin.interface import MotionFailure
-from twin.transforms import T_to_pose, pose_to_T
-from twin.ur_kinematics import fk_dh
+from hardware.emulate.modes import RuntimeState
+from hardware.emulate.tcp_service import TcpService
+from twin.geometry.transforms import T_to_pose, pose_to_T
+from twin.robot.interface import MotionFailure
+from twin.robot.ur_kinematics import fk_dh, ik_dls
 
-if TYPE_CHECKING:
-    from hardware.emulate.ur_controller import URControllerEmulator
+
+class ScriptHost(Protocol):
+    """What the script port and the emulated control script may ask of their controller
+    (`URControllerEmulator` is one): registers, state, motions, and the program's life cycle."""
+
+    arm: Any  # the backend arm (`twin.robot.interface.Arm`, optionally ``solve_ik``)
+    T_flange_tcp: np.ndarray
+    runtime_state: RuntimeState
+    messages: list[str]
+
+    def register(self, name: str) -> Any: ...
+    def write_outputs(self, values: dict[str, Any]) -> None: ...
+    def state(self, name: str) -> Any: ...
+    def execute_move(self, kind: str, target: np.ndarray, speed: float, accel: float) -> Any: ...
+    def zero_ft_sensor(self) -> None: ...
+    def set_tcp(self, pose: np.ndarray) -> None: ...
+    def protective_stop(self) -> None: ...
+    def run_program(self, program: Any) -> None: ...
+    def program_ended(self, program: Any, error: str = "") -> None: ...
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +86,7 @@ def parse_control_script(text: str) -> tuple[int, int] | None:
 class ControlScript:
     """ur_rtde's control script, running on the emulated controller in its own thread."""
 
-    def __init__(self, controller: URControllerEmulator, int_offset: int = 0,
+    def __init__(self, controller: ScriptHost, int_offset: int = 0,
                  float_offset: int = 0) -> None:
         self.c, self.io, self.fo = controller, int_offset, float_offset
         self._stop = threading.Event()
@@ -137,7 +155,6 @@ class ControlScript:
             self.c.program_ended(self, error)
 
     def _wait_while_paused(self) -> None:
-        from hardware.emulate.ur_controller import RuntimeState
 
         while self.c.runtime_state == RuntimeState.PAUSED and not self._stop.is_set():
             time.sleep(SYNC_S)
@@ -172,7 +189,6 @@ class ControlScript:
     def _inverse_kin(self, pose: np.ndarray, qnear: np.ndarray) -> np.ndarray:
         """The controller's IK: DH + damped least squares (`ik_dls`) from ``qnear``; a runtime
         error (the program ends) when there is no solution, as on the controller."""
-        from hardware.emulate.kinematic_arm import ik_dls
 
         q = ik_dls(pose_to_T(pose), qnear, self.c.T_flange_tcp)
         if q is None:
@@ -218,7 +234,6 @@ class ControlScript:
 
     def _move(self, kind: str, target: np.ndarray, speed: float, accel: float) -> None:
         """One URScript movej/movel: resumes after a pause, raises on a motion fault."""
-        from hardware.emulate.ur_controller import RuntimeState
 
         while not self._stop.is_set():
             result = self.c.execute_move(kind, target, speed, accel)
@@ -244,7 +259,7 @@ class ScriptServer(TcpService):
 
     name = "ur-script"
 
-    def __init__(self, controller: URControllerEmulator, host: str, port: int = 30003) -> None:
+    def __init__(self, controller: ScriptHost, host: str, port: int = 30003) -> None:
         super().__init__(host, port)
         self.controller = controller
         self.programs: list[str] = []  # every program received, for tests

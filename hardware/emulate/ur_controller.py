@@ -2,7 +2,7 @@
 
 `URControllerEmulator` owns what the real controller owns — robot mode, safety mode, the
 program's runtime state, the RTDE input/output registers, the TCP offset — and executes
-motions through a `twin.interface.Arm` backend (`SimArm`, or `KinematicArmEmulator` in tests).
+motions through a `twin.robot.interface.Arm` backend (`SimArm`, or `KinematicArmEmulator` in tests).
 It serves
 
 * RTDE on ``rtde_port`` (30004): `hardware.emulate.rtde_server.RTDEServer`,
@@ -29,52 +29,19 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from enum import IntEnum
 from typing import Any
 
 import numpy as np
 
-from hardware.child_process import ChildServer, serve_in_child
+from hardware.emulate.child_process import ChildServer, serve_in_child
 from hardware.emulate.dashboard import DashboardServer
+from hardware.emulate.modes import RobotMode, RuntimeState, SafetyMode
 from hardware.emulate.rtde_server import RTDEServer, output_type
 from hardware.emulate.script_server import ControlScript, ScriptServer
-from twin.interface import Arm, FloatArray, MotionFailure, MotionResult
-from twin.transforms import T_to_pose, pose_to_T
+from twin.geometry.transforms import T_to_pose, pose_to_T
+from twin.robot.interface import Arm, FloatArray, MotionFailure, MotionResult
 
 log = logging.getLogger(__name__)
-
-
-class RobotMode(IntEnum):
-    NO_CONTROLLER = -1
-    DISCONNECTED = 0
-    CONFIRM_SAFETY = 1
-    BOOTING = 2
-    POWER_OFF = 3
-    POWER_ON = 4
-    IDLE = 5
-    BACKDRIVE = 6
-    RUNNING = 7
-
-
-class SafetyMode(IntEnum):
-    NORMAL = 1
-    REDUCED = 2
-    PROTECTIVE_STOP = 3
-    RECOVERY = 4
-    SAFEGUARD_STOP = 5
-    SYSTEM_EMERGENCY_STOP = 6
-    ROBOT_EMERGENCY_STOP = 7
-    VIOLATION = 8
-    FAULT = 9
-
-
-class RuntimeState(IntEnum):
-    STOPPING = 0
-    STOPPED = 1
-    PLAYING = 2
-    PAUSING = 3
-    PAUSED = 4
-    RESUMING = 5
 
 
 @dataclass(frozen=True)

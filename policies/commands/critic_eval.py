@@ -12,7 +12,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode", choices=("delete", "physical"), default="delete", help="how the true cost is measured")
     p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
     from twin import args as types
-    from twin.scenarios import SCENARIOS
+    from twin.sim.scenarios import SCENARIOS
 
     p.add_argument("--scenarios", type=types.name_list(SCENARIOS, "scenario"), default="clutter,pyramid,stack,wall")
     p.add_argument("--seeds", type=_seed_text, default="500-504",
@@ -49,10 +49,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     from policies.validation import summarise, validate_scene
     from policies.weights import load_critic, shipped_weights
-    from twin.env import RemovalEnv
     from twin.errors import UsageError
     from twin.io import check_dir, check_out_dir
-    from twin.scenarios import SCENARIOS
+    from twin.rl.env import RemovalEnv
+    from twin.sim.scenarios import SCENARIOS
 
     if args.table:
         return table(check_dir(args.table, "--table"), args.json)

@@ -67,13 +67,13 @@ def _log_observation(stream: Any, env: Any) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from policies.registry import make_policy
     from policies.weights import load_critic, shipped_weights
-    from twin.env import RemovalEnv
-    from twin.episode import run_episode
     from twin.errors import UsageError
     from twin.io import check_out_dir, check_writable
-    from twin.recording import SceneRecording
-    from twin.scenarios import SCENARIOS
+    from twin.rl.env import RemovalEnv
+    from twin.rl.episode import run_episode
+    from twin.sim.scenarios import SCENARIOS
     from twin.viz import log_scalar
+    from twin.viz.recording import SceneRecording
 
     if args.scenario not in SCENARIOS:
         raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")

@@ -12,7 +12,7 @@ from typing import Any
 
 def _scenario_problem(name: str) -> str | None:
     """Why ``name`` is no eval scenario (None: it is one): a cuboid scenario, or ycb:<kind>."""
-    from twin.scenarios import SCENARIOS
+    from twin.sim.scenarios import SCENARIOS
 
     base, _, target = name.partition(":")
     if base == "ycb" and target:
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         load_critic(args.weights or shipped_weights(args.mode))  # fail early on a bad file
     ycb_dir = args.ycb_dir or os.environ.get("CLUTTERNAV_YCB_DIR")
     if any(s.startswith("ycb:") for s in scenarios):
-        from twin.ycb import resolve_dir
+        from twin.sim.ycb import resolve_dir
 
         ycb_dir = str(resolve_dir(ycb_dir))  # a clear error when there is no YCB folder
     _check_layouts(scenarios, args.seed, ycb_dir)
@@ -135,7 +135,7 @@ def _check_layouts(scenarios: tuple[str, ...], seed: int, ycb_dir: str | None) -
     """Lay out every scenario of trial 0 (cheap: no physics) so that a bad target kind, an
     empty or broken YCB folder or a bad object count stops the run before the first trial."""
     from policies.evaluation import split_scenario
-    from twin.scenarios import layout
+    from twin.sim.scenarios import layout
 
     for s in scenarios:
         base, target = split_scenario(s)

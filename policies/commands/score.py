@@ -10,7 +10,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     """Print the critic's score, the planner's influence and combined score per object."""
     from twin import args as types
     from twin.commands.scene import add_ycb_args
-    from twin.scenarios import ALL_SCENARIOS
+    from twin.sim.scenarios import ALL_SCENARIOS
 
     p.add_argument("--scenario", required=True, type=types.choice(ALL_SCENARIOS, "scenario"),
                    help=f"one of: {', '.join(ALL_SCENARIOS)}")
@@ -31,9 +31,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from policies.planner import plan
     from policies.weights import load_critic, shipped_weights
     from twin.commands.scene import ycb_options
-    from twin.env import RemovalEnv
-    from twin.episode import feasible_slots
-    from twin.scenarios import layout
+    from twin.rl.env import RemovalEnv
+    from twin.rl.episode import feasible_slots
+    from twin.sim.scenarios import layout
 
     opts = ycb_options(args)
     layout(args.scenario, args.seed, args.objects, args.target, **opts)  # bad count, target, YCB folder: now

@@ -17,7 +17,7 @@ from typing import Any
 def add_args(p: argparse.ArgumentParser) -> None:
     """Train the removability critic with SAC (stable-baselines3)."""
     from twin import args as types
-    from twin.scenarios import SCENARIOS
+    from twin.sim.scenarios import SCENARIOS
 
     p.add_argument(
         "--algo",
@@ -27,7 +27,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--mode", choices=("delete", "physical"), default="delete")
     p.add_argument("--features", choices=("paper", "extended"), default="paper",
-                   help="per-object features: the paper's 11, or those plus 7 on support and room (twin.support)")
+                   help="per-object features: the paper's 11, or those plus 7 on support and room (twin.rl.support)")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
     p.add_argument("--steps", type=types.int_range(1, 10**9), required=True, help="environment steps in total")
     p.add_argument(
@@ -54,9 +54,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from twin.env import RemovalEnv
     from twin.errors import UsageError
     from twin.io import check_file, check_out_dir, check_writable
+    from twin.rl.env import RemovalEnv
 
     out = check_writable(args.out, ".pt", what="--out")
     if args.plot is not None:

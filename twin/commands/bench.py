@@ -41,7 +41,7 @@ def _pin() -> None:
 def bench_scene(seeds: int, steps: int) -> dict[str, Any]:
     import mujoco
 
-    from twin.scenarios import make_scenario
+    from twin.sim.scenarios import make_scenario
 
     out: dict[str, Any] = {}
     for robot in (True, False):
@@ -64,9 +64,9 @@ def bench_scene(seeds: int, steps: int) -> dict[str, Any]:
 
 
 def _physical(seed: int, predict: int) -> dict[str, Any]:
-    import twin.skill as skill_module
-    from twin.predict import PredictParams
-    from twin.rig import Rig
+    import twin.skill.skill as skill_module
+    from twin.skill.predict import PredictParams
+    from twin.skill.rig import Rig
 
     rig = Rig.build("clutter", seed)
     name = rig.top_object()
@@ -103,8 +103,8 @@ def _summary(phys: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def bench_removal(seeds: int, predict: int = 3) -> dict[str, Any]:
-    from twin.removal import remove_delete
-    from twin.scenarios import make_scenario
+    from twin.sim.scenarios import make_scenario
+    from twin.skill.removal import remove_delete
 
     phys = [_physical(seed, 0) for seed in range(seeds)]
     pred = [_physical(seed, predict) for seed in range(seeds)] if predict else []

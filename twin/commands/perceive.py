@@ -1,7 +1,7 @@
 """`clutternav perceive`: one overhead depth frame of a scenario → boxes, scored against the truth.
 
 Renders the ``overhead`` camera (depth; optional RealSense-like noise, seeded by ``--seed``),
-runs `twin.perception.perceive` and `twin.features.build_state`, and scores the detections
+runs `twin.perception.perceive` and `twin.rl.features.build_state`, and scores the detections
 against the scenario's true boxes that the camera sees (segmentation render, evaluation only).
 The target is found by colour in the RGB image (`twin.perception.target`, ``--target-colour``,
 default black) and checked against the scenario's target. ``--rrd`` records the scene, the depth
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from twin import args as types
-from twin.scenarios import ALL_SCENARIOS
+from twin.sim.scenarios import ALL_SCENARIOS
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -54,14 +54,14 @@ def _box_json(box: Any) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     import mujoco
 
-    from twin.camera import CameraModel, DepthNoise, render
     from twin.errors import UsageError
-    from twin.features import build_state
     from twin.io import check_writable
     from twin.perception import PerceptionParams, perceive
+    from twin.perception.camera import CameraModel, DepthNoise, render
     from twin.perception.evaluate import evaluate, visibility
-    from twin.physics import TABLE_TOP_Z
-    from twin.scenarios import make_scenario
+    from twin.rl.features import build_state
+    from twin.sim.physics import TABLE_TOP_Z
+    from twin.sim.scenarios import make_scenario
 
     rrd = check_writable(args.rrd, ".rrd", what="--rrd") if args.rrd is not None else None
     if args.stride is not None and args.stride < 1:
@@ -149,8 +149,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def _record(path: Any, sc: Any, frame: Any, result: Any, visible_truth: list[Any],
             rgb: Any = None) -> None:
-    from twin.recording import SceneRecording
     from twin.viz import log_boxes, log_depth, log_points
+    from twin.viz.recording import SceneRecording
 
     with SceneRecording(sc.scene, path, kind="perceive") as rec:
         rec.set_time()

@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from twin import args as types
-from twin.removal import MODES
-from twin.scenarios import ALL_SCENARIOS
+from twin.sim.scenarios import ALL_SCENARIOS
+from twin.skill.removal import MODES
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -38,8 +38,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.commands.skill_args import skill_from_args
     from twin.errors import UsageError
     from twin.io import check_writable
-    from twin.rig import Rig
-    from twin.scenarios import make_scenario
+    from twin.sim.scenarios import make_scenario
+    from twin.skill.rig import Rig
 
     skill, predict = skill_from_args(args)
     rrd = check_writable(args.rrd, ".rrd", what="--rrd") if args.rrd is not None else None
@@ -53,8 +53,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if rrd is None:
         outcome = rig.remove(name, args.mode, params=skill, moved_threshold=args.moved_threshold, predict=predict)
     else:
-        from twin.recording import SceneRecording
         from twin.viz import log_boxes, log_path
+        from twin.viz.recording import SceneRecording
 
         with SceneRecording(rig.scene, rrd, kind="remove") as rec:
             t_start = rig.scene.time
@@ -64,9 +64,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             done = rig.last_skill
             rec.stream.set_time("sim_time", duration=t_start)
             if done is not None and done.grasp is not None:
-                from twin.interface import Box
-                from twin.obb import OBB
-                from twin.transforms import matrix_to_quat
+                from twin.geometry.box import Box
+                from twin.geometry.obb import OBB
+                from twin.geometry.transforms import matrix_to_quat
 
                 def as_box(k: int, o: OBB) -> Box:
                     return Box(f"finger_{k}", o.centre, 2 * o.half, matrix_to_quat(o.R))

@@ -7,12 +7,12 @@ import time
 from typing import Any
 
 from twin import args as types
-from twin.scenarios import ALL_SCENARIOS, Scenario, make_scenario
+from twin.sim.scenarios import ALL_SCENARIOS, Scenario, make_scenario
 
 
 def add_ycb_args(p: argparse.ArgumentParser) -> None:
     """The ``ycb`` scenario's options (shared by every command that builds scenes)."""
-    from twin.ycb import ENV_DIR, PRESETS
+    from twin.sim.ycb import ENV_DIR, PRESETS
 
     presets = "; ".join(f"{k}: {','.join(v)}" for k, v in PRESETS.items())
     p.add_argument("--ycb-dir", default=None, help=f"folder of YCB models for --scenario ycb (default: ${ENV_DIR})")
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out = scene_record(sc)
     out["wall_time_s"] = round(time.perf_counter() - t0, 3)
     if rrd is not None:
-        from twin.recording import record_scene
+        from twin.viz.recording import record_scene
 
         record_scene(sc.scene, rrd, target=sc.target)
     if not args.json:

@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 
 from twin.errors import UsageError
-from twin.interface import DEFAULT_CONTACT_FORCE
-from twin.predict import MODES, PredictParams
-from twin.push import MAX_LENGTH, PushParams
-from twin.skill import SkillParams
+from twin.robot.interface import DEFAULT_CONTACT_FORCE
+from twin.skill.predict import MODES, PredictParams
+from twin.skill.push import MAX_LENGTH, PushParams
+from twin.skill.skill import SkillParams
 
 
 def add_skill_args(p: argparse.ArgumentParser) -> None:

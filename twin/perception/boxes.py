@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from twin.interface import Box
+from twin.geometry.box import Box
 from twin.perception.footprint import Rect, fit_rect, grow_hidden, plane_of
 
 FloatArray = NDArray[np.float64]

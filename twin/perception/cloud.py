@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.camera import CameraModel
 from twin.errors import UsageError
+from twin.perception.camera import CameraModel
 from twin.perception.deproject import known_table_plane, table_candidates
 
 FloatArray = NDArray[np.float64]

@@ -25,8 +25,8 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.camera import CameraModel
 from twin.errors import UsageError
+from twin.perception.camera import CameraModel
 
 FloatArray = NDArray[np.float32]
 

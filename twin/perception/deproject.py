@@ -3,7 +3,7 @@
 Points stay *organised*: a depth image of H×W pixels gives an (H', W', 3) grid of base-frame
 points (NaN where the depth is invalid), H' = ceil(H/stride). Pixel (u, v) = (column, row) with
 depth z (m, along the optical axis) deprojects to ``p_cam = z·((u-cx)/fx, (v-cy)/fy, 1)`` in the
-camera's OpenCV frame, then ``p_base = T_base_cam · p_cam`` (see `twin.camera`).
+camera's OpenCV frame, then ``p_base = T_base_cam · p_cam`` (see `twin.perception.camera`).
 
 The table is the plane ``n·p + d = 0`` with ``n`` pointing up; ``known_table_plane`` is the
 nominal ``z = table_z``, ``fit_table_plane`` refines it by RANSAC for a real camera whose table
@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.camera import CameraModel
 from twin.errors import UsageError
+from twin.perception.camera import CameraModel
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -29,8 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from twin.camera import CameraModel
-from twin.interface import Box
+from twin.geometry.box import Box
+from twin.perception.camera import CameraModel
 from twin.perception.deproject import deproject, project
 
 FloatArray = NDArray[np.float64]

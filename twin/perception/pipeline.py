@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from twin.camera import CameraModel
 from twin.errors import UsageError
-from twin.interface import Box
+from twin.geometry.box import Box
 from twin.perception.boxes import BoxFitParams, fit_boxes
+from twin.perception.camera import CameraModel
 from twin.perception.cloud import normals_curvature, organised_cloud, outlier_mask, table_plane
 from twin.perception.denoise import denoise_depth
 from twin.perception.deproject import (
@@ -39,7 +39,7 @@ from twin.perception.deproject import (
 )
 from twin.perception.normals import estimate_normals
 from twin.perception.segment import region_grow
-from twin.physics import TABLE_TOP_Z
+from twin.sim.physics import TABLE_TOP_Z
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

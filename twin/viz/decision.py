@@ -8,7 +8,7 @@ For the objects present at a step (in slot order), `DecisionStep` holds
     s  combined score S_i = minmax(Q)_i + minmax(|G|)_i in [0, 2],
 
 plus which of them is the target and which was chosen. It is built from an episode's step
-record (`twin.episode.StepRecord` as JSON: ``decision`` = ``{"q": [...], "influence": [...],
+record (`twin.rl.episode.StepRecord` as JSON: ``decision`` = ``{"q": [...], "influence": [...],
 "score": [...], "choice": slot}`` per slot, None for empty slots) with `DecisionStep.from_record`,
 and travels through a recording as JSON (`to_json` / `from_json`).
 """

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from rerun.components import FillMode
 
 from twin.errors import UsageError
-from twin.interface import Box
+from twin.geometry.box import Box
 from twin.viz.charts import log_marked_bars
 from twin.viz.decision import SCORE_TITLES, SCORES, DecisionStep
 from twin.viz.geometry import quat_xyzw

@@ -10,7 +10,7 @@ The camera frame is taken to be the *optical* (OpenCV) frame: x right, y down, z
 (``camera_xyz=RDF``); pass ``camera_xyz=rr.ViewCoordinates.RUB`` for a MuJoCo/OpenGL camera
 frame (z backward, y up). The viewer back-projects the depth pixels into 3-D with K.
 
-``camera`` is duck-typed (e.g. `twin.camera.CameraModel`): it needs ``width``, ``height`` (px),
+``camera`` is duck-typed (e.g. `twin.perception.camera.CameraModel`): it needs ``width``, ``height`` (px),
 ``fx``, ``fy``, ``cx``, ``cy`` (px) and ``T_base_cam`` (4x4, m).
 """
 

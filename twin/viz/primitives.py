@@ -1,7 +1,7 @@
 """Boxes, point clouds and paths in the 3-D scene (all positions in m, in the frame of the
 entity they are logged under: for ``<root>/...`` that is the robot base frame).
 
-* `log_boxes`: `twin.interface.Box` lists (estimated vs true boxes) as `rr.Boxes3D`, half sizes
+* `log_boxes`: `twin.geometry.box.Box` lists (estimated vs true boxes) as `rr.Boxes3D`, half sizes
   ``size / 2``, rotations from ``quat`` (w, x, y, z), labelled with ``Box.name``;
 * `log_points`: an (N, 3) cloud, coloured per point or by integer segment labels (-1 = none);
 * `log_path`: a planned TCP path, one or more (N, 3) polylines as `rr.LineStrips3D`.
@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from rerun.components import FillMode
 
 from twin.errors import UsageError
-from twin.interface import Box
+from twin.geometry.box import Box
 from twin.viz.geometry import quat_xyzw
 
 UNLABELLED_RGB = (128, 128, 128)
@@ -75,7 +75,7 @@ def log_boxes(
 ) -> None:
     """Log ``boxes`` at ``path`` (wireframe unless ``solid``). An empty list clears them."""
     if not all(isinstance(b, Box) for b in boxes):
-        raise UsageError("log_boxes takes a sequence of twin.interface.Box")
+        raise UsageError("log_boxes takes a sequence of twin.geometry.box.Box")
     n = len(boxes)
     fields: dict[str, Any] = {
         "centers": np.array([b.pos for b in boxes], np.float32).reshape(n, 3),

@@ -22,7 +22,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from twin.errors import UsageError
-from twin.stream_io import flush_or_fail, release
+from twin.viz.stream_io import flush_or_fail, release
 
 DEFAULT_APPLICATION_ID = "clutternav_twin"
 

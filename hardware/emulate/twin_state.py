@@ -1,0 +1,141 @@
+"""The twin's world state over a small local socket: what `clutternav run --camera twin` sees.
+
+The real cell has a camera; the emulated cell's "world" is the twin's scene, which lives in the
+emulator process. `TwinStateServer` serves it on TCP (default port 30100) as JSON lines: each
+request is one JSON object on one line, each reply one JSON object on one line; a ``depth``
+reply is followed by ``bytes`` raw bytes (float32, little-endian, row-major H × W, metres,
+NaN = no return).
+
+    {"op": "info"}             -> scenario, seed, objects, target, removed, lost, binned,
+                                  sim_time, realtime_factor
+    {"op": "boxes"}            -> boxes: [{name, pos, size, quat}] of the present objects (base
+                                  frame, m, quat w-x-y-z), removed, at_rest, sim_time
+    {"op": "pos", "name": N}   -> pos (m) of object N, present
+    {"op": "depth"}            -> width, height, fx, fy, cx, cy (px), T_base_cam (4×4, OpenCV
+                                  optical frame), bytes; then the depth image
+
+Reads happen under the twin's lock, between physics steps. Errors reply ``{"error": text}``.
+`TwinStateClient` is the matching client (every call bounded by ``timeout_s``).
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from hardware.emulate.tcp_service import TcpService
+from twin.errors import UsageError
+from twin.geometry.box import Box
+from twin.perception.camera import CameraModel
+
+STATE_PORT = 30100
+
+
+class TwinStateServer(TcpService):
+    """Serves ``handler(request) -> (reply, payload bytes | None)`` as JSON lines."""
+
+    name = "twin-state"
+
+    def __init__(self, handler: Callable[[dict[str, Any], dict[str, Any]], tuple[dict[str, Any], bytes | None]],
+                 host: str, port: int = STATE_PORT) -> None:
+        super().__init__(host, port)
+        self.handler = handler
+
+    def handle(self, conn: socket.socket) -> None:
+        stream = conn.makefile("rb")
+        context: dict[str, Any] = {}  # per-connection resources (a renderer)
+        try:
+            for raw in stream:
+                try:
+                    request = json.loads(raw)
+                    reply, payload = self.handler(request, context)
+                except Exception as exc:  # a bad request must not kill the service
+                    reply, payload = {"error": f"{type(exc).__name__}: {exc}"}, None
+                conn.sendall((json.dumps(reply) + "\n").encode())
+                if payload is not None:
+                    conn.sendall(payload)
+        finally:
+            closer = context.get("close")
+            if callable(closer):
+                closer()
+
+
+def box_to_json(b: Box) -> dict[str, Any]:
+    return {"name": b.name, "pos": b.pos.tolist(), "size": np.asarray(b.size).tolist(), "quat": b.quat.tolist()}
+
+
+def box_from_json(d: dict[str, Any]) -> Box:
+    return Box(str(d["name"]), np.array(d["pos"], float), np.array(d["size"], float), np.array(d["quat"], float))
+
+
+class TwinStateClient:
+    """Client of `TwinStateServer`. Raises `ConnectionError` when the service is unreachable."""
+
+    def __init__(self, host: str, port: int = STATE_PORT, timeout_s: float = 5.0) -> None:
+        self.host, self.port, self.timeout_s = host, port, timeout_s
+        try:
+            self._sock = socket.create_connection((host, port), timeout=timeout_s)
+        except OSError as exc:
+            raise ConnectionError(f"twin state service {host}:{port} unreachable: {exc}") from exc
+        self._sock.settimeout(timeout_s)
+        self._file = self._sock.makefile("rb")
+        self._io = threading.Lock()
+
+    def request(self, op: str, **args: Any) -> tuple[dict[str, Any], bytes | None]:
+        with self._io:
+            try:
+                self._sock.sendall((json.dumps({"op": op, **args}) + "\n").encode())
+                line = self._file.readline()
+                if not line:
+                    raise ConnectionError(f"twin state service {self.host}:{self.port} closed the link")
+                reply: dict[str, Any] = json.loads(line)
+                payload = self._file.read(int(reply["bytes"])) if "bytes" in reply else None
+            except TimeoutError:
+                raise ConnectionError(f"twin state service {self.host}:{self.port}: no answer to {op!r} "
+                                      f"within {self.timeout_s:g} s") from None
+            except OSError as exc:
+                raise ConnectionError(f"twin state service {self.host}:{self.port}: {exc}") from exc
+            except (ValueError, TypeError, AttributeError):
+                raise ConnectionError(f"twin state service {self.host}:{self.port}: the answer to {op!r} is "
+                                      "not the twin state protocol (JSON line)") from None
+        if "error" in reply:
+            raise UsageError(f"twin state service refused {op!r}: {reply['error']}")
+        return reply, payload
+
+    def info(self) -> dict[str, Any]:
+        return self.request("info")[0]
+
+    def boxes(self) -> tuple[list[Box], set[str], bool]:
+        """Present objects' true boxes, the removed names, and whether the pile is at rest."""
+        reply, _ = self.request("boxes")
+        return [box_from_json(b) for b in reply["boxes"]], set(reply["removed"]), bool(reply["at_rest"])
+
+    def pos(self, name: str) -> np.ndarray:
+        return np.array(self.request("pos", name=name)[0]["pos"], float)
+
+    def depth(self) -> tuple[np.ndarray, CameraModel]:
+        """One depth frame (m, NaN invalid) of the twin's overhead camera and its model."""
+        r, payload = self.request("depth")
+        assert payload is not None
+        depth = np.frombuffer(payload, dtype="<f4").reshape(int(r["height"]), int(r["width"])).copy()
+        cam = CameraModel(int(r["width"]), int(r["height"]), float(r["fx"]), float(r["fy"]), float(r["cx"]),
+                          float(r["cy"]), np.array(r["T_base_cam"], float), "twin")
+        return depth, cam
+
+    def close(self) -> None:
+        try:
+            self._file.close()
+            self._sock.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> TwinStateClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

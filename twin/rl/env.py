@@ -1,0 +1,198 @@
+"""`ClutterNav/Removal-v0`: one removal per step, the paper's MDP (Sec. II.D) on the twin.
+
+* Observation: ``Box(0, 1, (N_max, F+1), float32)`` — the features of `twin.rl.features` (the
+  ``paper`` set, F = 11, or ``features="extended"``, F = 18) with the validity mask as last
+  column (removed / unseen objects are zero rows).
+* Action: ``Box(-1, 1, (N_max,), float32)`` — one score per slot; the env removes the
+  best-scoring *valid* slot (invalid slots can never be chosen); ``info["slot"]`` is that slot.
+* Reward: ``-O_d - 0.1·D_total`` of the removal (`twin.skill.removal`), minus ``failure_penalty`` when a
+  physical removal fails (a choice of ours: without it an infeasible object looks free).
+* Episode: a seeded scenario — by default the paper's training distribution, random clutters of
+  10–35 cuboids — ending when the target is removed or the pile is empty (terminated) or after
+  ``max_steps`` (truncated). ``reset(seed=...)`` reproduces the episode; ``options`` may fix
+  ``scenario``, ``scenario_seed``, ``objects`` and ``target`` for evaluation.
+* ``mode``: ``delete`` (the paper's removal; the arm is left out of the model, which makes it
+  faster) or ``physical`` (the UR5e + 3F removal skill).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from twin.errors import UsageError
+from twin.geometry.box import Box
+from twin.rl.features import N_MAX, feature_names
+from twin.rl.observe import SOURCES, Observation, Observer, obstacle_points
+from twin.sim.scenarios import ALL_SCENARIOS, Scenario, make_scenario
+from twin.skill.predict import PredictParams
+from twin.skill.removal import MODES, RemovalOutcome, remove_delete
+from twin.skill.skill import SkillParams
+
+ENV_ID = "ClutterNav/Removal-v0"
+
+
+class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self,
+        mode: str = "delete",
+        source: str = "truth",
+        scenarios: tuple[str, ...] = ("clutter",),
+        objects: tuple[int, int] = (10, 35),
+        max_steps: int = 40,
+        n_max: int = N_MAX,
+        moved_threshold: float = 0.01,
+        failure_penalty: float = 1.0,
+        noise: bool = False,
+        scenario_options: dict[str, Any] | None = None,
+        skill: SkillParams | None = None,
+        predict: PredictParams | None = None,
+        features: str = "paper",
+    ) -> None:
+        if mode not in MODES:
+            raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
+        if source not in SOURCES:
+            raise UsageError(f"unknown source {source!r}; allowed: {', '.join(SOURCES)}")
+        for s in scenarios:
+            if s not in ALL_SCENARIOS:
+                raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(ALL_SCENARIOS)}")
+        if not 1 <= objects[0] <= objects[1] <= n_max:
+            raise UsageError(f"objects range {objects} must lie within 1..{n_max}")
+        self.mode, self.source, self.scenarios, self.objects = mode, source, tuple(scenarios), objects
+        self.max_steps, self.n_max, self.noise = max_steps, n_max, noise
+        self.moved_threshold, self.failure_penalty = moved_threshold, failure_penalty
+        self.skill, self.predict = skill, predict  # physical removals: skill parameters, predict-before-act
+        self.scenario_options = dict(scenario_options or {})  # e.g. {"ycb_dir": ...} for the ycb scenario
+        self.feature_set = features
+        self.removal_mode, self.feature_names = mode, feature_names(features)  # recorded with trained weights
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (n_max, len(self.feature_names) + 1), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (n_max,), np.float32)
+        self.scenario: Scenario | None = None
+        self.rig: Any = None
+        self.observer: Observer | None = None
+        self.last: Observation | None = None
+        self.last_outcome: RemovalOutcome | None = None
+        self.steps = 0
+
+    # ---- episode --------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        opts = dict(options or {})
+        rng = self.np_random
+        name = opts.get("scenario") or self.scenarios[int(rng.integers(len(self.scenarios)))]
+        info = ALL_SCENARIOS[name]
+        lo, hi = info.allowed_n
+        n = opts.get("objects")
+        if n is None and name == "clutter":
+            n = int(rng.integers(max(lo, self.objects[0]), min(hi, self.objects[1]) + 1))
+        sc_seed = int(opts.get("scenario_seed", rng.integers(2**31 - 1)))
+        if self.observer is not None:
+            self.observer.close()
+        physical = self.mode == "physical"
+        extra = {k: v for k, v in self.scenario_options.items() if k in info.options}
+        self.scenario = make_scenario(name, sc_seed, n, opts.get("target"), with_robot=physical, **extra)
+        if physical:
+            from twin.skill.rig import Rig
+
+            self.rig = Rig.from_scenario(self.scenario)
+        self.observer = Observer(self.scenario.scene, self.source, self.n_max, self.noise, seed=sc_seed,
+                                 feature_set=self.feature_set)
+        self.steps = 0
+        self.last = self.observer.observe(self.scenario.target)
+        return self.last.obs.copy(), self._info()
+
+    def _info(self, **extra: Any) -> dict[str, Any]:
+        assert self.scenario is not None and self.last is not None
+        return {
+            "scenario": self.scenario.name,
+            "scenario_seed": self.scenario.seed,
+            "target": self.scenario.target,
+            "target_slot": self.last.target_slot,
+            **extra,
+        }
+
+    def choose(self, action: np.ndarray) -> int:
+        """The valid slot with the highest score (ties: lowest slot)."""
+        assert self.last is not None
+        valid = self.last.valid
+        if not valid.any():
+            raise UsageError("no valid object left to remove")
+        scores = np.where(valid, np.asarray(action, float).reshape(-1)[: self.n_max], -np.inf)
+        return int(np.argmax(scores))
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        assert self.scenario is not None and self.last is not None and self.observer is not None
+        slot = self.choose(action)
+        outcome = self.remove_slot(slot)
+        self.steps += 1
+        sc = self.scenario
+        target_removed = sc.target in sc.scene.removed
+        self.last = self.observer.observe(sc.target)
+        reward = outcome.reward - (0.0 if outcome.success else self.failure_penalty)
+        terminated = target_removed or not self.last.valid.any()
+        truncated = (not terminated) and self.steps >= self.max_steps
+        self.last_outcome = outcome
+        record = outcome.to_json()
+        record.pop("wall_time_s")  # info stays deterministic (gymnasium's checker); timing: last_outcome
+        info = self._info(slot=slot, object=outcome.object, outcome=record, target_removed=target_removed)
+        return self.last.obs.copy(), float(reward), bool(terminated), bool(truncated), info
+
+    def remove_slot(self, slot: int) -> RemovalOutcome:
+        """Remove the object behind ``slot`` in the env's mode (perception: plan from estimates)."""
+        assert self.scenario is not None and self.last is not None
+        scene = self.scenario.scene
+        name = self.last.names[slot]
+        if name is None:  # a detection that matches no true object: nothing to remove
+            return RemovalOutcome(f"slot_{slot}", self.mode, False, "unmatched", 0.0, 0, [])
+        if self.mode == "delete":
+            return remove_delete(scene, name, self.moved_threshold)
+        box = self.last.boxes[slot]
+        assert box is not None
+        others: list[Box] = [b for i, b in enumerate(self.last.boxes) if b is not None and i != slot]
+        cloud = self.last.extras.get("cloud")
+        obstacles = obstacle_points(np.asarray(cloud), box) if cloud is not None else None
+        perceived = self.source == "perception"
+        # perception: the arm avoids the perceived boxes, not the true poses (`SimArm.obstacle_boxes`)
+        self.rig.arm.obstacle_boxes = [box, *others] if perceived else None
+        return self.rig.remove(name, "physical", box=box, others=others, params=self.skill,
+                               moved_threshold=self.moved_threshold, predict=self.predict, cloud=obstacles,
+                               reobserve=self._reobserver(box), truth_track=not perceived)
+
+    def _reobserver(self, box: Box) -> Any:
+        """What the skill calls after a push: observe again (same source) and return the
+        detection nearest the pushed-at object, and the rest."""
+        def again() -> tuple[Box, list[Box]]:
+            assert self.observer is not None and self.scenario is not None
+            boxes = [b for b in self.observer.observe(self.scenario.target).boxes if b is not None]
+            if not boxes:
+                return box, []
+            k = int(np.argmin([np.linalg.norm(b.pos[:2] - box.pos[:2]) for b in boxes]))
+            if self.source == "perception":
+                self.rig.arm.obstacle_boxes = boxes
+            return boxes[k], boxes[:k] + boxes[k + 1:]
+
+        return again
+
+    def snapshot(self) -> Any:
+        """Physics and controller state, for lookahead (`restore` puts it back)."""
+        assert self.scenario is not None
+        rig_state = self.rig.snapshot() if self.rig is not None else None
+        return self.scenario.scene.snapshot(), rig_state
+
+    def restore(self, snap: Any) -> None:
+        assert self.scenario is not None
+        scene_snap, rig_state = snap
+        self.scenario.scene.restore(scene_snap)
+        if self.rig is not None:
+            self.rig.restore(rig_state)
+
+    def close(self) -> None:
+        if self.observer is not None:
+            self.observer.close()
+
+
+gym.register(id=ENV_ID, entry_point="twin.rl.env:RemovalEnv")

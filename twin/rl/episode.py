@@ -1,0 +1,164 @@
+"""Episode runner: observe → features → policy → removal, until the target is out, the pile is
+empty, the episode is stuck, or a cap.
+
+The policy is a plain callable ``policy(observation, feasible, rng) -> slot`` (`Observation`
+from `twin.rl.observe`; ``feasible`` the slots offered, `twin.rl.offer`: what the removal skill can
+grasp, else what a push would make graspable, never an object that failed while nothing around
+it changed), so the twin needs no knowledge of critics. When nothing can be offered the episode
+ends as ``stuck`` with the reason. ``on_step`` (optional) sees every step for logging.
+
+Counts: ``removals`` is the number of objects taken out until the target is (the target
+included: the paper's "removals to reach the target"); failed attempts are counted apart.
+``disturbance_m`` sums D_total over all steps of the episode.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from twin.rl.env import RemovalEnv
+from twin.rl.observe import Observation
+from twin.rl.offer import FailureMemory, Feasibility, offer
+from twin.skill.grasp import GraspParams
+from twin.skill.push import PushParams
+
+
+class Policy(Protocol):
+    """The one policy type: given the observation, the slots the removal skill can take now
+    (bool, (n_max,)) and the episode's seeded generator, the slot to remove. The twin's and the
+    real cell's episode runners call every policy through it."""
+
+    def __call__(self, obs: Observation, feasible: np.ndarray, rng: np.random.Generator, /) -> int: ...
+
+
+ENDS = ("target", "empty", "stuck", "cap")
+
+
+def feasible_slots(obs: Observation, params: GraspParams | None = None,
+                   cache: Feasibility | None = None) -> np.ndarray:
+    """Slots whose object the removal skill could grasp now (bool, (n_max,))."""
+    return (cache or Feasibility(params)).graspable(obs) & obs.valid
+
+
+@dataclass
+class StepRecord:
+    slot: int
+    object: str
+    target_slot: int | None
+    outcome: dict[str, Any]
+    feasible: int
+    decision: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class EpisodeResult:
+    scenario: str
+    scenario_seed: int
+    policy: str
+    mode: str
+    source: str
+    target: str
+    success: bool  # the target was removed
+    removals: int  # successful removals until the target (included) or the cap
+    attempts: int
+    failures: dict[str, int]
+    disturbance_m: float
+    moved: int
+    sim_time_s: float
+    wall_time_s: float
+    steps: list[StepRecord] = field(default_factory=list)
+    error: str = ""
+    end: str = ""  # target, empty, stuck, cap
+    stuck_reason: str = ""
+    moved_far: int = 0  # objects moved beyond 5 cm, summed over the steps (the paper's hardware metric)
+    pushes: int = 0  # removals that began with a push
+    predictions: int = 0  # removals that predicted before acting
+    prediction_matches: int = 0  # ... whose predicted success matched what happened
+
+    def to_json(self, with_steps: bool = False) -> dict[str, Any]:
+        out = asdict(self)
+        if not with_steps:
+            out.pop("steps")
+        return out
+
+
+def run_episode(
+    env: RemovalEnv,
+    policy: Policy,
+    policy_name: str,
+    scenario: str,
+    scenario_seed: int,
+    objects: int | None = None,
+    max_steps: int = 40,
+    seed: int = 0,
+    on_step: Callable[[RemovalEnv, StepRecord], None] | None = None,
+    decision_info: Callable[[], dict[str, Any]] | None = None,
+    on_start: Callable[[RemovalEnv], None] | None = None,
+    before_step: Callable[[RemovalEnv, int, dict[str, Any]], None] | None = None,
+    target: str | None = None,
+    feasibility: bool = True,
+) -> EpisodeResult:
+    """One episode on ``env`` (its mode and source) of the given scenario and seed. Hooks for
+    logging: ``on_start(env)`` after the reset, ``before_step(env, slot, decision)`` once the
+    policy chose, ``on_step(env, record)`` after the removal. ``feasibility=False`` offers the
+    policy every valid object (the paper's deletion setting: any object can be deleted)."""
+    t0 = time.perf_counter()
+    env.max_steps = max_steps
+    env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects,
+                                  "target": target})
+    assert env.scenario is not None and env.last is not None
+    if on_start is not None:
+        on_start(env)
+    rng = np.random.default_rng([seed, scenario_seed])
+    res = EpisodeResult(scenario, scenario_seed, policy_name, env.mode, env.source, env.scenario.target,
+                        success=False, removals=0, attempts=0, failures={}, disturbance_m=0.0, moved=0,
+                        sim_time_s=0.0, wall_time_s=0.0)
+    sim0 = env.scenario.scene.time
+    skill = env.skill
+    judge = Feasibility(skill.grasp if skill else None, (skill.push if skill else PushParams())
+                        if env.mode == "physical" else None)
+    memory = FailureMemory()
+    done = False
+    while not done:
+        obs = env.last
+        feas, stuck = offer(obs, judge, memory, env.mode, feasibility)
+        if stuck:
+            res.end, res.stuck_reason = "stuck", stuck
+            break
+        slot = int(policy(obs, feas, rng))
+        decision = decision_info() if decision_info else {}
+        if before_step is not None:
+            before_step(env, slot, decision)
+        scores = np.full(env.n_max, -1.0, np.float32)
+        scores[slot] = 1.0
+        _, _, term, trunc, info = env.step(scores)
+        out = info["outcome"]
+        rec = StepRecord(slot, info["object"], obs.target_slot, out, int(feas.sum()), decision)
+        res.steps.append(rec)
+        res.attempts += 1
+        if out["success"]:
+            res.removals += 1
+        else:
+            res.failures[out["outcome"]] = res.failures.get(out["outcome"], 0) + 1
+            memory.add(obs, slot)
+        res.disturbance_m += float(out["disturbance_m"])
+        res.moved += int(out["moved"])
+        res.moved_far += int(out.get("moved_far", 0))
+        res.pushes += int(bool(out.get("pushed")))
+        if out.get("prediction"):
+            res.predictions += 1
+            res.prediction_matches += int(bool(out["prediction"].get("match")))
+        if on_step is not None:
+            on_step(env, rec)
+        done = term or trunc
+        res.success = bool(info["target_removed"])
+        if done:
+            res.end = "target" if res.success else ("empty" if term else "cap")
+    res.sim_time_s = env.scenario.scene.time - sim0
+    res.wall_time_s = time.perf_counter() - t0
+    return res

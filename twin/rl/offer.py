@@ -1,0 +1,148 @@
+"""What an episode offers the policy at each step, and when it is stuck (pure, on observations).
+
+* **Graspable** (`Feasibility.graspable`): slots whose object has a feasible pinch candidate
+  from the observed boxes (`twin.skill.grasp_rank.plan_grasp`). A verdict is cached per object under
+  the exact poses of it and of its neighbours within ``NEAR`` (to 1 mm / 0.01 in the
+  quaternion): most of a pile does not move between two removals.
+* **Pushable** (`Feasibility.pushable`): when nothing is graspable, slots for which a push
+  would open a grasp (`twin.skill.push.plan_push`), cached the same way.
+* **Failed, nothing changed** (`FailureMemory`): an object whose removal failed is not offered
+  again until its neighbourhood changed: a neighbour within ``NEAR`` moved by more than
+  ``moved`` or appeared or vanished. Objects carry no identity in perception, so a failed
+  object is recognised by its centre (within ``same``).
+
+`offer` combines them: graspable and not failed; else (physical mode) pushable and not failed;
+else stuck, with the reason. In delete mode (no grasp at all) a step with nothing graspable
+offers every object not failed, as the paper's deletion can take anything.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin.geometry.box import Box
+from twin.rl.observe import Observation
+from twin.skill.grasp import GraspParams
+
+NEAR = 0.25  # m, horizontal radius of an object's neighbourhood
+
+
+def _near(boxes: list[Box | None], i: int) -> list[Box]:
+    me = boxes[i]
+    assert me is not None
+    return [b for j, b in enumerate(boxes)
+            if b is not None and j != i and float(np.linalg.norm(b.pos[:2] - me.pos[:2])) < NEAR]
+
+
+def _key(me: Box, near: list[Box]) -> tuple:
+    def pose(b: Box) -> tuple:
+        return (*np.round(np.asarray(b.pos) * 1000).astype(int), *np.round(np.asarray(b.quat) * 100).astype(int),
+                *np.round(np.asarray(b.size) * 1000).astype(int))
+
+    return (pose(me), tuple(sorted(pose(b) for b in near)))
+
+
+@dataclass
+class Feasibility:
+    """Cached graspability and pushability verdicts (see the module docstring)."""
+
+    params: GraspParams | None = None
+    push: object | None = None  # twin.skill.push.PushParams; None: never push
+    _grasp: dict[tuple, bool] = field(default_factory=dict)
+    _push: dict[tuple, bool] = field(default_factory=dict)
+
+    def graspable(self, obs: Observation) -> np.ndarray:
+        from twin.skill.grasp_rank import plan_grasp
+
+        return self._judge(obs, self._grasp, lambda me, near: plan_grasp(me, near, self.params)[0] is not None)
+
+    def pushable(self, obs: Observation) -> np.ndarray:
+        from twin.skill.push import PushParams, plan_push
+
+        if self.push is None:
+            return np.zeros(len(obs.valid), bool)
+        assert isinstance(self.push, PushParams)
+        pp = self.push
+        return self._judge(obs, self._push, lambda me, near: plan_push(me, near, pp, self.params) is not None)
+
+    def _judge(self, obs: Observation, cache: dict[tuple, bool], verdict: object) -> np.ndarray:
+        out = np.zeros(len(obs.valid), bool)
+        for i in np.flatnonzero(obs.valid):
+            me = obs.boxes[i]
+            if me is None:
+                continue
+            near = _near(obs.boxes, int(i))
+            key = _key(me, near)
+            if key not in cache:
+                cache[key] = bool(verdict(me, near))  # type: ignore[operator]
+            out[i] = cache[key]
+        return out
+
+
+@dataclass
+class FailureMemory:
+    """Failed objects and the neighbourhood they failed in (see the module docstring)."""
+
+    same: float = 0.02  # m: a detection this close to a failed centre is that object
+    moved: float = 0.01  # m: a neighbour that moved more than this changed the neighbourhood
+    entries: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+    def add(self, obs: Observation, slot: int) -> None:
+        me = obs.boxes[slot]
+        if me is not None:
+            near = np.array([b.pos for b in _near(obs.boxes, slot)]).reshape(-1, 3)
+            self.entries.append((np.asarray(me.pos, float).copy(), near))
+
+    def blocked(self, obs: Observation) -> np.ndarray:
+        """Slots that failed before in an unchanged neighbourhood; entries whose neighbourhood
+        changed are forgotten (the object may be tried again)."""
+        out = np.zeros(len(obs.valid), bool)
+        keep = []
+        for centre, before in self.entries:
+            slot = self._find(obs, centre)
+            if slot is None:
+                continue  # gone (removed, or moved away: a new object as far as we know)
+            now = np.array([b.pos for b in _near(obs.boxes, slot)]).reshape(-1, 3)
+            if _same_set(before, now, self.moved):
+                out[slot] = True
+                keep.append((centre, before))
+        self.entries = keep
+        return out
+
+    def _find(self, obs: Observation, centre: np.ndarray) -> int | None:
+        best, slot = self.same, None
+        for i in np.flatnonzero(obs.valid):
+            b = obs.boxes[i]
+            if b is not None and (d := float(np.linalg.norm(np.asarray(b.pos) - centre))) <= best:
+                best, slot = d, int(i)
+        return slot
+
+
+def _same_set(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
+    if len(a) != len(b):
+        return False
+    if len(a) == 0:
+        return True
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
+    return bool(np.all(d.min(axis=1) <= tol) and np.all(d.min(axis=0) <= tol))
+
+
+def offer(obs: Observation, feas: Feasibility, memory: FailureMemory, mode: str,
+          feasibility: bool = True) -> tuple[np.ndarray, str]:
+    """The slots offered to the policy, and "" or why the episode is stuck."""
+    untried = obs.valid & ~memory.blocked(obs)
+    if not untried.any():
+        return untried, "every remaining object failed and nothing around it changed"
+    if not feasibility:
+        return untried, ""
+    graspable = feas.graspable(obs) & untried
+    if graspable.any():
+        return graspable, ""
+    if mode == "delete":
+        return untried, ""
+    pushable = feas.pushable(obs) & untried
+    if pushable.any():
+        return pushable, ""
+    return pushable, "no remaining object can be grasped or pushed into a graspable place"

@@ -1,0 +1,96 @@
+"""The space the 3F's pinch occupies, in the TCP frame, read off the gripper's own MJCF.
+
+Grasp planning checks neighbours against the fingers *as modelled*, not against hand-typed
+sizes: for a position request (0–255) the finger joints are set as `twin.robot.sim_gripper` drives them
+in pinch mode (joint_1 linear in the request, joint_2 = 0.05 + 0.25 (joint_1 − 0.0495),
+joint_3 = −0.06 − 1.25 (joint_1 − 0.0495), scissor 0.16 rad), forward kinematics runs on the
+gripper-only model, and every collision geom of a finger (knuckle, three phalanges, pad) is
+bounded in the TCP frame. Each finger becomes one box: the axis-aligned hull (in the TCP frame)
+of its geoms' corners. The palm (housing) is one more box.
+
+TCP frame: origin at the pinch point (pad centres), z along the approach (out of the flange),
+x the closing axis (finger A on +x, B and C on −x), y = z × x. Negative z is towards the palm.
+Results are cached per request.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+
+from twin.geometry.obb import OBB
+from twin.robot.interface import GripperMode
+from twin.robot.sim_gripper import J1_CLOSED, J1_OPEN, SCISSOR_ANGLE, pinch_gap_to_position
+from twin.sim.assets import asset_path
+
+FINGERS = ("a", "b", "c")
+
+
+@dataclass(frozen=True)
+class PinchVolumes:
+    """Boxes in the TCP frame (m) for one opening: ``fingers`` A, B, C and the ``palm``;
+    ``gap`` the pad-to-pad distance (m); ``tip_z`` the lowest finger point along the approach."""
+
+    gap: float
+    fingers: tuple[OBB, OBB, OBB]
+    palm: OBB
+
+    @property
+    def tip_z(self) -> float:
+        return float(max(f.centre[2] + f.half[2] for f in self.fingers))
+
+    @property
+    def knuckle_z(self) -> float:
+        """Highest finger point (towards the palm), z in the TCP frame (negative)."""
+        return float(min(f.centre[2] - f.half[2] for f in self.fingers))
+
+
+@lru_cache(maxsize=1)
+def _model() -> tuple[mujoco.MjModel, mujoco.MjData]:
+    m = mujoco.MjModel.from_xml_path(str(asset_path("robotiq_3f")))
+    return m, mujoco.MjData(m)
+
+
+def _hull(corners: np.ndarray) -> OBB:
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    return OBB(0.5 * (lo + hi), np.eye(3), 0.5 * (hi - lo))
+
+
+def _corners(m: mujoco.MjModel, d: mujoco.MjData, g: int, R_t: np.ndarray, p_t: np.ndarray) -> np.ndarray:
+    size = m.geom_size[g] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX else np.full(3, m.geom_rbound[g])
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    local = signs * size
+    world = d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T
+    return (world - p_t) @ R_t  # rows in the TCP frame
+
+
+@lru_cache(maxsize=256)
+def volumes_at(position: int) -> PinchVolumes:
+    """Finger and palm boxes (TCP frame) with the pinch at request ``position`` (0–255)."""
+    m, d = _model()
+    q1 = J1_OPEN + position / 255.0 * (J1_CLOSED - J1_OPEN)
+    for f in FINGERS:
+        for k, q in ((1, q1), (2, 0.05 + 0.25 * (q1 - 0.0495)), (3, -0.06 - 1.25 * (q1 - 0.0495))):
+            d.qpos[m.jnt_qposadr[m.joint(f"finger_{f}_joint_{k}").id]] = q
+    for s in ("scissor_b", "scissor_c"):
+        d.qpos[m.jnt_qposadr[m.joint(s).id]] = SCISSOR_ANGLE[GripperMode.PINCH]
+    mujoco.mj_kinematics(m, d)
+    tcp = m.site("tcp").id
+    R_t, p_t = d.site_xmat[tcp].reshape(3, 3).copy(), d.site_xpos[tcp].copy()
+    fingers = []
+    for f in FINGERS:
+        geoms = [g for g in range(m.ngeom) if m.geom_contype[g] and (m.geom(g).name.startswith(f"finger_{f}_")
+                                                                      or m.geom(g).name == f"pad_{f}")]
+        fingers.append(_hull(np.vstack([_corners(m, d, g, R_t, p_t) for g in geoms])))
+    palm = _hull(np.vstack([_corners(m, d, m.geom(n).id, R_t, p_t) for n in ("palm", "coupling")]))
+    pad_a, pad_b = m.geom("pad_a").id, m.geom("pad_b").id
+    gap = float(((d.geom_xpos[pad_a] - d.geom_xpos[pad_b]) @ R_t)[0] - m.geom_size[pad_a][0] - m.geom_size[pad_b][0])
+    return PinchVolumes(gap, (fingers[0], fingers[1], fingers[2]), palm)
+
+
+def volumes_for_gap(gap: float) -> PinchVolumes:
+    """`volumes_at` for the request whose pinch pad gap is ``gap`` (m)."""
+    return volumes_at(pinch_gap_to_position(gap))

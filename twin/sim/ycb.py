@@ -1,0 +1,460 @@
+"""YCB objects as twin objects: loading, convex decomposition, mass, and the ``ycb`` pile.
+
+Two folder layouts are read (one level below the YCB folder, ``--ycb-dir`` or
+``$CLUTTERNAV_YCB_DIR``):
+
+* official: ``NNN_name/google_16k/textured.obj`` (or ``nontextured.obj``) — one raw mesh, which
+  gets a convex decomposition with CoACD, cached as ``collision_coacd.obj`` beside the source or,
+  when that folder is read-only, in ``$CLUTTERNAV_CACHE_DIR`` (default ``~/.cache/clutternav/ycb``);
+* decomposed: ``YcbName/collision_vhacd.obj`` (one ``o`` block per convex hull) with
+  ``model.urdf`` giving the mass (as ``../shared/ycb``).
+
+Both map to short names (``006_mustard_bottle``, ``YcbMustardBottle`` → ``mustard_bottle``).
+
+Object frame: the mesh's vertices are rotated and shifted into the frame of their tight oriented
+box (smallest-volume box with one face on a face of the convex hull; axes sorted longest first),
+so the body origin is the box centre and `ObjectSpec.size` its full extents (m). Mass: the URDF
+mass, else the YCB data-sheet mass, else ``DEFAULT_DENSITY``; ``density`` given explicitly wins.
+The density is uniform: ρ = m / Σ V_hull, so MuJoCo's per-hull inertia sums to the mass.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial.transform import Rotation
+
+from twin.errors import UsageError
+from twin.geometry.box import Box
+from twin.sim import physics
+from twin.sim.compose import MeshPart, ObjectSpec
+from twin.sim.scene import Scene
+
+ENV_DIR = "CLUTTERNAV_YCB_DIR"
+ENV_CACHE = "CLUTTERNAV_CACHE_DIR"
+DEFAULT_DENSITY = 400.0  # kg/m^3, for objects without a known mass (roughly a filled package)
+MIN_HULL_VOLUME = 1e-9  # m^3 (1 mm^3): a hull below this has no volume
+OBTAIN = ("the ycb scenario needs YCB object models: download the YCB object set's google_16k meshes "
+          "(https://www.ycbbenchmarks.com, e.g. 006_mustard_bottle/google_16k/textured.obj) or a "
+          "convex-decomposition layout (YcbHammer/collision_vhacd.obj + model.urdf) and pass "
+          f"--ycb-dir DIR or set {ENV_DIR}; the tests use ../shared/ycb from the project root")
+# Masses of the YCB data sheet (kg), the same as the URDFs of ../shared/ycb.
+YCB_MASS_KG = {"hammer": 0.665, "mustard_bottle": 0.603, "foam_brick": 0.028, "gelatin_box": 0.097,
+               "power_drill": 0.895, "banana": 0.066, "medium_clamp": 0.059, "tomato_soup_can": 0.349,
+               "cracker_box": 0.411, "master_chef_can": 0.404, "potted_meat_can": 0.370}
+RAW_MESHES = ("textured.obj", "nontextured.obj")
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class YcbModel:
+    """A loaded object: hulls (object frame, m), box ``size`` (m), mass (kg) and where they came
+    from. ``R_obj_mesh``/``p_obj_mesh`` map mesh-file coordinates to the object frame:
+    x_obj = R_obj_mesh @ x_mesh + p_obj_mesh."""
+
+    name: str
+    source: Path
+    hulls: tuple[MeshPart, ...]
+    size: tuple[float, float, float]
+    volume: float  # m^3, sum of the hull volumes
+    mass: float  # kg
+    mass_source: str  # "urdf", "ycb data sheet", "density"
+    R_obj_mesh: np.ndarray
+    p_obj_mesh: np.ndarray
+    visual: Path | None = None  # the textured mesh, when the folder has one
+
+    @property
+    def density(self) -> float:
+        return self.mass / self.volume
+
+    def spec(self, name: str, pos: tuple[float, float, float], quat: tuple[float, float, float, float],
+             rgba: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)) -> ObjectSpec:
+        return ObjectSpec(name, self.size, pos, quat, density=self.density, rgba=rgba, meshes=self.hulls,
+                          kind=self.name)
+
+
+def short_name(folder: str) -> str:
+    """``006_mustard_bottle`` / ``YcbMustardBottle`` / ``mustard_bottle`` → ``mustard_bottle``."""
+    if folder.startswith("Ycb") and len(folder) > 3:
+        return re.sub(r"(?<!^)(?=[A-Z])", "_", folder[3:]).lower()
+    return re.sub(r"^\d+[_-]", "", folder).lower()
+
+
+def resolve_dir(ycb_dir: str | os.PathLike[str] | None) -> Path:
+    """The YCB folder: the argument, else ``$CLUTTERNAV_YCB_DIR``; `UsageError` saying how to get
+    the models when neither is set or the folder does not exist."""
+    raw = ycb_dir if ycb_dir is not None else os.environ.get(ENV_DIR) or None
+    if raw is None:
+        raise UsageError(OBTAIN)
+    root = Path(raw).expanduser()
+    if root.exists() and not root.is_dir():
+        raise UsageError(f"YCB folder {str(root)!r} is a file, expected a folder; {OBTAIN}")
+    if not root.is_dir():
+        raise UsageError(f"YCB folder {str(root)!r} does not exist; {OBTAIN}")
+    return root
+
+
+def _collision_file(folder: Path) -> Path | None:
+    if (folder / "collision_vhacd.obj").is_file():
+        return folder / "collision_vhacd.obj"
+    for raw in RAW_MESHES:
+        if (folder / "google_16k" / raw).is_file():
+            return folder / "google_16k" / raw
+    return None
+
+
+def find_objects(root: Path) -> dict[str, Path]:
+    """Short name → object folder, for every child of ``root`` in one of the two layouts;
+    `UsageError` listing what is there when none is."""
+    found = {short_name(d.name): d for d in sorted(root.iterdir()) if d.is_dir() and _collision_file(d)}
+    if not found:
+        seen = sorted(p.name for p in root.iterdir())[:12]
+        raise UsageError(f"no YCB meshes in {str(root)!r} (expected NNN_name/google_16k/textured.obj or "
+                         f"YcbName/collision_vhacd.obj); found: {', '.join(seen) or 'nothing'}")
+    return found
+
+
+def load(root: str | os.PathLike[str] | None, name: str, density: float | None = None,
+         cache_dir: str | os.PathLike[str] | None = None) -> YcbModel:
+    """Load object ``name`` (short or folder name) from the YCB folder ``root``."""
+    folder_root = resolve_dir(root)
+    found = find_objects(folder_root)
+    key = short_name(name)
+    if key not in found:
+        raise UsageError(f"unknown YCB object {name!r} in {str(folder_root)!r}; found: {', '.join(found)}")
+    if density is not None and not (np.isfinite(density) and density > 0):
+        raise UsageError(f"density must be > 0 kg/m^3, got {density}")
+    cache = None if cache_dir is None else str(Path(cache_dir).expanduser())
+    return _load(str(found[key]), key, density, cache)
+
+
+@functools.lru_cache(maxsize=64)
+def _load(folder_s: str, key: str, density: float | None, cache_dir: str | None) -> YcbModel:
+    folder = Path(folder_s)
+    src = _collision_file(folder)
+    assert src is not None
+    visual = None
+    if src.parent.name == "google_16k":
+        visual = src if src.name == "textured.obj" else None
+        src = decompose(src, None if cache_dir is None else Path(cache_dir), key)
+    blocks = [v for _, v in parse_obj(src)]
+    R, p, size = oriented_box(np.vstack(blocks), src)
+    hulls, volume = [], 0.0
+    for k, v in enumerate(blocks):
+        vol = hull_volume(v, f"{src} hull {k}")
+        volume += vol
+        hulls.append(MeshPart(f"hull{k:02d}", v @ R.T + p))
+    urdf = _urdf_mass(folder / "model.urdf")
+    if density is not None:
+        mass, how = density * volume, "density"
+    elif urdf is not None:
+        mass, how = urdf, "urdf"
+    elif key in YCB_MASS_KG:
+        mass, how = YCB_MASS_KG[key], "ycb data sheet"
+    else:
+        mass, how = DEFAULT_DENSITY * volume, "density"
+    return YcbModel(key, src, tuple(hulls), size, volume, mass, how, R, p, visual)
+
+
+def parse_obj(path: Path) -> list[tuple[str, np.ndarray]]:
+    """(name, vertices (V, 3)) of every ``o``/``g`` block of an OBJ file that has faces (the
+    vertices its faces use; OBJ indices are global and 1-based, negative = relative)."""
+    verts: list[list[float]] = []
+    blocks: list[tuple[str, list[int]]] = []
+    for k, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+        tok = line.split()
+        if not tok:
+            continue
+        if tok[0] == "v":
+            try:
+                verts.append([float(t) for t in tok[1:4]])
+            except ValueError:
+                raise UsageError(f"{path}: line {k} is not a vertex of three numbers: {line[:60]!r}") from None
+        elif tok[0] in ("o", "g") and (not blocks or blocks[-1][1]):
+            blocks.append((" ".join(tok[1:]), []))
+        elif tok[0] == "f":
+            if not blocks:
+                blocks.append(("mesh", []))
+            idx = [int(t.split("/")[0]) for t in tok[1:]]
+            blocks[-1][1].extend(i - 1 if i > 0 else len(verts) + i for i in idx)
+    V = _finite(np.asarray(verts, float).reshape(-1, 3), path)
+    out = [(n, V[np.unique(ix)]) for n, ix in blocks if ix]
+    if not out:
+        raise UsageError(f"{path}: no faces found (an OBJ mesh needs 'v' and 'f' lines)")
+    return out
+
+
+def hull_volume(v: np.ndarray, what: str) -> float:
+    try:
+        vol = float(ConvexHull(v).volume) if len(v) >= 4 else 0.0
+    except QhullError:
+        vol = 0.0
+    if vol < MIN_HULL_VOLUME:
+        raise UsageError(f"{what}: the mesh has no volume ({len(v)} vertices, {vol:.2e} m^3; at least "
+                         f"{MIN_HULL_VOLUME:.0e} m^3 needed)")
+    return vol
+
+
+def oriented_box(points: np.ndarray, what: Path | str = "mesh") -> tuple[np.ndarray, np.ndarray, Vec3]:
+    """Tight oriented box of a point set: for every facet normal n of the convex hull, the
+    smallest rectangle (rotating calipers over the 2D hull edges) in the plane ⟂ n; the smallest
+    volume wins. Returns R (rows = box axes in mesh coordinates, longest first), p (so that
+    x_box = R x + p is centred) and the full extents (m)."""
+    hull_volume(points, str(what))
+    hull = ConvexHull(points)
+    P = points[hull.vertices]
+    best: tuple[float, np.ndarray] | None = None
+    for n in np.unique(np.round(hull.equations[:, :3], 6), axis=0):
+        n = n / np.linalg.norm(n)
+        a = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+        a /= np.linalg.norm(a)
+        b = np.cross(n, a)
+        q = P @ np.column_stack([a, b])
+        h2 = q[ConvexHull(q).vertices]
+        e = np.roll(h2, -1, axis=0) - h2
+        ang = np.arctan2(e[:, 1], e[:, 0])
+        c, s = np.cos(ang), np.sin(ang)
+        u, w = q @ np.vstack([c, s]), q @ np.vstack([-s, c])  # (V, E) coordinates per edge frame
+        area = np.ptp(u, axis=0) * np.ptp(w, axis=0)
+        k = int(np.argmin(area))
+        vol = float(area[k] * np.ptp(P @ n))
+        if best is None or vol < best[0]:
+            ax_u, ax_w = c[k] * a + s[k] * b, -s[k] * a + c[k] * b
+            best = (vol, np.vstack([ax_u, ax_w, n]))
+    assert best is not None
+    R = best[1]
+    ext = np.ptp(P @ R.T, axis=0)
+    R = R[np.argsort(-ext)]
+    if np.linalg.det(R) < 0:
+        R[2] = -R[2]
+    x = P @ R.T
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    size = hi - lo
+    return R, -(lo + hi) / 2, (float(size[0]), float(size[1]), float(size[2]))
+
+
+def _urdf_mass(path: Path) -> float | None:
+    if not path.is_file():
+        return None
+    try:
+        node = ET.parse(path).getroot().find(".//inertial/mass")
+    except ET.ParseError as exc:
+        raise UsageError(f"{path}: not a readable URDF ({exc})") from None
+    if node is None or "value" not in node.attrib:
+        return None
+    mass = float(node.attrib["value"])
+    if not mass > 0:
+        raise UsageError(f"{path}: mass must be > 0 kg, got {mass}")
+    return mass
+
+
+def decompose(src: Path, cache_dir: Path | None, key: str, threshold: float = 0.05, max_hulls: int = 16) -> Path:
+    """CoACD convex decomposition of a raw mesh, cached as an OBJ with one ``o`` block per hull:
+    ``collision_coacd.obj`` beside ``src`` when that folder is writable, else in ``cache_dir``
+    (default ``$CLUTTERNAV_CACHE_DIR`` or ``~/.cache/clutternav/ycb``). The cache records the
+    source's SHA-256 and the parameters and is rebuilt when they differ."""
+    tag = f"# coacd sha256={hashlib.sha256(src.read_bytes()).hexdigest()} threshold={threshold} max_hulls={max_hulls}"
+    if cache_dir is None and os.access(src.parent, os.W_OK):
+        out = src.parent / "collision_coacd.obj"
+    else:
+        base = cache_dir or Path(os.environ.get(ENV_CACHE) or "~/.cache/clutternav/ycb").expanduser()
+        out = base / f"{key}_{tag.split('=')[1][:12]}.obj"
+    if out.is_file() and out.read_text(errors="replace").split("\n", 1)[0] == tag:
+        return out
+    try:
+        import coacd
+    except ImportError:
+        raise UsageError(f"{src} needs a convex decomposition: install coacd (pip install "
+                         "'clutternav-twin[ycb]') or use a decomposed layout") from None
+    coacd.set_log_level("error")
+    parts = coacd.run_coacd(coacd.Mesh(_all_vertices(src), _faces(src)), threshold=threshold,
+                            max_convex_hull=max_hulls, seed=0)
+    lines, base_i = [tag], 1
+    for k, (pv, pf) in enumerate(parts):
+        lines.append(f"o hull_{k}")
+        lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in pv]
+        lines += [f"f {a + base_i} {b + base_i} {c + base_i}" for a, b, c in pf]
+        base_i += len(pv)
+    text = "\n".join(lines) + "\n"
+    try:
+        return _write(out, text)
+    except OSError:  # e.g. a read-only mount that os.access did not report
+        base = cache_dir or Path(os.environ.get(ENV_CACHE) or "~/.cache/clutternav/ycb").expanduser()
+        return _write(base / f"{key}_{tag.split('=')[1][:12]}.obj", text)
+
+
+def _write(out: Path, text: str) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(text)
+    tmp.replace(out)
+    return out
+
+
+def _finite(V: np.ndarray, path: Path) -> np.ndarray:
+    """``V`` when every vertex of ``path`` is finite; else a `UsageError` naming that file (the
+    source mesh, not a cache derived from it) and the first bad vertex."""
+    bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
+    if bad.size:
+        raise UsageError(f"{path}: {bad.size} vertices are not finite numbers (vertex {bad[0] + 1}: "
+                         f"{V[bad[0]].tolist()}); fix or re-export the mesh")
+    return V
+
+
+def _all_vertices(path: Path) -> np.ndarray:
+    rows = [ln.split()[1:4] for ln in path.read_text(errors="replace").splitlines() if ln.startswith("v ")]
+    try:
+        return _finite(np.asarray(rows, float).reshape(-1, 3), path)
+    except ValueError as exc:
+        if isinstance(exc, UsageError):
+            raise
+        raise UsageError(f"{path}: a 'v' line does not hold three numbers ({exc})") from None
+
+
+def _faces(path: Path) -> np.ndarray:
+    """Triangles (0-based) of every face of an OBJ (polygons fanned)."""
+    n_v, tris = 0, []
+    for ln in path.read_text(errors="replace").splitlines():
+        if ln.startswith("v "):
+            n_v += 1
+        elif ln.startswith("f "):
+            ix = [int(t.split("/")[0]) for t in ln.split()[1:]]
+            ix = [i - 1 if i > 0 else n_v + i for i in ix]
+            tris += [(ix[0], ix[j], ix[j + 1]) for j in range(1, len(ix) - 1)]
+    return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+
+
+def surface_points(hulls: tuple[MeshPart, ...], spacing: float = 0.004) -> np.ndarray:
+    """Points on the surfaces of the convex hulls (object frame, m), at most ``spacing`` apart
+    along each triangle's edges (barycentric grid; deterministic)."""
+    out = []
+    for part in hulls:
+        v = part.vertices
+        hull = ConvexHull(v)
+        for tri in v[hull.simplices]:
+            k = max(1, int(np.ceil(np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=0), axis=1)) / spacing)))
+            i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+            m = (i + j) <= k
+            a, b = i[m] / k, j[m] / k
+            out.append(tri[0] + a[:, None] * (tri[1] - tri[0]) + b[:, None] * (tri[2] - tri[0]))
+    return np.unique(np.round(np.vstack(out), 5), axis=0)
+
+
+# ---- the ycb scenario ----------------------------------------------------------------------
+PRESETS = {"paper": ("mustard_bottle", "foam_brick", "hammer")}  # bottle, soap-like bar, hammer
+RGBA = {"hammer": (0.55, 0.42, 0.30, 1.0), "mustard_bottle": (0.95, 0.80, 0.15, 1.0),
+        "foam_brick": (0.80, 0.25, 0.20, 1.0), "gelatin_box": (0.85, 0.30, 0.45, 1.0)}
+
+
+class MeshScene(Scene):
+    """A `Scene` whose ground-truth boxes carry each mesh object's surface points (`Box.points`,
+    box frame = object frame) so grasp planning sees the shape."""
+
+    def __init__(self, model: mujoco.MjModel, objects: list[ObjectSpec], with_robot: bool) -> None:
+        super().__init__(model, objects, with_robot)
+        self._points = {o.name: _points_of(o.meshes) for o in objects if o.meshes}
+
+    def true_boxes(self, names: Iterable[str] | None = None) -> list[Box]:
+        return [replace(b, points=self._points.get(b.name)) for b in super().true_boxes(names)]
+
+
+@functools.lru_cache(maxsize=256)
+def _points_cached(key: tuple[tuple[str, bytes], ...]) -> np.ndarray:
+    parts = tuple(MeshPart(n, np.frombuffer(b).reshape(-1, 3)) for n, b in key)
+    return surface_points(parts)
+
+
+def _points_of(meshes: tuple[MeshPart, ...]) -> np.ndarray:
+    return _points_cached(tuple((m.name, np.ascontiguousarray(m.vertices, float).tobytes()) for m in meshes))
+
+
+def object_list(objects: str | tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
+    """``"hammer,mustard_bottle"`` / a preset name / a sequence → short names (default: the
+    ``paper`` preset)."""
+    if objects is None:
+        return PRESETS["paper"]
+    if isinstance(objects, str):
+        if objects in PRESETS:
+            return PRESETS[objects]
+        objects = [o for o in objects.split(",")]
+    names = tuple(short_name(o.strip()) for o in objects)
+    if not names or any(not n for n in names):
+        raise UsageError(f"--objects-list needs comma-separated YCB names or a preset ({', '.join(PRESETS)}), "
+                         f"got {objects!r}")
+    return names
+
+
+def _drop_quat(rng: np.random.Generator, size: Vec3) -> Quat:
+    """A resting-like orientation: box axis k points up (±) with probability ∝ the area of the
+    face it is normal to, then a random yaw and up to 17° tilt. Quaternion (w, x, y, z)."""
+    area = np.array([size[1] * size[2], size[0] * size[2], size[0] * size[1]])
+    k = int(rng.choice(3, p=area / area.sum()))
+    up = np.zeros(3)
+    up[k] = 1.0 if rng.uniform() < 0.5 else -1.0
+    align, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [up])
+    tilt = Rotation.from_euler("xy", rng.uniform(-0.3, 0.3, size=2))
+    rot = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)) * tilt * align
+    x, y, z, w = rot.as_quat()
+    return (float(w), float(x), float(y), float(z))
+
+
+def ycb_pile(rng: np.random.Generator, n: int, ycb_dir: str | None = None, objects: str | None = None,
+             density: float | None = None) -> tuple[list[ObjectSpec], list[int]]:
+    """Layered drop of ``n`` objects drawn (uniformly, seeded) from ``objects``: layers of up to
+    8, each at rejection-sampled centres in a disc of radius 0.15 m around the pile centre with
+    non-overlapping world AABBs (5 mm apart), spawned 1 cm above the settled pile's top and
+    settled (physics, objects alone) before the next layer — as the cuboid ``clutter``."""
+    root = resolve_dir(ycb_dir)
+    models = [load(root, name, density) for name in object_list(objects)]
+    kinds = rng.integers(len(models), size=n)
+    cx, cy = physics.PILE_CENTER
+    specs: list[ObjectSpec] = []
+    top = physics.TABLE_TOP_Z
+    while len(specs) < n:
+        layer: list[ObjectSpec] = []
+        rects: list[tuple[np.ndarray, np.ndarray]] = []
+        while len(layer) < 8 and len(specs) + len(layer) < n:
+            i = len(specs) + len(layer)
+            model = models[int(kinds[i])]
+            quat = _drop_quat(rng, model.size)
+            half = np.abs(Rotation.from_quat(quat, scalar_first=True).as_matrix()) @ (0.5 * np.array(model.size))
+            for _ in range(200):
+                r, a = 0.15 * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+                p = np.array([cx + r * np.cos(a), cy + r * np.sin(a)])
+                lo, hi = p - half[:2] - 0.005, p + half[:2] + 0.005
+                if all(np.any(lo > h) or np.any(hi < lo_) for lo_, h in rects):
+                    break
+            else:
+                break  # the layer is full
+            rects.append((lo, hi))
+            pos = (float(p[0]), float(p[1]), float(top + 0.01 + half[2]))
+            layer.append(model.spec(f"{model.name}_{i:02d}", pos, quat, RGBA.get(model.name, (0.8, 0.8, 0.8, 1.0))))
+        scene = MeshScene.build(specs + layer, with_robot=False)
+        scene.settle(max_time=3.0)
+        specs = [replace(s, pos=_vec3(scene.pos(s.name)), quat=_quat(scene.quat(s.name))) for s in specs + layer]
+        top = max(_top(b) for b in scene.true_boxes())
+    return specs, list(range(n))
+
+
+def _vec3(v: np.ndarray) -> Vec3:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _quat(q: np.ndarray) -> Quat:
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+
+
+def _top(box: Box) -> float:
+    R = Rotation.from_quat(box.quat, scalar_first=True).as_matrix()
+    return float(box.pos[2] + np.sum(0.5 * np.asarray(box.size) * np.abs(R[2, :])))

@@ -1,0 +1,213 @@
+"""A push that opens room for a pinch, planned on boxes and executed on the action interface.
+
+Planning (`plan_push`, pure): the candidates are the object itself and its neighbours within
+``reach`` that carry nothing. For each near-vertical face of such a box B (outward normal n,
+horizontal part normalised), the closed pinch (fingers at request 255, `twin.robot.pinch_model`)
+stands ``standoff`` off that face with its TCP z down and its closing axis along the push
+direction u = −n, fingertips at the first of ``heights`` (shares of B's height; mid-height
+first, which slides a box rather than tipping it) where the fingers fit, and moves ``length``
+along u, shoving B by ``length − standoff``; heights that would put the tips below the table are
+not tried. A push is admissible when the gripper's fingers are free of every box
+at the start (it is lowered there from above), the fingers' swept volume meets no box but B, B's
+displaced box meets no other box but those it rests on (it slides over them) and, by at most
+``nudge`` (a loaded box by no more than the grasp clearance), boxes that carry nothing, and the
+end stays in the ``workspace``. Its value is the best
+grasp the object then has (`twin.skill.grasp_rank.rank_grasps` on the displaced boxes): the push with
+the cheapest feasible grasp is chosen; None when no push makes the object graspable.
+
+Execution (`execute_push`): close the pinch, go above the start, lower onto it with
+``move_until_contact`` (contact there: the push is abandoned), shove along u with a guarded
+line (``stall_force``: a jammed box stops the arm instead of being crushed), rise again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from twin.errors import UsageError
+from twin.geometry.box import Box
+from twin.geometry.obb import OBB, box_obb, penetration, stack
+from twin.geometry.transforms import T_to_pose, quat_to_matrix
+from twin.robot.interface import Arm, Gripper, MotionFailure, MotionResult
+from twin.robot.pinch_model import volumes_at
+from twin.skill.grasp import GraspParams, up_axis
+from twin.skill.grasp_rank import rank_grasps, resting
+
+MAX_LENGTH = 0.15  # m; longer pushes leave the pile region
+
+
+@dataclass(frozen=True)
+class PushParams:
+    length: float = 0.04  # m of TCP travel along the push
+    standoff: float = 0.008  # m between fingers and face before the push
+    heights: tuple[float, ...] = (0.5, 0.8)  # shares of the pushed box's height where the fingertips push
+    speed: float = 0.05  # m/s
+    reach: float = 0.16  # m, neighbours whose centre is this close may be pushed
+    stall_force: float = 40.0  # N, a push meeting this much resistance stops
+    nudge: float = 0.015  # m the pushed box may shove an unloaded box it meets
+    lift: float = 0.10  # m above the start for the approach
+    workspace: tuple[float, float, float, float] = (0.25, 0.80, -0.40, 0.40)  # x_min, x_max, y_min, y_max (m)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.length) and self.standoff < self.length <= MAX_LENGTH):
+            raise UsageError(f"push length must be in ({self.standoff}, {MAX_LENGTH}] m (the reachable pile "
+                             f"region), got {self.length!r}")
+        if not (np.isfinite(self.stall_force) and self.stall_force > 0):
+            raise UsageError(f"push stall force must be > 0 N, got {self.stall_force!r}")
+
+
+@dataclass(frozen=True)
+class Push:
+    pushed: str
+    direction: np.ndarray  # (3,) unit, horizontal
+    start: np.ndarray  # 4x4 TCP pose at the start of the shove
+    length: float
+    cost_after: float  # best grasp cost of the object after the push
+    shove: float = 0.0  # m the pushed box is expected to move (length − standoff)
+
+    @property
+    def end(self) -> np.ndarray:
+        T = self.start.copy()
+        T[:3, 3] += self.length * self.direction
+        return T
+
+    def to_json(self) -> dict[str, Any]:
+        return {"pushed": self.pushed, "direction": np.round(self.direction, 4).tolist(),
+                "start": np.round(T_to_pose(self.start), 4).tolist(), "length_m": self.length,
+                "grasp_cost_after": round(self.cost_after, 4)}
+
+
+def _pose(face_point: np.ndarray, u: np.ndarray) -> np.ndarray:
+    z = np.array([0.0, 0.0, -1.0])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([u, np.cross(z, u), z])
+    T[:3, 3] = face_point
+    return T
+
+
+def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
+              grasp: GraspParams | None = None) -> Push | None:
+    """The push that makes ``box`` graspable with the cheapest grasp (module docstring), or None."""
+    p, gp = params or PushParams(), grasp or GraspParams()
+    vol = volumes_at(255)
+    lead = max(f.centre[0] + f.half[0] for f in vol.fingers)  # front of the closed pinch along +x
+    tip = vol.tip_z
+    c0 = np.asarray(box.pos, float)
+    pool = [box] + [o for o in others if np.linalg.norm(np.asarray(o.pos)[:2] - c0[:2]) < p.reach]
+    everyone = [box, *others]
+    rests = resting(everyone)  # [i, j]: j rests on i
+    index = {b.name: i for i, b in enumerate(everyone)}
+    free = [b for b in pool if not rests[index[b.name]].any()]  # nothing rests on it
+    obbs = {b.name: box_obb(b) for b in everyone}
+    best: Push | None = None
+    for b in free:
+        R = quat_to_matrix(b.quat)
+        half = 0.5 * np.asarray(b.size, float)
+        up = up_axis(R)
+        height = 2 * float(np.sum(half * np.abs(R[2, :])))
+        bottom = float(b.pos[2]) - 0.5 * height
+        for k in (j for j in range(3) if j != up):
+            for s in (1.0, -1.0):
+                n = s * R[:, k].copy()
+                n[2] = 0.0
+                if np.linalg.norm(n) < 0.5:
+                    continue
+                n /= np.linalg.norm(n)
+                u = -n
+                extent = float(np.sum(half * np.abs(R.T @ n)))  # centre to face along n
+                contact = np.asarray(b.pos, float) + (extent + p.standoff + lead) * n
+                # TCP z points down: the finger tips are `tip` below the TCP
+                heights = [bottom + h * height for h in p.heights
+                           if bottom + h * height >= gp.table_z + gp.table_clearance]
+                T = next((_pose(np.array([*contact[:2], z + tip]), u) for z in heights
+                          if _path_free(vol.fingers, _pose(np.array([*contact[:2], z + tip]), u),
+                                        u, p.length, b.name, obbs, gp.clearance)), None)
+                if T is None:
+                    continue
+                end = T[:3, 3] + p.length * u
+                x0, x1, y0, y1 = p.workspace
+                if not (x0 <= end[0] <= x1 and y0 <= end[1] <= y1):
+                    continue
+                moved = replace(b, pos=np.asarray(b.pos, float) + (p.length - p.standoff) * u)
+                supports = {everyone[i].name for i in np.flatnonzero(rests[:, index[b.name]])}
+                rest = [o for o in everyone if o.name != b.name and o.name not in supports]
+                hit = penetration(stack([box_obb(moved)]), stack([obbs[o.name] for o in rest]))[0]
+                loaded = np.array([rests[index[o.name]].any() for o in rest], bool)
+                if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
+                    continue
+                target = moved if b.name == box.name else box
+                nb = [moved if o.name == b.name else o for o in others]
+                ranked = rank_grasps(target, nb, gp)
+                if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
+                    best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
+    return best
+
+
+def _path_free(fingers: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: float, pushed: str,
+               obbs: dict[str, OBB], clearance: float) -> bool:
+    """Fingers at the start free of every box (and of the column above it), and their sweep
+    along ``u`` free of every box but the pushed one."""
+    R = T[:3, :3]
+    names = list(obbs)
+    B = stack([obbs[n] for n in names])
+    sweep, column = [], []
+    for f in fingers:
+        c = R @ f.centre + T[:3, 3]
+        sweep.append(OBB(c + 0.5 * length * u, R, f.half + np.array([0.5 * length, 0.0, 0.0]) + clearance))
+        column.append(OBB(c + np.array([0.0, 0.0, 0.1]), R, f.half + np.array([0.0, 0.0, 0.1]) + clearance))
+    if np.any(penetration(stack(column), B) > 0):
+        return False
+    hit = penetration(stack(sweep), B) > 0
+    others = [i for i, n in enumerate(names) if n != pushed]
+    return not np.any(hit[:, others])
+
+
+def apply_push(push: Push, box: Box, others: list[Box], shoved: float | None = None) -> tuple[Box, list[Box]]:
+    """Dead reckoning: the boxes after ``push``, the pushed one moved by ``shoved`` (m; default
+    the planned shove)."""
+    shift = (push.shove if shoved is None else shoved) * push.direction
+
+    def moved(b: Box) -> Box:
+        return replace(b, pos=np.asarray(b.pos, float) + shift) if b.name == push.pushed else b
+
+    return moved(box), [moved(o) for o in others]
+
+
+def execute_push(arm: Arm, gripper: Gripper, push: Push, p: Any) -> tuple[MotionResult, float]:
+    """Run ``push`` with `twin.skill.skill.SkillParams` ``p`` (its ``push`` params); see the module.
+    Returns the result and how far the box was shoved (m: the TCP's travel along the push
+    beyond the standoff)."""
+    pp: PushParams = p.push
+    gripper.move(255, 255, p.close_force, wait=True)
+    above = push.start.copy()
+    above[2, 3] += pp.lift
+    now = np.asarray(arm.actual_tcp_pose(), float)
+    if now[2] < above[2, 3] - 1e-3:
+        res = arm.move_l([now[0], now[1], above[2, 3], *now[3:]], p.speed, p.accel)
+        if not res.ok:
+            return res, 0.0
+    res = arm.move_l(T_to_pose(above), p.speed, p.accel)
+    move_j_pose = getattr(arm, "move_j_pose", None)
+    if not res.ok and move_j_pose is not None:
+        res = move_j_pose(T_to_pose(above))
+    if not res.ok:
+        return res, 0.0
+    res = arm.move_until_contact(T_to_pose(push.start), p.approach_speed, p.accel, p.contact_force)
+    if not res.ok or res.contact:
+        arm.move_l(T_to_pose(above), p.speed, p.accel)
+        return MotionResult.failed(res.failure or MotionFailure.COLLISION, f"push start blocked: {res.message}"), 0.0
+    res = arm.move_until_contact(T_to_pose(push.end), pp.speed, p.accel, pp.stall_force)
+    end = np.asarray(arm.actual_tcp_pose(), float)
+    shoved = max(float((end[:3] - push.start[:3, 3]) @ push.direction) - pp.standoff, 0.0)
+    end_above = end.copy()
+    end_above[2] += pp.lift
+    back = arm.move_l(end_above, p.speed, p.accel)
+    if not res.ok:
+        return res, shoved
+    if not back.ok:
+        return back, shoved
+    return MotionResult(True, None, res.duration_s, res.message, contact=res.contact), shoved
+

@@ -1,0 +1,176 @@
+"""The removal skill, written once against the action interface (`Arm`, `Gripper`).
+
+1. **Rank** the object's pinch candidates from what the robot knows — its estimated box, the
+   other boxes and, when given, the point cloud (`twin.skill.grasp_rank.rank_grasps`): fingers may
+   shove neighbours that yield, a candidate retreats to a shallower pinch where a finger would
+   land on something, covered objects have none.
+2. **Push** when none is feasible (``push`` params set): a short straight shove of a neighbour
+   or of the object with closed fingers, the one after which the object's best grasp is
+   cheapest (`twin.skill.push`), then
+   the boxes are observed again (``reobserve``; else the pushed box is assumed to have moved by
+   the push) and the candidates re-ranked. Nothing feasible after that: ``infeasible``.
+3. **Predict** (``predictor`` given): the best few candidates are tried on a copy of the world
+   and ordered by the predicted outcome (success first, then least disturbance); the skill
+   then executes in that order (`twin.skill.predict`).
+4. **Try** the candidates in order (`twin.skill.pick.try_pick`), at most ``max_attempts`` that reach
+   the object: a descent stopped by contact backs out and moves on to the next candidate, an
+   unreachable pre-grasp is skipped; anything else ends the removal with its reason.
+5. **Carry** the held object to the bin and release it (`twin.skill.pick.carry_to_bin`).
+
+The same function runs on `SimArm`/`SimGripper` and on `URArm`/`Robotiq3F`; everything it
+tried is in the `SkillResult`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin.errors import UsageError
+from twin.geometry.box import Box
+from twin.geometry.transforms import T_to_pose, rotvec_to_matrix
+from twin.robot.interface import DEFAULT_CONTACT_FORCE, Arm, Gripper, GripperMode
+from twin.robot.sim_gripper import pinch_gap_to_position
+from twin.skill.grasp import Grasp, GraspParams, top_z
+from twin.skill.grasp_rank import RankWeights, rank_grasps
+from twin.skill.pick import BLOCKED, PICKED, SKIPPED, carry_to_bin, try_pick
+from twin.skill.push import PushParams, apply_push, execute_push, plan_push
+
+MAX_SKIPPED = 8  # unreachable candidates passed over before the removal gives up
+PILE_RADIUS = 0.5  # m; objects this close (horizontally) count for the transit height
+
+
+@dataclass(frozen=True)
+class SkillParams:
+    approach: float = 0.10  # m back along the approach for the pre-grasp
+    lift: float = 0.20  # m straight up after closing
+    speed: float = 0.25  # m/s (UR default)
+    accel: float = 1.2  # m/s^2 (UR default)
+    approach_speed: float = 0.10  # m/s for the guarded descent and the first lift
+    contact_force: float = DEFAULT_CONTACT_FORCE  # N that stops the descent
+    clearance_z: float = 0.03  # m, finger tips (and a lifted object) above the pile during transits
+    max_attempts: int = 3  # candidates that may reach the object in one removal
+    close_speed: int = 128  # 0..255
+    close_force: int = 100  # 0..255 (~33 N)
+    open_position: int = 0  # fully open, for the release
+    gap_to_position: Callable[[float], int] = pinch_gap_to_position  # pad gap (m) -> request 0..255
+    rise_tol: float = 0.02  # m; the object must follow the TCP's lift within this
+    drop_pose: tuple[float, ...] = (0.08, -0.60, 0.05, np.pi, 0.0, 0.0)  # TCP over the bin
+    grasp: GraspParams = field(default_factory=GraspParams)
+    weights: RankWeights = field(default_factory=RankWeights)
+    push: PushParams | None = field(default_factory=PushParams)  # None: never push
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.contact_force) and self.contact_force > 0):
+            raise UsageError(f"contact force must be > 0 N, got {self.contact_force!r}")
+        if self.max_attempts < 1:
+            raise UsageError(f"max_attempts must be at least 1, got {self.max_attempts}")
+
+
+@dataclass
+class SkillResult:
+    success: bool
+    reason: str = ""  # "", infeasible, unreachable, descent_blocked, grasp_missed, dropped, collision
+    message: str = ""
+    grasp: Grasp | None = None  # the candidate that was executed last
+    tcp_waypoints: list[np.ndarray] = field(default_factory=list)
+    attempts: list[dict[str, Any]] = field(default_factory=list)  # per candidate tried: rank, status, reason
+    candidates: int = 0  # feasible candidates after ranking
+    push: dict[str, Any] | None = None  # the push executed, if any
+    prediction: dict[str, Any] | None = None  # what the predictor said (twin.skill.predict)
+
+
+Predictor = Callable[[list[Grasp], Box, list[Box]], tuple[list[Grasp], dict[str, Any]]]
+Reobserve = Callable[[], tuple[Box, list[Box]]]
+
+
+def tcp_yaw(pose: np.ndarray) -> float:
+    R = rotvec_to_matrix(pose[3:])
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], params: SkillParams | None = None,
+                  track: Callable[[], np.ndarray] | None = None, on_phase: Callable[[str], None] | None = None,
+                  cloud: np.ndarray | None = None, predictor: Predictor | None = None,
+                  reobserve: Reobserve | None = None, candidates: list[Grasp] | None = None) -> SkillResult:
+    """Pick ``box`` out of the pile and drop it in the bin (see the module docstring).
+    ``candidates`` (ranked, feasible) replaces step 1: the skill tries exactly those."""
+    p = params or SkillParams()
+
+    def phase(name: str) -> None:
+        if on_phase is not None:
+            on_phase(name)
+
+    if candidates is not None:
+        ranked = list(candidates)
+    else:
+        ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
+    feasible = [g for g in ranked if g.feasible]
+    result = SkillResult(False, candidates=len(feasible))
+    if not feasible and p.push is not None:
+        push = plan_push(box, others, p.push, p.grasp)
+        if push is not None:
+            _ready(gripper)
+            phase("push")
+            res, shoved = execute_push(arm, gripper, push, p)
+            result.push = push.to_json() | {"ok": res.ok, "message": res.message, "shoved_m": round(shoved, 4)}
+            if not res.ok:
+                return _failed(result, "push_failed", res.message)
+            box, others = reobserve() if reobserve is not None else apply_push(push, box, others, shoved)
+            ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
+            feasible = [g for g in ranked if g.feasible]
+            result.candidates = len(feasible)
+    if not feasible:
+        why = ranked[0].reason if ranked else "too_wide"
+        pushed = " after a push" if result.push else ""
+        return _failed(result, "infeasible", f"no pinch grasp{pushed}: {why}")
+    if predictor is not None:
+        feasible, result.prediction = predictor(feasible, box, others)
+    _ready(gripper)
+    pile_top = max((top_z(o) for o in others if np.linalg.norm(np.asarray(o.pos)[:2] - box.pos[:2]) < PILE_RADIUS),
+                   default=p.grasp.table_z)
+    bottom = float(box.pos[2]) - (top_z(box) - float(box.pos[2]))  # the object's lowest point
+    skipped = reached = 0
+    for rank, g in enumerate(feasible):
+        if reached >= p.max_attempts or skipped >= MAX_SKIPPED:
+            break
+        result.grasp = g
+        attempt = try_pick(arm, gripper, g, p, track, phase, pile_top, bottom)
+        status, reason, message = attempt.status, attempt.reason, attempt.message
+        result.attempts.append({"rank": rank, "status": status, "reason": reason, "message": message,
+                                "pose": g.pose(), "depth_m": g.depth,
+                                "tilt_deg": float(np.degrees(g.tilt)), "pushes": dict(g.pushes)})
+        if status == SKIPPED:
+            skipped += 1
+            continue
+        reached += 1
+        if status == BLOCKED:
+            continue
+        if status != PICKED:
+            return _failed(result, reason, message)
+        pre = g.T_base_tcp.copy()
+        pre[:3, 3] -= p.approach * g.approach
+        result.tcp_waypoints = [T_to_pose(pre), T_to_pose(g.T_base_tcp)]
+        reason, message = carry_to_bin(arm, gripper, p, phase, put_back=attempt.lift_from)
+        if reason:
+            return _failed(result, reason, message)
+        result.success = True
+        return result
+    last = result.attempts[-1] if result.attempts else {"reason": "unreachable"}
+    return _failed(result, str(last["reason"]), f"{len(result.attempts)} candidates tried, none held")
+
+
+def _ready(gripper: Gripper) -> None:
+    status = gripper.status()
+    if not status.ready:
+        gripper.activate()
+    if gripper.status().mode != GripperMode.PINCH:
+        gripper.set_mode(GripperMode.PINCH)
+
+
+def _failed(result: SkillResult, reason: str, message: str) -> SkillResult:
+    result.success, result.reason, result.message = False, reason, message
+    return result
