@@ -2,11 +2,13 @@
 real-time factor (simulated / wall seconds) of physical removals of the top object.
 
     python benchmarks/bench_ycb.py [--ycb-dir DIR] [--objects 30] [--seed 0] [--steps 2000]
-                                   [--removals 3] [--json]
+                                   [--removals 3] [--alone KIND,...] [--alone-seeds 4] [--json]
 
 The YCB folder defaults to ``$CLUTTERNAV_YCB_DIR`` or ../shared/ycb beside the project. Steps are
 timed twice: with the settled pile asleep (MuJoCo 4 sleeping, what an episode sees between
 removals) and with every object woken each 50 steps (the worst case, everything awake).
+``--alone hammer,mustard_bottle,...`` also removes each kind alone on the table (one object,
+seeds 0 .. ``--alone-seeds`` − 1) and counts the successes.
 """
 
 from __future__ import annotations
@@ -32,8 +34,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--removals", type=int, default=3)
+    ap.add_argument("--alone", default="", help="comma-separated YCB kinds removed alone on the table")
+    ap.add_argument("--alone-seeds", type=int, default=4)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.alone_seeds < 1 or args.removals < 0 or args.steps < 50:
+        ap.error("--alone-seeds must be >= 1, --removals >= 0, --steps >= 50")
 
     t0 = time.perf_counter()
     sc = make_scenario("ycb", args.seed, args.objects, with_robot=True, ycb_dir=args.ycb_dir,
@@ -66,6 +72,8 @@ def main() -> None:
             rig.remove(name, "delete")
     out["removals"] = removals
     out["warnings"] = scene.warnings()
+    out["alone"] = [_alone(kind, s, args.ycb_dir) for kind in filter(None, args.alone.split(","))
+                    for s in range(args.alone_seeds)]
     if args.json:
         print(json.dumps(out, indent=2))
         return
@@ -77,6 +85,21 @@ def main() -> None:
         print(f"  physical removal of {r['object']}: {r['outcome']}, {r['sim_s']} s simulated in {r['wall_s']} s "
               f"(real-time factor {r['real_time_factor']})")
     print(f"  MuJoCo warnings: {out['warnings'] or 'none'}")
+    if out["alone"]:
+        ok = sum(a["success"] for a in out["alone"])
+        print(f"  alone on the table: {ok} / {len(out['alone'])} succeeded")
+        for a in out["alone"]:
+            print(f"    {a['kind']} seed {a['seed']}: {a['outcome']}, {a['sim_s']} s simulated in {a['wall_s']} s")
+
+
+def _alone(kind: str, seed: int, ycb_dir: str) -> dict[str, Any]:
+    """One physical removal of a single object of ``kind`` dropped on the empty table."""
+    rig = Rig.from_scenario(make_scenario("ycb", seed, 1, with_robot=True, ycb_dir=ycb_dir, objects=kind))
+    name = rig.scene.present[0]
+    t_sim, t_wall = rig.scene.time, time.perf_counter()
+    res = rig.remove(name, "physical")
+    return {"kind": kind, "seed": seed, "object": name, "success": bool(res.success), "outcome": res.outcome,
+            "sim_s": round(rig.scene.time - t_sim, 2), "wall_s": round(time.perf_counter() - t_wall, 2)}
 
 
 if __name__ == "__main__":

@@ -79,7 +79,9 @@ def test_episode_runner_reaches_the_target(env):
         return int(np.argmax(z))
 
     res = run_episode(env, top_down, "top_down", "stack", 3, max_steps=12)
-    assert res.success and 1 <= res.removals <= 10
+    # a 10-box stack box_00 (bottom) .. box_09: exactly the boxes above the target go, top first
+    k = int(res.target.split("_")[-1])
+    assert res.success and [s.object for s in res.steps] == [f"box_{i:02d}" for i in range(9, k - 1, -1)]
     assert res.attempts == len(res.steps)
     assert all(s.outcome["success"] for s in res.steps)
 

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from policies.registry import POLICIES, make_policy
+from policies.registry import make_policy
 from policies.weights import load_critic, shipped_weights
 from twin.cli import main
 from twin.rl.env import RemovalEnv
@@ -18,16 +18,33 @@ def critic():
     return load_critic(shipped_weights("delete"))[0]
 
 
-@pytest.mark.parametrize("name", [p for p in POLICIES if p != "sac_her"])
-def test_each_policy_runs_a_delete_episode(critic, name):
+def test_policies_differ_where_the_pile_makes_them_differ():
+    """Pyramid, any object may be deleted (the paper's setting), seeds 1000-1002 — a pile where
+    the choice matters (in a stack only the top can go, so every policy is the same there). With
+    the shipped critic and SAC+HER weights, every informed policy reaches the target in far fewer
+    removals than random choices (57 here); ClutterNav also beats its own critic used alone
+    (conservative, 57), so its influence term does work. An untrained critic, a planner that
+    ignores the target, or a policy that chooses at random would fail these."""
+    from policies.evaluation import EvalConfig, run_all
+
+    cfg = EvalConfig(("pyramid",), ("clutternav", "random", "conservative", "geometric", "sac_her"), trials=3,
+                     mode="delete", seed0=1000, feasibility=False)
+    records = run_all(cfg, 1, progress=False)
+    assert all(r["success"] and not r["error"] for r in records)
+    removals = {p: sum(r["removals"] for r in records if r["policy"] == p) for p in cfg.policies}
+    assert removals["clutternav"] < 0.75 * removals["conservative"], removals
+    assert removals["clutternav"] < 0.75 * removals["random"], removals
+    assert removals["geometric"] < 0.5 * removals["random"], removals
+    assert removals["sac_her"] < 0.5 * removals["random"], removals
+
+
+def test_clutternav_records_its_decision(critic):
     env = RemovalEnv(mode="delete")
-    pol = make_policy(name, critic, env)
-    res = run_episode(env, pol, name, "stack", 7, max_steps=12, decision_info=pol.info)
-    assert res.success, f"{name} did not reach the target in the stack"
-    assert res.removals >= 1 and res.disturbance_m >= 0.0
-    if name == "clutternav":
-        d = res.steps[0].decision
-        assert {"q", "influence", "score", "choice"} <= set(d)
+    pol = make_policy("clutternav", critic, env)
+    res = run_episode(env, pol, "clutternav", "stack", 7, max_steps=12, decision_info=pol.info)
+    d = res.steps[0].decision
+    assert {"q", "influence", "score", "choice"} <= set(d)
+    assert d["choice"] == res.steps[0].slot  # the recorded decision is the removal that happened
 
 
 def test_eval_writes_all_outputs(tmp_path, capsys):

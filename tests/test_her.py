@@ -176,12 +176,15 @@ def test_bad_weights_files_give_clear_errors(tiny: Path, tmp_path: Path) -> None
         load_her_policy(small, tiny)
 
 
-def test_shipped_sac_her_runs_a_delete_episode_to_the_end() -> None:
+def test_shipped_sac_her_weights_load_and_say_how_they_were_trained() -> None:
+    """The shipped weights load into the env they were trained for; that they choose well (far
+    fewer removals than random on a pyramid) is checked in
+    `test_eval_demo.test_policies_differ_where_the_pile_makes_them_differ`."""
     assert SHIPPED.is_file(), f"shipped weights {SHIPPED} missing"
     meta = json.loads(SHIPPED.with_suffix(".json").read_text())
     assert meta["removal_mode"] == "delete" and meta["command"].startswith("clutternav train --algo her")
     env = RemovalEnv(mode="delete")
     policy = make_policy("sac_her", None, env)
-    res = run_episode(env, policy, "sac_her", "clutter", scenario_seed=11, objects=12, max_steps=40, seed=0)
-    assert res.success and 1 <= res.removals <= 12
-    assert res.attempts == len(res.steps) and res.steps[-1].object == res.target
+    res = run_episode(env, policy, "sac_her", "stack", scenario_seed=7, max_steps=12, seed=0)
+    above = 9 - int(res.target.split("_")[-1])  # a stack: only the top is ever graspable
+    assert res.success and res.removals == above + 1 and res.steps[-1].object == res.target

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from policies.critic import Critic
-from policies.planner import LAMBDA_PER_M, plan
+from policies.planner import K_SAMPLES, LAMBDA_PER_M, plan
 from twin.errors import UsageError
 
 N_MAX, F = 12, 4
@@ -49,7 +49,11 @@ def test_integrated_gradients_match_finite_differences() -> None:
     critic = smooth_critic()
     obs, pos, target = scene(1)
     d = plan(critic, obs, target, pos, rng=42)
-    np.testing.assert_array_equal(d.alphas, np.random.default_rng(42).uniform(0, 1, 5))
+    # K path points α in [0, 1), drawn from the seed: the same seed gives the same ones, another
+    # seed other ones (the gradient check below holds at whichever were drawn).
+    assert d.alphas.shape == (K_SAMPLES,) and np.all((d.alphas >= 0) & (d.alphas < 1))
+    np.testing.assert_array_equal(plan(critic, obs, target, pos, rng=42).alphas, d.alphas)
+    assert not np.allclose(plan(critic, obs, target, pos, rng=43).alphas, d.alphas)
     onehot = torch.zeros(1, N_MAX, dtype=torch.float64)
     onehot[0, target] = 1.0
 

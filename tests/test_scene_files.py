@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import mujoco
+import numpy as np
 import pytest
 
 from twin.sim.compose import compile_model, compose
@@ -37,6 +38,13 @@ def test_composed_twin_steps_without_warnings():
     d = mujoco.MjData(m)
     mujoco.mj_step(m, d, 500)
     assert _warnings(d) == {}
-    for name in ("overhead", ):
-        assert m.camera(name).id >= 0
-    assert m.site("ur5e/robotiq_3f/tcp").id >= 0 and m.site("ur5e/flange").id >= 0
+    # Composition put the parts where their READMEs say: the overhead camera 1 m above the
+    # base frame at x = 0.5 m, looking straight down; the gripper's TCP site 0.2185 m out along
+    # the flange's z axis (assets/robotiq_3f/README.md), whatever pose the arm is in.
+    mujoco.mj_forward(m, d)
+    cam = m.camera("overhead").id
+    np.testing.assert_allclose(d.cam_xpos[cam], [0.5, 0.0, 1.0], atol=1e-9)
+    np.testing.assert_allclose(d.cam_xmat[cam].reshape(3, 3)[:, 2], [0.0, 0.0, 1.0], atol=1e-9)  # looks along -z
+    tcp, flange = m.site("ur5e/robotiq_3f/tcp").id, m.site("ur5e/flange").id
+    R_flange = d.site_xmat[flange].reshape(3, 3)
+    np.testing.assert_allclose(R_flange.T @ (d.site_xpos[tcp] - d.site_xpos[flange]), [0.0, 0.0, 0.2185], atol=1e-6)

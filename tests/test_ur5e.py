@@ -165,6 +165,7 @@ def test_flange_matches_dh_forward_kinematics() -> None:
         worst_mm = max(worst_mm, 1e3 * float(np.linalg.norm(data.site_xpos[site] - T[:3, 3])))
         R_site = data.site_xmat[site].reshape(3, 3)
         worst_deg = max(worst_deg, np.degrees(orientation_error(R_site, T[:3, :3])))
+    print(f"flange vs DH over 200 configurations: worst {worst_mm:.2e} mm, {worst_deg:.2e} deg")
     assert worst_mm < 1.0
     assert worst_deg < 0.1
 
@@ -248,6 +249,7 @@ def test_servos_hold_random_poses_with_a_payload() -> None:
         assert _warnings(data) == {}
         assert np.max(np.abs(data.qvel)) < 1e-3  # settled, not oscillating
         errors_mm.append(1e3 * np.linalg.norm(data.site_xpos[site] - fk_dh(q)[:3, 3]))
+    print(f"servo hold, 12 poses, {PAYLOAD_KG} kg: max {max(errors_mm):.2f} mm, median {np.median(errors_mm):.2f} mm")
     assert max(errors_mm) < 1.0, errors_mm
     # The payload does load the servos: without it, the error would be (near) zero.
     assert max(errors_mm) > 0.01

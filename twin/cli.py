@@ -20,7 +20,7 @@ import json
 import os
 import signal
 import sys
-from importlib.metadata import entry_points
+from importlib.metadata import distributions
 from typing import Any
 
 from twin.args import OneLineParser
@@ -30,8 +30,15 @@ GROUP = "clutternav.commands"  # the entry-point group sub-commands register und
 
 
 def commands() -> dict[str, str]:
-    """Registered sub-commands, ``name -> module``, in registration order."""
-    return {ep.name: ep.value for ep in entry_points(group=GROUP)}
+    """Registered sub-commands, ``name -> module``, sorted by name. Every installed distribution
+    is asked (not only the first of each name on ``sys.path``: a stale ``*.egg-info`` in the
+    working directory must not hide the installed project's commands)."""
+    found: dict[str, str] = {}
+    for dist in distributions():
+        for ep in dist.entry_points:
+            if ep.group == GROUP:
+                found.setdefault(ep.name, ep.value)
+    return dict(sorted(found.items()))
 
 
 def build_parser(names: list[str] | None = None) -> argparse.ArgumentParser:
