@@ -51,7 +51,7 @@ def run_episode(env: StackEnv, policy: SlotPolicy, seed: int) -> list[int]:
 
 
 @pytest.mark.parametrize("name", ["random", "conservative", "geometric", "clutternav"])
-def test_each_policy_runs_an_episode_to_the_target(name: str) -> None:
+def test_each_policy_ends_on_the_target_without_repeating_a_slot(name: str) -> None:
     env = StackEnv(stacks=(3, 2, 3), target="bottom")
     critic = critic_for(env)
     policies: dict[str, SlotPolicy] = {
@@ -60,9 +60,24 @@ def test_each_policy_runs_an_episode_to_the_target(name: str) -> None:
         "geometric": GeometricPolicy(),
         "clutternav": ClutterNavPolicy(critic),
     }
-    policy = policies[name]
-    removed = run_episode(env, policy, seed=3)
+    removed = run_episode(env, policies[name], seed=3)
     assert removed[-1] == env.target and len(set(removed)) == len(removed)
+
+
+def test_the_occlusion_heuristic_is_minimal_where_random_choices_are_not() -> None:
+    """Eight seeded shuffles of three stacks, target at the bottom of one: the geometric policy
+    removes exactly the boxes above the target, top first, and then the target, every time —
+    an order uniformly random choices (which may take anything, the target included) rarely hit."""
+    env = StackEnv(stacks=(3, 2, 3), target="bottom", shuffle=True)
+    hits = 0
+    for seed in range(8):
+        _, info = env.reset(seed=seed)
+        t = info["target"]
+        above = [int(s) for s in np.flatnonzero((env.stack == env.stack[t]) & (env.level > env.level[t]))]
+        occlusion_order = [*sorted(above, key=lambda s: -env.level[s]), t]
+        assert run_episode(env, GeometricPolicy(), seed) == occlusion_order
+        hits += run_episode(env, RandomPolicy(), seed) == occlusion_order
+    assert hits <= 2, f"random choices followed the occlusion order on {hits} of 8 seeds"
 
 
 def test_geometric_clears_the_stack_top_down_then_takes_the_target() -> None:

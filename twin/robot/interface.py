@@ -93,17 +93,21 @@ class MotionRejected(ValueError):
 
 def check_joints(q: object, what: str = "move_j") -> FloatArray:
     """``q`` as 6 finite joint angles (rad), or `MotionRejected` saying what was wrong."""
-    arr = np.asarray(q, dtype=np.float64) if _numeric(q) else np.full(0, np.nan)
-    if arr.shape != (6,) or not np.all(np.isfinite(arr)):
-        raise MotionRejected(f"{what} needs 6 finite joint angles (rad), got {q!r}")
-    return arr
+    return _six_finite(q, f"{what} needs 6 finite joint angles (rad)")
 
 
 def check_pose(pose: object, what: str = "move_l") -> FloatArray:
     """``pose`` as UR's ``[x, y, z, rx, ry, rz]`` (m, rotation vector rad), or `MotionRejected`."""
-    arr = np.asarray(pose, dtype=np.float64) if _numeric(pose) else np.full(0, np.nan)
+    return _six_finite(pose, f"{what} needs a pose [x, y, z, rx, ry, rz] of 6 finite numbers")
+
+
+def _six_finite(value: object, need: str) -> FloatArray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = np.full(0, np.nan)
     if arr.shape != (6,) or not np.all(np.isfinite(arr)):
-        raise MotionRejected(f"{what} needs a pose [x, y, z, rx, ry, rz] of 6 finite numbers, got {pose!r}")
+        raise MotionRejected(f"{need}, got {value!r}")
     return arr
 
 
@@ -116,14 +120,6 @@ def check_speed(speed: float, accel: float, joint_space: bool) -> None:
         ok = isinstance(value, int | float | np.floating) and not isinstance(value, bool)
         if not (ok and np.isfinite(value) and 0 < value <= cap):
             raise MotionRejected(f"{name} {value!r} {unit}{per} outside (0, {cap}]")
-
-
-def _numeric(value: object) -> bool:
-    try:
-        np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        return False
-    return True
 
 
 def check_contact_force(force: float) -> None:
