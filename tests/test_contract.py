@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 from loopback import free_port
+from polling import until
 from requires import require
 
 from twin.robot.interface import (
@@ -129,6 +130,9 @@ def test_a_small_joint_move_succeeds_and_reports_its_duration(arm: Any) -> None:
     assert isinstance(res, MotionResult) and res.ok and res.failure is None and not res.contact
     # the UR trapezoid over 0.1 rad at 1.4 rad/s² never reaches 1.05 rad/s: T = 2 sqrt(0.1 / 1.4)
     assert res.duration_s >= 2 * math.sqrt(0.1 / 1.4) - 1e-3
+    # URArm reads the joints from the RTDE stream, which may trail the motion's end by a few
+    # cycles on a busy machine: wait for them (bounded by a count of reads), then compare.
+    until(lambda: bool(np.allclose(arm.actual_q(), q1, atol=2e-3)))
     np.testing.assert_allclose(arm.actual_q(), q1, atol=2e-3)
     assert arm.move_j(q0).ok
 

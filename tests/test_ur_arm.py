@@ -82,9 +82,14 @@ def test_envelope_refuses_move_l_before_sending(emu, arm, change, limit):
 def test_envelope_refuses_move_j_beyond_joint_limits_or_through_the_table(emu, arm):
     sent = _commands(emu)
     q = arm.actual_q()
-    q[2] = 3.5  # elbow limit is ±π
+    q[2] = 3.5  # the elbow's own limit is ±π: a typed failure, as on the twin (tests/test_contract.py)
+    res = arm.move_j(q)
+    assert not res.ok and res.failure == MotionFailure.JOINT_LIMIT
+    # an envelope tighter than the arm refuses what the arm could do
+    tight = SafetyEnvelope(joint_lower=(-3.0,) * 6, joint_upper=(3.0,) * 6)
+    q[2] = 3.1
     with pytest.raises(EnvelopeViolation, match="joint limit: joint 2"):
-        arm.move_j(q)
+        tight.check_move_j(q, 1.0, 1.0)
     down = HOME_Q.copy()
     down[1] = 0.4  # upper arm horizontal, forearm down: the tool ends 6 cm under the table top
     with pytest.raises(EnvelopeViolation, match="minimum TCP height: move_j TCP path"):
