@@ -104,3 +104,32 @@ def test_software_device_rejects_wrong_image_size():
             dev.inject(np.ones((10, 10)))
     finally:
         dev.close()
+
+
+def test_a_real_cell_world_finds_the_target_by_colour_in_the_camera_frames(scenario_factory):
+    """The real-cell path end to end, the twin as the camera: depth and colour rendered by the
+    twin go through librealsense frames (software_device), `CameraWorld` reads both, and the
+    observation's target slot is the black cuboid — found in the colour frame, not from truth
+    (the truth only checks it). Without a colour stream there is no target slot."""
+    from hardware.drivers.realsense import SoftwareRealSense
+    from hardware.episode.world import CameraWorld, observe
+    from twin.perception.camera import CameraModel, render
+
+    sc = scenario_factory("hw_surface", 0)
+    scene = sc.scene
+    cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
+    with mujoco.Renderer(scene.model, cam.height, cam.width) as renderer:
+        frame = render(renderer, scene.data, cam, rgb=True)
+    device = SoftwareRealSense(cam)
+    try:
+        device.inject(frame.depth, frame.rgb)
+        obs, cloud = observe(CameraWorld(device.read, colour=device.colour, settle_wait_s=0.0), "perception")
+        assert obs.target_slot is not None
+        box = obs.boxes[obs.target_slot]
+        assert box is not None and np.linalg.norm(box.pos[:2] - scene.pos(sc.target)[:2]) < 0.02
+        assert cloud is not None and len(cloud) > 0
+        device.inject(frame.depth)  # depth only
+        obs, _ = observe(CameraWorld(device.read, settle_wait_s=0.0), "perception")
+        assert obs.target_slot is None
+    finally:
+        device.close()

@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if not args.dry_run:
             cam = RealSenseSource(T_base_cam).start()
             cleanup.append(cam)
-            world = CameraWorld(cam.read)
+            world = CameraWorld(cam.read, colour=cam.colour)
     elif not args.dry_run:
         from hardware.emulate.twin_state import TwinStateClient
 

@@ -8,11 +8,15 @@ OpenCV's) and the calibrated ``T_base_cam`` (`hardware.drivers.calibration`). Di
 depth/colour streams report Brown–Conrady with zero coefficients; a stream with non-zero
 coefficients is refused (perception assumes a pinhole).
 
+The colour image of the same frameset (RGB, (H, W, 3) uint8, aligned to the depth: the depth
+was aligned to it) is kept and returned by ``colour()`` — what the target-by-colour step
+(`twin.perception.target`) reads on a real cell (`hardware.episode.world.CameraWorld`).
+
 `SoftwareRealSense` is an *emulator of the data format*: a librealsense ``software_device``
-with one depth stream of given intrinsics, into which depth images (e.g. rendered by the twin)
-are injected as z16 frames (``depth_units`` m per count); reading goes through the same
-librealsense frame path (`rs.syncer`, `depth_frame`, ``get_depth_frame``, stream intrinsics,
-`frame_to_depth`) as a real camera. No device is needed.
+with a depth (z16) and a colour (rgb8) stream of given intrinsics, into which images (e.g.
+rendered by the twin) are injected as frames (``depth_units`` m per count); reading goes through
+the same librealsense frame path (frame queues per stream, `depth_frame` / `video_frame`, stream
+intrinsics, `frame_to_depth`, `frame_to_rgb`) as a real camera. No device is needed.
 """
 
 from __future__ import annotations
@@ -41,6 +45,20 @@ def frame_to_depth(frame: rs.depth_frame, depth_scale: float, T_base_cam: np.nda
     depth[raw == 0] = np.nan
     intr = frame.profile.as_video_stream_profile().get_intrinsics()
     return depth, camera_model(intr, T_base_cam)
+
+
+def frame_to_rgb(frame: rs.video_frame) -> np.ndarray:
+    """The RGB image (H, W, 3) uint8 of one librealsense rgb8 colour frame (a copy)."""
+    rgb = np.asanyarray(frame.get_data())
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise UsageError(f"colour frame must be rgb8 (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    return np.array(rgb, copy=True)
+
+
+def _colour_of(last: np.ndarray | None) -> np.ndarray:
+    if last is None:
+        raise UsageError("no colour frame yet: read() a frameset with a colour stream first")
+    return last
 
 
 class RealSenseSource:
@@ -78,8 +96,16 @@ class RealSenseSource:
             frames = self._pipe.wait_for_frames(self.timeout_ms)
         except RuntimeError as exc:
             raise ConnectionError(f"RealSense: no frames within {self.timeout_ms} ms ({exc})") from None
-        depth = self._align.process(frames).get_depth_frame()
-        return frame_to_depth(depth, self.depth_scale, self.T_base_cam)
+        aligned = self._align.process(frames)
+        colour = aligned.get_color_frame()
+        self.last_rgb = frame_to_rgb(colour) if colour else None
+        return frame_to_depth(aligned.get_depth_frame(), self.depth_scale, self.T_base_cam)
+
+    last_rgb: np.ndarray | None = None
+
+    def colour(self) -> np.ndarray:
+        """RGB (H, W, 3) uint8 of the frameset the last `read` returned (aligned to its depth)."""
+        return _colour_of(self.last_rgb)
 
     def close(self) -> None:
         if self._pipe is not None:
@@ -94,39 +120,71 @@ class SoftwareRealSense:
         self.camera, self.depth_units = camera, depth_units
         self.device = rs.software_device()
         self.sensor = self.device.add_sensor("Depth")
+        self.colour_sensor = self.device.add_sensor("Color")
         intr = rs.intrinsics()
         intr.width, intr.height = camera.width, camera.height
         intr.fx, intr.fy, intr.ppx, intr.ppy = camera.fx, camera.fy, camera.cx, camera.cy
         intr.model, intr.coeffs = rs.distortion.brown_conrady, [0.0] * 5
-        stream = rs.video_stream()
-        stream.type, stream.index, stream.uid = rs.stream.depth, 0, 0
-        stream.width, stream.height, stream.fps = camera.width, camera.height, fps
-        stream.bpp, stream.fmt, stream.intrinsics = 2, rs.format.z16, intr
-        self.profile = self.sensor.add_video_stream(stream)
+        self.profile = self.sensor.add_video_stream(self._stream(rs.stream.depth, rs.format.z16, 2, 0, fps, intr))
+        self.colour_profile = self.colour_sensor.add_video_stream(
+            self._stream(rs.stream.color, rs.format.rgb8, 3, 1, fps, intr))
         self.sensor.add_read_only_option(rs.option.depth_units, depth_units)
-        self.syncer = rs.syncer()
-        self.sensor.open(self.profile)
-        self.sensor.start(self.syncer)
+        self.queue, self.colour_queue = rs.frame_queue(2, True), rs.frame_queue(2, True)
+        for sensor, profile, queue in ((self.sensor, self.profile, self.queue),
+                                       (self.colour_sensor, self.colour_profile, self.colour_queue)):
+            sensor.open(profile)
+            sensor.start(queue)
         self._n = 0
+        self._keep: list[np.ndarray] = []  # librealsense reads the pixels after on_video_frame returns
+        self.last_rgb: np.ndarray | None = None
 
-    def inject(self, depth_m: np.ndarray) -> None:
-        """Push one depth image (m, NaN = no data) as a z16 frame."""
+    def _stream(self, kind: rs.stream, fmt: rs.format, bpp: int, uid: int, fps: int,
+                intr: rs.intrinsics) -> rs.video_stream:
+        s = rs.video_stream()
+        s.type, s.index, s.uid = kind, 0, uid
+        s.width, s.height, s.fps = self.camera.width, self.camera.height, fps
+        s.bpp, s.fmt, s.intrinsics = bpp, fmt, intr
+        return s
+
+    def inject(self, depth_m: np.ndarray, rgb: np.ndarray | None = None) -> None:
+        """Push one depth image (m, NaN = no data) as a z16 frame and, when given, the colour image
+        (H, W, 3) uint8 of the same instant as an rgb8 frame (same frame number and timestamp)."""
         d = np.asarray(depth_m, dtype=np.float64)
-        if d.shape != (self.camera.height, self.camera.width):
-            raise UsageError(f"depth must be {self.camera.height}x{self.camera.width}, got {d.shape}")
+        shape = (self.camera.height, self.camera.width)
+        if d.shape != shape:
+            raise UsageError(f"depth must be {shape[0]}x{shape[1]}, got {d.shape}")
+        if rgb is not None and (np.shape(rgb) != (*shape, 3) or np.asarray(rgb).dtype != np.uint8):
+            raise UsageError(f"rgb must be {shape[0]}x{shape[1]}x3 uint8, got {np.shape(rgb)}")
         counts = np.where(np.isfinite(d) & (d > 0), np.round(d / self.depth_units), 0)
-        self._pixels = np.ascontiguousarray(np.clip(counts, 0, 65535).astype(np.uint16))
-        f = rs.software_video_frame()
-        f.pixels, f.stride, f.bpp = self._pixels, 2 * self.camera.width, 2
-        f.timestamp, f.domain, f.frame_number = self._n * 33.3, rs.timestamp_domain.hardware_clock, self._n
-        f.depth_units, f.profile = self.depth_units, self.profile.as_video_stream_profile()
+        frames = [(self.profile, np.ascontiguousarray(np.clip(counts, 0, 65535).astype(np.uint16)), 2)]
+        if rgb is not None:
+            frames.append((self.colour_profile, np.ascontiguousarray(rgb), 3))
+        self._keep = [pix for _, pix, _ in frames]
+        for (profile, pixels, bpp), sensor in zip(frames, (self.sensor, self.colour_sensor), strict=False):
+            f = rs.software_video_frame()
+            f.pixels, f.stride, f.bpp = pixels, bpp * self.camera.width, bpp
+            f.timestamp, f.domain, f.frame_number = self._n * 33.3, rs.timestamp_domain.hardware_clock, self._n
+            f.profile = profile.as_video_stream_profile()
+            if bpp == 2:
+                f.depth_units = self.depth_units
+            sensor.on_video_frame(f)
         self._n += 1
-        self.sensor.on_video_frame(f)
+        self._with_colour = rgb is not None
 
     def read(self, timeout_ms: int = 2000) -> tuple[np.ndarray, CameraModel]:
-        frames = self.syncer.wait_for_frames(timeout_ms)
-        return frame_to_depth(frames.get_depth_frame(), self.depth_units, self.camera.T_base_cam)
+        """The injected depth (and the colour injected with it, kept for `colour`)."""
+        depth = self.queue.wait_for_frame(timeout_ms).as_depth_frame()
+        self.last_rgb = frame_to_rgb(self.colour_queue.wait_for_frame(timeout_ms).as_video_frame()) \
+            if self._with_colour else None
+        return frame_to_depth(depth, self.depth_units, self.camera.T_base_cam)
+
+    _with_colour = False
+
+    def colour(self) -> np.ndarray:
+        """RGB (H, W, 3) uint8 injected with the depth the last `read` returned."""
+        return _colour_of(self.last_rgb)
 
     def close(self) -> None:
-        self.sensor.stop()
-        self.sensor.close()
+        for sensor in (self.sensor, self.colour_sensor):
+            sensor.stop()
+            sensor.close()

@@ -74,6 +74,7 @@ class TwinWorld:
 @dataclass
 class CameraWorld:
     source: DepthSource
+    colour: Callable[[], np.ndarray] | None = None  # RGB aligned to the last depth (target by colour)
     names: list[str] = field(default_factory=list)
     target: str | None = None
     time_scale: float = 1.0
