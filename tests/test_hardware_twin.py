@@ -9,6 +9,8 @@ running between commands, and gripper polling shifts timings by a few ms).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 
 import numpy as np
@@ -61,8 +63,8 @@ def test_episode_through_the_hardware_drivers_matches_the_in_process_twin(server
     from twin.rl.episode import run_episode
     from twin.viz import read_recording
 
-    rrd = tmp_path / "ep.rrd"
-    code, hw = _run(tmp_path, "--max-steps", "1", "--rrd", str(rrd))
+    rrd, csv = tmp_path / "ep.rrd", tmp_path / "ep_rtde.csv"
+    code, hw = _run(tmp_path, "--max-steps", "1", "--rrd", str(rrd), "--rtde-log", str(csv))
     assert code == 0
     env = RemovalEnv(mode="physical", source="truth")
     ref = run_episode(env, make_policy("geometric", None, env), "geometric", SCENARIO, SEED, max_steps=1)
@@ -83,6 +85,19 @@ def test_episode_through_the_hardware_drivers_matches_the_in_process_twin(server
     paths = contents.entities
     assert any(p.startswith("/real/") for p in paths) and any(p.startswith("/twin/") for p in paths)
     assert any("tracking/tcp_error_mm" in p for p in paths)
+    # the recording carries the controller's own stream: `clutternav replay RUN.rrd` fits the same
+    # servo model from it as from ur_rtde's CSV of the same run
+    replays = []
+    for log in (rrd, csv):
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            assert main(["replay", str(log), "--json"]) == 0
+        replays.append(json.loads(buf.getvalue()))
+    a, b = replays
+    assert a["samples"] == b["samples"] > 100
+    assert a["fitted"]["latency_s"] == pytest.approx(b["fitted"]["latency_s"], abs=1e-6)  # .rrd times are int64 ns
+    assert a["fitted"]["bandwidth_hz"] == pytest.approx(b["fitted"]["bandwidth_hz"], rel=1e-4)
+    assert a["after"]["rms_rad"] == pytest.approx(b["after"]["rms_rad"], rel=1e-4)
 
 
 def test_modbus_register_round_trips_through_the_twin_gripper(server):

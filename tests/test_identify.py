@@ -90,11 +90,24 @@ def test_shipped_example_log_replays_and_fits(tmp_path) -> None:
     assert load_params(tmp_path / "p.json") == got  # the --robot-params file round-trips
 
 
+def _write_rrd_without_stream(path) -> None:
+    """A valid recording (a dry run's kind) that holds no controller stream."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("clutternav_test")
+    rec.save(str(path))
+    rec.log("events", rr.TextLog("dry run: nothing sent"))
+    rec.flush()
+    rec.disconnect()
+
+
 def test_replay_bad_input_is_one_line_exit_2(tmp_path, capsys) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("timestamp,actual_q_0\n0,1\n")
+    empty = tmp_path / "empty.rrd"
+    _write_rrd_without_stream(empty)
     for args in (["replay", str(tmp_path / "missing.csv")], ["replay", str(bad)],
-                 ["replay", str(tmp_path / "run.rrd")]):
+                 ["replay", str(tmp_path / "run.rrd")], ["replay", str(empty)]):
         assert main(args) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("clutternav replay: error:") and "\n" not in err
@@ -125,3 +138,26 @@ def test_emulate_servo_arguments_are_checked(capsys) -> None:
                  ["emulate", "--servo-bandwidth", "1,2,3,4,5,x"]):
         assert main(args) == 2
         assert capsys.readouterr().err.strip().count("\n") == 0
+
+
+def test_controller_stream_round_trips_through_a_recording(tmp_path) -> None:
+    """What `clutternav run --rrd` writes (`log_controller_stream`) reads back sample for sample
+    (`read_rrd_joints`), so a replay of the .rrd equals a replay of ur_rtde's CSV."""
+    import rerun as rr
+
+    from hardware.episode.identify import JointLog, log_controller_stream, log_rows, read_rrd_joints
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.007, 0.009, 300))
+    target = np.cumsum(rng.normal(0, 1e-3, (300, 6)), axis=0)
+    log = JointLog(t - t[0], target, target + rng.normal(0, 1e-4, (300, 6)))
+    path = tmp_path / "run.rrd"
+    rec = rr.RecordingStream("clutternav_test")
+    rec.save(str(path))
+    log_controller_stream(rec, log_rows(log))
+    rec.flush()
+    rec.disconnect()
+    back = read_rrd_joints(path)
+    np.testing.assert_allclose(back.t, log.t, atol=1e-9)  # durations are stored as int64 ns
+    np.testing.assert_array_equal(back.target, log.target)
+    np.testing.assert_array_equal(back.actual, log.actual)

@@ -1,10 +1,12 @@
 """`clutternav replay`: a recorded run's joints replayed through the twin's servo model; fit it.
 
-Input: ur_rtde's own file recording (`RTDEReceiveInterface.startFileRecording` with
-``timestamp``, ``target_q``, ``actual_q``). Report (rad): the tracking error of the nominal twin
-(which follows its target exactly) per joint and per motion, the fitted command latency (s) and
-per-joint servo bandwidth (Hz) (`hardware.episode.identify.fit`), and the error of the replay with the
-fitted model. ``--robot-params`` writes the fitted parameters (`hardware.episode.identify.write_params`).
+Input: ur_rtde's own file recording (`RTDEReceiveInterface.startFileRecording` with ``timestamp``,
+``target_q``, ``actual_q``), or the ``.rrd`` of `clutternav run` (which carries that same controller
+stream, `hardware.episode.identify.read_rrd_joints`). Report (rad): the tracking error of the
+nominal twin (which follows its target exactly) per joint and per motion, the fitted command latency
+(s) and per-joint servo bandwidth (Hz) (`hardware.episode.identify.fit`), and the error of the
+replay with the fitted model. ``--robot-params`` writes the fitted parameters
+(`hardware.episode.identify.write_params`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     """Replay a ur_rtde recording through the twin's servo model and fit latency and bandwidth."""
     from twin import args as types
 
-    p.add_argument("log", type=types.non_empty, help="ur_rtde CSV recording (timestamp, target_q, actual_q)")
+    p.add_argument("log", type=types.non_empty,
+                   help="ur_rtde CSV recording (timestamp, target_q, actual_q) or a `clutternav run` .rrd")
     p.add_argument("--robot-params", type=types.non_empty, default=None,
                    help="write the fitted servo parameters here (.json)")
     p.add_argument("--json", action="store_true")
@@ -26,15 +29,12 @@ def add_args(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from pathlib import Path
 
-    from hardware.episode.identify import fit, read_rtde_csv, simulate, tracking_rms, write_params
-    from twin.errors import UsageError
+    from hardware.episode.identify import fit, read_rrd_joints, read_rtde_csv, simulate, tracking_rms, write_params
     from twin.io import check_writable
 
-    if Path(args.log).suffix == ".rrd":
-        raise UsageError("replay reads ur_rtde CSV recordings; replaying a .rrd is not supported yet")
     if args.robot_params is not None:
         check_writable(args.robot_params, ".json", what="--robot-params")
-    log = read_rtde_csv(args.log)
+    log = read_rrd_joints(args.log) if Path(args.log).suffix == ".rrd" else read_rtde_csv(args.log)
     before = tracking_rms(log, simulate(log, None))
     params = fit(log)
     after = tracking_rms(log, simulate(log, params))

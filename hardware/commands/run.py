@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -184,6 +187,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         twin.arm.set_servo(residual(load_params(args.robot_params)))  # on top of the twin's own servos
     if args.rtde_log is not None:
         check_writable(args.rtde_log, ".csv", what="--rtde-log")
+    # The controller's own stream (ur_rtde file recording: timestamp, target_q, actual_q): to
+    # --rtde-log, and into the .rrd (`clutternav replay RUN.rrd` identifies the servo from it).
+    stream_csv: Path | None = None
+    stream_tmp: Path | None = None
     tcp_offset = _twin_tcp_offset(twin)
     tracking = Tracking(pose_to_T(np.array(tcp_offset)))
     envelope = SafetyEnvelope(max_tcp_speed=args.max_tcp_speed) if args.max_tcp_speed > 0 else None
@@ -203,8 +210,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"robot {args.robot}: RTDE setup failed (protocol version mismatch or unsupported "
                              f"controller): {' '.join(str(exc).split())[:200]}") from None
         cleanup.append(ur)
-        if args.rtde_log is not None and not args.dry_run:
-            ur.start_recording(args.rtde_log)
+        if not args.dry_run and (args.rtde_log is not None or rrd is not None):
+            if args.rtde_log is not None:
+                stream_csv = Path(args.rtde_log)
+            else:  # a temporary file, removed on the way out (also on a fault or Ctrl-C)
+                fd, name = tempfile.mkstemp(prefix="clutternav-rtde-", suffix=".csv")
+                os.close(fd)
+                stream_csv = stream_tmp = Path(name)
+            ur.start_recording(str(stream_csv))
         if args.dry_run:
             grip: Any = _EchoGripper(twin)
         else:
@@ -242,7 +255,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             log.event("episode end", success=result.success, removals=result.removals)
     finally:
         if recorder is not None and recorder.is_open:
+            if stream_csv is not None:
+                _log_controller_stream(ur, stream_csv, recorder.stream)
             recorder.close()  # the recording is kept, complete, also after a fault
+        if stream_tmp is not None:
+            stream_tmp.unlink(missing_ok=True)
         for item in reversed(cleanup):
             try:
                 item.close()
@@ -272,3 +289,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if rrd is not None:
             print(f"recording: {rrd}")
     return out
+
+
+def _log_controller_stream(ur: Any, csv_path: Path, stream: Any) -> None:
+    """The finished ur_rtde recording into the run's .rrd (`hardware.episode.identify`); a stream
+    too short to use is said in the recording's events, never a failure of the run."""
+    import rerun as rr
+
+    from hardware.episode.identify import log_controller_stream, log_rows, read_rtde_csv
+    from twin.errors import UsageError
+
+    ur.stop_recording()
+    try:
+        log_controller_stream(stream, log_rows(read_rtde_csv(csv_path)))
+    except UsageError as exc:
+        stream.log("events", rr.TextLog(f"controller stream not recorded: {exc}", level="WARN"))

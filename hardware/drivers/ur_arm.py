@@ -199,12 +199,16 @@ class URArm:
 
     _recording = False
 
+    def stop_recording(self) -> None:
+        """End the file recording (the CSV is complete afterwards); a no-op when none runs."""
+        if self._recording and self._r is not None:
+            self._r.stopFileRecording()
+        self._recording = False
+
     def close(self) -> None:
         """Stop the control script and disconnect; after a lost link, only disconnect
         (ur_rtde's own reconnect logic would block on a dead controller)."""
-        if self._recording and self._r is not None:
-            self._r.stopFileRecording()
-            self._recording = False
+        self.stop_recording()
         for client in (self._c, self._r):
             if client is None:
                 continue

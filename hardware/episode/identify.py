@@ -65,11 +65,57 @@ def read_rtde_csv(path: str | Path) -> JointLog:
         data = np.array([[float(r[head.index(n)]) for n in need] for r in rows[1:] if r], dtype=np.float64)
     except (ValueError, IndexError) as exc:
         raise UsageError(f"log {p}: not a numeric ur_rtde recording ({exc})") from None
+    return joint_log(data, str(p))
+
+
+def joint_log(data: NDArray[np.float64], source: str) -> JointLog:
+    """A `JointLog` from rows ``[timestamp, target_q 0..5, actual_q 0..5]`` (s, rad): at least 10
+    finite samples; duplicate timestamps dropped; time from the first sample."""
+    data = np.asarray(data, dtype=np.float64).reshape(-1, 13)
     if len(data) < 10 or not np.all(np.isfinite(data)):
-        raise UsageError(f"log {p}: needs at least 10 finite samples, got {len(data)}")
+        raise UsageError(f"log {source}: needs at least 10 finite samples, got {len(data)}")
+    data = data[np.argsort(data[:, 0], kind="stable")]
     keep = np.concatenate([[True], np.diff(data[:, 0]) > 0])
     data = data[keep]
     return JointLog(data[:, 0] - data[0, 0], data[:, 1:7], data[:, 7:13])
+
+
+CONTROLLER_TIME = "robot_time"  # the controller's own timestamp (s), the timeline of the stream in a .rrd
+CONTROLLER_STREAM = "robot/controller"  # entities <this>/target_q/j0..5, <this>/actual_q/j0..5
+
+
+def read_rrd_joints(path: str | Path) -> JointLog:
+    """The controller stream a `clutternav run --rrd` recording holds (`log_controller_stream`)."""
+    from twin.viz.readback import read_recording
+
+    contents = read_recording(path)
+    names = [f"{k}/j{j}" for k in ("target_q", "actual_q") for j in range(6)]
+    series = [contents.scalars(f"/{CONTROLLER_STREAM}/{n}", CONTROLLER_TIME) for n in names]
+    if any(len(ts) == 0 for ts, _ in series) or len({len(ts) for ts, _ in series}) != 1 \
+            or any(not np.array_equal(ts, series[0][0]) for ts, _ in series):
+        raise UsageError(f"recording {path} holds no complete controller stream ({CONTROLLER_STREAM}/target_q, "
+                         "actual_q): record it with `clutternav run --rrd` on a real or emulated arm (a dry run "
+                         "has none)")
+    data = np.column_stack([series[0][0] * 1e-9, *(v for _, v in series)])
+    return joint_log(data, str(path))
+
+
+def log_controller_stream(stream: Any, log_rows: NDArray[np.float64]) -> None:
+    """Write a controller stream (rows ``[timestamp s, target_q 0..5, actual_q 0..5]``, e.g. ur_rtde's
+    file recording) into an open Rerun recording on the ``robot_time`` timeline."""
+    import rerun as rr
+
+    rows = np.asarray(log_rows, dtype=np.float64).reshape(-1, 13)
+    times = rr.TimeColumn(CONTROLLER_TIME, duration=rows[:, 0])
+    for k, name in enumerate(("target_q", "actual_q")):
+        for j in range(6):
+            stream.send_columns(f"{CONTROLLER_STREAM}/{name}/j{j}", indexes=[times],
+                                columns=rr.Scalars.columns(scalars=rows[:, 1 + 6 * k + j]))
+
+
+def log_rows(log: JointLog) -> NDArray[np.float64]:
+    """``[t, target_q 0..5, actual_q 0..5]`` rows of a `JointLog` (what `log_controller_stream` writes)."""
+    return np.column_stack([log.t, log.target, log.actual])
 
 
 def simulate(log: JointLog, params: ServoParams | None) -> FloatArray:

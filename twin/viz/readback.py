@@ -84,6 +84,22 @@ class RecordingContents:
                     parts.append(np.asarray(flat, dtype=np.float64).reshape(-1, 3))
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
+    def scalars(self, entity: str, timeline: str) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """The ``Scalars`` rows of ``entity`` on ``timeline``: times (raw int64: ns for durations)
+        and the first value of each row, sorted by time."""
+        t: list[int] = []
+        v: list[float] = []
+        for rb in self._batches.get(entity, []):
+            if timeline not in rb.schema.names or "Scalars:scalars" not in rb.schema.names:
+                continue
+            for ti, vi in zip(rb.column(timeline).cast(pa.int64()).to_pylist(),
+                              rb.column("Scalars:scalars").to_pylist(), strict=True):
+                if ti is not None and vi:
+                    t.append(ti)
+                    v.append(float(vi[0]))
+        order = np.argsort(np.asarray(t, dtype=np.int64), kind="stable")
+        return np.asarray(t, dtype=np.int64)[order], np.asarray(v, dtype=np.float64)[order]
+
     def decision_steps(self) -> list[DecisionStep]:
         """The `DecisionStep` records of ``/decision/record`` (`twin.viz.log_decision`), by time."""
         rows: list[tuple[int, str]] = []
