@@ -275,15 +275,25 @@ class URArm:
 
     def move_l(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
                accel: float = DEFAULT_TOOL_ACCEL) -> MotionResult:
-        p1 = check_pose(pose, "move_l")
+        p1, _, duration, refused = self._line("move_l", pose, speed, accel)
+        if refused is not None:
+            return refused
+        return self._execute("move_l", p1, speed, accel, duration)
+
+    def _line(self, kind: str, pose: FloatArray | list[float], speed: float, accel: float
+              ) -> tuple[FloatArray, FloatArray, float, MotionResult | None]:
+        """Check and plan a TCP line (arguments, envelope, the twin's planner): the target pose,
+        the start pose, the trapezoid's duration and — when the line ends here (refused by the
+        planner, or a dry run) — the result to return."""
+        p1 = check_pose(pose, kind)
         check_speed(speed, accel, joint_space=False)
         start = self.actual_tcp_pose()
         self.envelope.check_move_l(p1, speed, accel, start_pose=start)
         duration = trapezoid(float(np.linalg.norm(p1[:3] - start[:3])), speed, accel).duration
-        planned = self._plan_line("move_l", p1, speed, accel, duration)
-        if isinstance(planned, MotionResult) or self.dry_run:
-            return planned if isinstance(planned, MotionResult) else MotionResult.success(duration)
-        return self._execute("move_l", p1, speed, accel, duration)
+        planned = self._plan_line(kind, p1, speed, accel, duration)
+        if isinstance(planned, MotionResult):
+            return p1, start, duration, planned
+        return p1, start, duration, MotionResult.success(duration) if self.dry_run else None
 
     def move_until_contact(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
                            accel: float = DEFAULT_TOOL_ACCEL, force: float = DEFAULT_CONTACT_FORCE) -> MotionResult:
@@ -293,14 +303,9 @@ class URArm:
         (``stopL``) and moved back to where that contact began. A dry run plans it as a
         ``move_l`` (no contact)."""
         check_contact_force(force)
-        p1 = check_pose(pose, "move_until_contact")
-        check_speed(speed, accel, joint_space=False)
-        start = self.actual_tcp_pose()
-        self.envelope.check_move_l(p1, speed, accel, start_pose=start)
-        duration = trapezoid(float(np.linalg.norm(p1[:3] - start[:3])), speed, accel).duration
-        planned = self._plan_line("move_until_contact", p1, speed, accel, duration)
-        if isinstance(planned, MotionResult) or self.dry_run:
-            return planned if isinstance(planned, MotionResult) else MotionResult.success(duration)
+        p1, start, duration, refused = self._line("move_until_contact", pose, speed, accel)
+        if refused is not None:
+            return refused
         d = p1[:3] - start[:3]
         if np.linalg.norm(d) < 1e-9:
             return MotionResult.success(0.0)
