@@ -43,9 +43,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "before": before, "fitted": {"latency_s": params.latency_s, "bandwidth_hz": list(params.bandwidth_hz or ())},
         "after": after, "model": "first-order position servo per joint + command latency",
     }
+    fingers = None
+    if Path(args.log).suffix == ".rrd":  # a run's recording also holds the 3F's status polls
+        from hardware.episode.gripper_speed import fit_speed, read_rrd_gripper
+        from twin.errors import UsageError
+
+        polls = read_rrd_gripper(args.log)
+        try:
+            fingers = fit_speed(polls) if polls else None
+            out["gripper"] = fingers.to_json() if fingers else None
+        except UsageError as exc:
+            out["gripper"] = {"error": str(exc)}
     if args.robot_params is not None:
         summary = {"before_rms_rad": before["rms_rad"], "after_rms_rad": after["rms_rad"]}
-        write_params(args.robot_params, params, summary)
+        write_params(args.robot_params, params, summary, fingers)
         out["robot_params"] = str(args.robot_params)
     if not args.json:
         f = out["fitted"]
@@ -53,4 +64,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         bw = " ".join(f"{v:.2f}" for v in f["bandwidth_hz"])
         print(f"latency {f['latency_s'] * 1000:.1f} ms; bandwidth (Hz) {bw}")
         print(f"joint RMS before {before['rms_rad'] * 1000:.3f} mrad, after {after['rms_rad'] * 1000:.3f} mrad")
+        if fingers is not None:
+            print(f"gripper finger rate {fingers.rate_0:.1f} counts/s at speed 0, {fingers.rate_255:.1f} at 255")
     return out

@@ -185,6 +185,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from twin.robot.servo import residual
 
         twin.arm.set_servo(residual(load_params(args.robot_params)))  # on top of the twin's own servos
+        from hardware.episode.gripper_speed import load_gripper_speed
+
+        fingers = load_gripper_speed(args.robot_params)
+        if fingers is not None:  # the identified finger rate replaces the nominal one in the twin
+            twin.gripper.rate_per_s = (fingers.rate_0, fingers.rate_255)
     if args.rtde_log is not None:
         check_writable(args.rtde_log, ".csv", what="--rtde-log")
     # The controller's own stream (ur_rtde file recording: timestamp, target_q, actual_q): to
@@ -201,6 +206,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                dry_run_q0=twin.arm.actual_q(), planner=TwinPlanner.from_rig(twin))
     recorder = None
     log = None
+    grip: Any = None
     try:
         try:
             ur.connect()
@@ -219,7 +225,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 stream_csv = stream_tmp = Path(name)
             ur.start_recording(str(stream_csv))
         if args.dry_run:
-            grip: Any = _EchoGripper(twin)
+            grip = _EchoGripper(twin)
         else:
             grip = Robotiq3F(Robotiq3FConfig(args.gripper, args.gripper_port, timeout_s=min(args.timeout, 5.0)))
             try:
@@ -257,6 +263,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if recorder is not None and recorder.is_open:
             if stream_csv is not None:
                 _log_controller_stream(ur, stream_csv, recorder.stream)
+            polls = getattr(grip, "status_log", None)
+            if polls:
+                from hardware.episode.gripper_speed import log_gripper_stream
+
+                log_gripper_stream(recorder.stream, list(polls))
             recorder.close()  # the recording is kept, complete, also after a fault
         if stream_tmp is not None:
             stream_tmp.unlink(missing_ok=True)

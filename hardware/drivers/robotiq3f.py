@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -91,10 +92,16 @@ class Robotiq3FConfig:
             raise UsageError(f"poll_hz must be in [1, 1000] Hz, got {self.poll_hz!r}")
 
 
+STATUS_LOG_MAX = 200_000  # polls kept (about half an hour at 100 Hz)
+
+
 class Robotiq3F:
     """The 3F gripper driver. Thread-safe: one lock serialises the Modbus transactions."""
 
     def __init__(self, config: Robotiq3FConfig) -> None:
+        # every status poll of a wait: (monotonic s, requested position, requested speed, finger A
+        # position), what `hardware.episode.gripper_speed` identifies the finger speed from
+        self.status_log: deque[tuple[float, int, int, int]] = deque(maxlen=STATUS_LOG_MAX)
         self.config = config
         self._client = ModbusTcpClient(
             config.host, port=config.port, timeout=config.timeout_s, retries=0
@@ -190,6 +197,8 @@ class Robotiq3F:
         period = 1.0 / self.config.poll_hz
         while True:
             st = self.status()
+            self.status_log.append((time.monotonic(), self._request.position[0], self._request.speed[0],
+                                    st.position[0]))
             if raise_faults and st.fault in BLOCKING_FAULTS:
                 raise GripperFaultError(st.fault, st, what)
             if done(st):

@@ -51,6 +51,7 @@ class KinematicGripperConfig:
     mode_change_s: float = 0.5  # s, gIMC = 2 duration (chosen)
     stroke_m: float = 0.0775  # m of fingertip travel for 0 -> 255 (half a 155 mm opening)
     object_width_m: float | None = None  # m, an object between the fingers, or None
+    speed_m_s: tuple[float, float] = (0.022, 0.110)  # fingertip speed at speed bytes 0 and 255 (injectable truth)
 
     def __post_init__(self) -> None:
         for name in ("activation_s", "mode_change_s"):
@@ -58,6 +59,9 @@ class KinematicGripperConfig:
                 raise UsageError(f"{name} must be in [0, 60] s, got {getattr(self, name)!r}")
         if not 0.005 <= self.stroke_m <= 0.5:
             raise UsageError(f"stroke_m must be in [0.005, 0.5] m, got {self.stroke_m!r}")
+        lo, hi = self.speed_m_s
+        if not 0.001 <= lo <= hi <= 1.0:
+            raise UsageError(f"speed_m_s must be 0.001 <= slow <= fast <= 1 m/s, got {self.speed_m_s!r}")
 
 
 class KinematicGripperEmulator:
@@ -222,7 +226,8 @@ class KinematicGripperEmulator:
         if self._imc != 3 or not self._go or self._fault in BLOCKING_FAULTS:
             return
         c = self.config
-        speed_m_s = 0.022 + 0.088 * int(self._cmd.speed) / 255.0
+        lo, hi = c.speed_m_s
+        speed_m_s = lo + (hi - lo) * int(self._cmd.speed) / 255.0
         step = speed_m_s / c.stroke_m * 255.0 * dt  # position units this interval
         target = float(self._cmd.position)
         contact = None if self._width is None else 255.0 * (1.0 - self._width / (2 * c.stroke_m))

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hardware.episode.gripper_speed import GripperSpeed
 from twin.errors import UsageError
 from twin.robot.interface import FloatArray
 from twin.robot.servo import ServoParams
@@ -217,10 +218,17 @@ def _output_error(log: JointLog, L: float, excited: NDArray[np.bool_]) -> tuple[
     return float(np.sum(cost(f)[excited])), L, f
 
 
-def write_params(path: str | Path, params: ServoParams, report: dict[str, Any]) -> None:
-    """The fitted parameters (``--robot-params``), JSON: latency_s, bandwidth_hz, and the report."""
-    Path(path).write_text(json.dumps({"latency_s": params.latency_s, "bandwidth_hz": list(params.bandwidth_hz or ()),
-                                      "model": "first-order servo + latency", "report": report}, indent=2))
+def write_params(path: str | Path, params: ServoParams, report: dict[str, Any],
+                 gripper: GripperSpeed | None = None) -> None:
+    """The fitted parameters (``--robot-params``), JSON, written to a temporary file and renamed:
+    latency_s, bandwidth_hz, the report and, when identified, the gripper's finger rate."""
+    from twin.io import write_json
+
+    data: dict[str, Any] = {"latency_s": params.latency_s, "bandwidth_hz": list(params.bandwidth_hz or ()),
+                            "model": "first-order servo + latency", "report": report}
+    if gripper is not None:
+        data["gripper"] = gripper.to_json()
+    write_json(path, data)
 
 
 def load_params(path: str | Path) -> ServoParams:

@@ -117,6 +117,10 @@ class SimGripper:
         self._ticks, self._force_n, self._limit = 0, -1.0, 0.0
         self.update(self._t)  # hold the current pose until commanded
 
+    # Finger ramp rate (position counts/s at speed bytes 0 and 255) identified on a real gripper
+    # (`clutternav replay`, ``--robot-params``); None: Robotiq's nominal 22-110 mm/s over the stroke.
+    rate_per_s: tuple[float, float] | None = None
+
     # --- physics side -------------------------------------------------------------------------
     def update(self, t: float) -> None:
         """Advance the request ramp to sim time ``t`` and write the gripper's controls."""
@@ -126,8 +130,11 @@ class SimGripper:
             s = self.data.qpos[self.model.jnt_qposadr[self._s]]
             if self._phase == 1 or abs(s - self._scissor_target) < 0.01:
                 self._phase = 3
-        v_pad = SPEED_MIN + (SPEED_MAX - SPEED_MIN) * self._cmd.speed / 255.0
-        rate = v_pad * 255.0 / ((PINCH_GAP_OPEN_M - PINCH_GAP_CLOSED_M) / 2.0)
+        if self.rate_per_s is not None:  # identified on the robot: counts/s at speed 0 and 255
+            rate = self.rate_per_s[0] + (self.rate_per_s[1] - self.rate_per_s[0]) * self._cmd.speed / 255.0
+        else:
+            v_pad = SPEED_MIN + (SPEED_MAX - SPEED_MIN) * self._cmd.speed / 255.0
+            rate = v_pad * 255.0 / ((PINCH_GAP_OPEN_M - PINCH_GAP_CLOSED_M) / 2.0)
         self._ramp += float(np.clip(self._cmd.position - self._ramp, -rate * dt, rate * dt))
         ctrl = self.data.ctrl
         if self._mode == GripperMode.SCISSOR and self._phase == 3:
