@@ -120,3 +120,35 @@ def test_a_pick_that_fell_back_on_the_pile_is_dropped(cell: tuple[Scene, CameraW
     _nudge(scene, _truth_name(scene, box.pos), -0.02)  # it slipped out and lies by the pile
     after = perceived_positions(world, GATE, expect_gone=pick)
     assert not confirm_on_camera(world, pick, before, box.pos, after)
+
+
+def _put(scene: Scene, name: str, xyz: tuple[float, float, float]) -> None:
+    adr = scene._qadr[name]
+    scene.data.qpos[adr:adr + 3] = xyz
+    mujoco.mj_forward(scene.model, scene.data)
+
+
+def test_a_released_object_must_be_seen_arriving_in_the_bin(cell: tuple[Scene, CameraWorld]) -> None:
+    """The bin check on the real-cell path (`hardware.episode.bin_check`), camera frames only: an
+    object put into the bin is seen arriving, also on top of another one; one that left the pile
+    but went elsewhere is not; with the bin out of view there is nothing to check."""
+    from hardware.episode.bin_check import BinRegion
+    from hardware.episode.hw_episode import seen_in_bin
+
+    scene, world = cell
+    region = BinRegion.from_model(scene.model)
+    observe(world, "perception")
+    assert world.last_camera is not None and region.in_view(world.last_camera)
+    cx, cy = region.centre_xy
+    steps = [("box_04", (cx, cy, region.floor_z + 0.046), True),  # into the bin
+             ("box_05", (cx + 0.01, cy, region.floor_z + 0.13), True),  # onto it: the heights rose
+             ("box_01", (3.0, 3.0, TABLE_TOP_Z + 0.04), False)]  # off the pile, not into the bin
+    for name, xyz, arrived in steps:
+        before = world.last_cloud
+        _put(scene, name, xyz)
+        observe(world, "perception")
+        assert seen_in_bin(world, region, before) is arrived, name
+    narrow = CameraModel(64, 48, 60.0, 60.0, 31.5, 23.5, world.last_camera.T_base_cam)  # sees the pile only
+    assert not region.in_view(narrow)
+    world.last_camera = narrow
+    assert seen_in_bin(world, region, world.last_cloud) is True

@@ -245,7 +245,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             log.event("episode start", robot=args.robot, camera=args.camera, dry_run=args.dry_run)
         arm = PredictedArm(ur, twin, tracking, time_scale=world.time_scale, on_motion=log.motion if log else None)
         gripper = PredictedGripper(grip, twin, tracking, on_status=log.gripper if log else None)
-        cfg = EpisodeConfig(source=source, max_steps=args.max_steps, recover=args.recover, predict=predict)
+        from hardware.episode.bin_check import BinRegion
+
+        bin_region = BinRegion.from_model(twin.scene.model) if isinstance(world, CameraWorld) else None
+        cfg = EpisodeConfig(source=source, max_steps=args.max_steps, recover=args.recover, predict=predict,
+                            bin=bin_region)
         try:
             result = run_hardware_episode(
                 arm, gripper, world, policy, args.policy, cfg, skill_params,

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from hardware.episode.bin_check import BinRegion
 from hardware.episode.identity import disturbance, pile_region, removal_confirmed
 from hardware.episode.world import CameraWorld, LocalWorld, World, observe
 from twin.geometry.box import Box
@@ -56,6 +57,7 @@ class EpisodeConfig:
     recover: bool = False  # unlock a protective stop and go on, instead of stopping
     seed: int = 0  # policy rng: default_rng([seed, scenario_seed]) as run_episode
     predict: PredictParams | None = None  # try the best candidates on a shadow twin of the observed boxes first
+    bin: BinRegion | None = None  # real cell: a released object must also be seen arriving in the bin (when in view)
 
 
 def _after_failure(arm: Any, step: int, recover: bool) -> None:
@@ -95,6 +97,16 @@ def confirm_on_camera(world: CameraWorld, name: str, before: dict[str, np.ndarra
     region = pile_region(np.array([*before.values(), picked]).reshape(-1, 3))
     pos = np.array([after[f"obj_{int(i)}"] for i in upd.ids]).reshape(-1, 3)
     return removal_confirmed(int(name[4:]), upd, pos, region)
+
+
+def seen_in_bin(world: CameraWorld, region: BinRegion | None, cloud_before: np.ndarray | None) -> bool:
+    """The last observation shows something arriving in the bin since ``cloud_before``; True when
+    there is nothing to check (no bin given, no earlier cloud, or the bin out of the camera's view)."""
+    if region is None or cloud_before is None or world.last_cloud is None or world.last_camera is None:
+        return True
+    if not region.in_view(world.last_camera):
+        return True
+    return region.seen_arriving(cloud_before, world.last_cloud)
 
 
 def _q(arm: Any) -> np.ndarray:
@@ -154,6 +166,7 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
             assert box is not None
             others: list[Box] = [b for i, b in enumerate(obs.boxes) if b is not None and i != slot]
             before = {n: p for n, p in positions().items() if n != name}
+            bin_before = world.last_cloud if isinstance(world, CameraWorld) else None
             track = None if isinstance(world, CameraWorld) else (lambda n=name: world.pos(n))  # type: ignore[misc, union-attr]
             t_step = time.perf_counter()
             if hasattr(arm, "ignore"):
@@ -197,6 +210,8 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
                 total, moved, _gone = disturbance(before, after, cfg.moved_threshold, cfg.match_gate)
                 if success and not confirm_on_camera(world, name, before, box.pos, after):
                     success, reason = False, "dropped"  # perception still sees it on the pile
+                elif success and not seen_in_bin(world, cfg.bin, bin_before):
+                    success, reason = False, "dropped"  # gone from the pile, but not seen arriving in the bin
                 upd = world.last_update
                 if upd is not None:
                     ident = {"appeared": [f"obj_{i}" for i in upd.appeared],

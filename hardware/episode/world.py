@@ -86,6 +86,8 @@ class CameraWorld:
         return self.source()
 
     settle_wait_s: float = 1.0  # s of wall time to give the pile after a removal (nothing to poll)
+    last_cloud: np.ndarray | None = None  # the whole frame of the last observation as points (base, m), robot dropped
+    last_camera: CameraModel | None = None
     tracks: Tracks = field(default_factory=Tracks.empty)
     last_update: Update | None = None
     expected_gone: set[int] = field(default_factory=set)
@@ -113,7 +115,7 @@ def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0
     if source == "truth":
         boxes_by_name, removed, _ = world.truth()
         return truth_observation(world.names, boxes_by_name, removed, world.target, n_max), None
-    from twin.perception import PerceptionParams, perceive
+    from twin.perception import PerceptionParams, deproject, perceive
 
     depth, cam = world.depth()
     exclude = _self_filter().exclude(robot_q) if robot_q is not None else None
@@ -135,6 +137,11 @@ def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0
 
         t_slot, _ = find_target(colour(), result)
     obs = perceived_observation(dets, det_names, t_slot, result.points, n_max)
+    if isinstance(world, CameraWorld):  # the whole frame, for the checks after a release (the bin)
+        pts = deproject(depth, cam, stride=2).reshape(-1, 3)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        world.last_cloud = pts[~exclude(pts)] if exclude is not None else pts
+        world.last_camera = cam
     return obs, obs.extras["cloud"]  # type: ignore[return-value]
 
 
