@@ -98,8 +98,11 @@ def test_episode_through_the_hardware_drivers_matches_the_in_process_twin(server
     assert a["fitted"]["latency_s"] == pytest.approx(b["fitted"]["latency_s"], abs=1e-6)  # .rrd times are int64 ns
     assert a["fitted"]["bandwidth_hz"] == pytest.approx(b["fitted"]["bandwidth_hz"], rel=1e-4)
     assert a["after"]["rms_rad"] == pytest.approx(b["after"]["rms_rad"], rel=1e-4)
-    # ... and the 3F's status polls: the .rrd replay also fits the finger rate (the CSV has none)
-    assert a["gripper"]["rate_255_counts_s"] > 0 and "gripper" not in b
+    # ... and the 3F's status polls travel in the .rrd too (the CSV has none); this server runs
+    # faster than real time, so a move spans only a few 50 Hz polls and the finger-rate fit says
+    # so instead of guessing (the fit itself: tests/test_gripper_speed.py)
+    assert "gripper" not in b and "gripper" in a
+    assert "rate_255_counts_s" in a["gripper"] or "no free finger motion" in a["gripper"]["error"]
 
 
 def test_modbus_register_round_trips_through_the_twin_gripper(server):
