@@ -157,7 +157,9 @@ def test_controller_stream_round_trips_through_a_recording(tmp_path) -> None:
     log_controller_stream(rec, log_rows(log))
     rec.flush()
     rec.disconnect()
-    back = read_rrd_joints(path)
+    from twin.viz.readback import read_recording
+
+    back = read_rrd_joints(read_recording(path), path)
     np.testing.assert_allclose(back.t, log.t, atol=1e-9)  # durations are stored as int64 ns
     np.testing.assert_array_equal(back.target, log.target)
     np.testing.assert_array_equal(back.actual, log.actual)

@@ -138,17 +138,17 @@ def test_a_released_object_must_be_seen_arriving_in_the_bin(cell: tuple[Scene, C
     scene, world = cell
     region = BinRegion.from_model(scene.model)
     observe(world, "perception")
-    assert world.last_camera is not None and region.in_view(world.last_camera)
+    assert world.last_frame is not None and region.in_view(world.last_frame.camera)
     cx, cy = region.centre_xy
     steps = [("box_04", (cx, cy, region.floor_z + 0.046), True),  # into the bin
              ("box_05", (cx + 0.01, cy, region.floor_z + 0.13), True),  # onto it: the heights rose
              ("box_01", (3.0, 3.0, TABLE_TOP_Z + 0.04), False)]  # off the pile, not into the bin
     for name, xyz, arrived in steps:
-        before = world.last_cloud
+        before = world.last_frame
         _put(scene, name, xyz)
         observe(world, "perception")
         assert seen_in_bin(world, region, before) is arrived, name
-    narrow = CameraModel(64, 48, 60.0, 60.0, 31.5, 23.5, world.last_camera.T_base_cam)  # sees the pile only
+    narrow = CameraModel(64, 48, 60.0, 60.0, 31.5, 23.5, world.last_frame.camera.T_base_cam)  # sees the pile only
     assert not region.in_view(narrow)
-    world.last_camera = narrow
-    assert seen_in_bin(world, region, world.last_cloud) is True
+    world.last_frame = world.last_frame._replace(camera=narrow)
+    assert seen_in_bin(world, region, world.last_frame) is True

@@ -34,7 +34,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.robot_params is not None:
         check_writable(args.robot_params, ".json", what="--robot-params")
-    log = read_rrd_joints(args.log) if Path(args.log).suffix == ".rrd" else read_rtde_csv(args.log)
+    contents = None
+    if Path(args.log).suffix == ".rrd":  # read once: the controller stream and the 3F's polls
+        from twin.viz.readback import read_recording
+
+        contents = read_recording(args.log)
+        log = read_rrd_joints(contents, args.log)
+    else:
+        log = read_rtde_csv(args.log)
     before = tracking_rms(log, simulate(log, None))
     params = fit(log)
     after = tracking_rms(log, simulate(log, params))
@@ -44,11 +51,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "after": after, "model": "first-order position servo per joint + command latency",
     }
     fingers = None
-    if Path(args.log).suffix == ".rrd":  # a run's recording also holds the 3F's status polls
+    if contents is not None:  # a run's recording also holds the 3F's status polls
         from hardware.episode.gripper_speed import fit_speed, read_rrd_gripper
         from twin.errors import UsageError
 
-        polls = read_rrd_gripper(args.log)
+        polls = read_rrd_gripper(contents)
         try:
             fingers = fit_speed(polls) if polls else None
             out["gripper"] = fingers.to_json() if fingers else None

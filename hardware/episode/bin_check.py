@@ -1,8 +1,9 @@
 """Is the released object in the bin? Perceived points inside the bin before and after a removal.
 
 The bin is a box-shaped tray (`BinRegion`: interior centre and half extents in the base frame,
-m, and its floor's top z). A point of the segmented cloud (base frame, robot points already
-dropped by the self-filter) is *in the bin* when it lies inside the interior footprint, inset
+m, and its floor's top z). `points` deprojects a depth frame, keeps what lies over the bin and
+drops the robot's own points (the self-filter mask the frame was observed with). A point is *in
+the bin* when it lies inside the interior footprint, inset
 by ``wall_margin`` from the walls, and at least ``above_floor`` above the floor. The bin's contents
 are summarised as a height map (``cell`` m squares, the highest point in each, the floor where
 there is none), so objects landing on others count too; a released object is *seen in the bin*
@@ -14,13 +15,14 @@ say and the pile-region check alone decides (`hardware.episode.hw_episode`). Pur
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from twin.perception.camera import CameraModel
-from twin.perception.deproject import project
+from twin.perception.deproject import deproject, project
 
 FloatArray = NDArray[np.float64]
 
@@ -44,6 +46,16 @@ class BinRegion:
         pos = np.asarray(b.pos, float) + np.asarray(g.pos, float)
         half = np.asarray(g.size, float)
         return BinRegion((float(pos[0]), float(pos[1])), (float(half[0]), float(half[1])), float(pos[2] + half[2]))
+
+    def points(self, depth: NDArray[np.floating], camera: CameraModel,
+               exclude: Callable[[FloatArray], NDArray[np.bool_]] | None = None, stride: int = 2) -> FloatArray:
+        """The frame's points over the bin (base frame, m): deprojected, cropped to the bin's
+        footprint, then the robot's own points dropped (``exclude``) — the crop first, so the
+        self-filter sees a few thousand points, not the whole frame."""
+        p = deproject(depth, camera, stride=stride).reshape(-1, 3)
+        p = p[np.all(np.isfinite(p), axis=1)]
+        p = p[np.all(np.abs(p[:, :2] - np.asarray(self.centre_xy)) < np.asarray(self.half_xy), axis=1)]
+        return p[~exclude(p)] if exclude is not None and len(p) else p
 
     def height_map(self, cloud: FloatArray) -> FloatArray:
         """(nx, ny) highest point (m) per cell of the interior; ``floor_z`` where none is."""

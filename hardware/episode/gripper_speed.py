@@ -27,6 +27,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from twin.errors import UsageError
+from twin.viz.charts import log_scalar_table
+from twin.viz.readback import RecordingContents
 
 NOMINAL_SHAPE = (22.0, 110.0)  # mm/s at speed 0 and 255 (Robotiq): the ratio r_0 / r_255 with one speed
 MIN_SAMPLES = 4  # interior samples a segment needs for a slope
@@ -113,28 +115,21 @@ def load_gripper_speed(path: str | Path) -> GripperSpeed | None:
 
 GRIPPER_TIME = "gripper_time"  # the driver's monotonic clock (s) of the 3F's status polls in a .rrd
 GRIPPER_STREAM = "robot/gripper"  # entities <this>/request, <this>/speed, <this>/position
+GRIPPER_COLUMNS = ["request", "speed", "position"]
 
 
 def log_gripper_stream(stream: Any, polls: Sequence[tuple[float, int, int, int]]) -> None:
     """The 3F's status polls (`Robotiq3F.status_log`) into an open recording on ``gripper_time``."""
-    import rerun as rr
-
     if not polls:
         return
     rows = np.asarray(polls, dtype=np.float64)
-    times = rr.TimeColumn(GRIPPER_TIME, duration=rows[:, 0] - rows[0, 0])
-    for k, name in enumerate(("request", "speed", "position")):
-        stream.send_columns(f"{GRIPPER_STREAM}/{name}", indexes=[times],
-                            columns=rr.Scalars.columns(scalars=rows[:, 1 + k]))
+    log_scalar_table(stream, GRIPPER_STREAM, GRIPPER_COLUMNS, GRIPPER_TIME, rows[:, 0] - rows[0, 0], rows[:, 1:])
 
 
-def read_rrd_gripper(path: str | Path) -> list[tuple[float, int, int, int]]:
+def read_rrd_gripper(contents: RecordingContents) -> list[tuple[float, int, int, int]]:
     """The 3F's status polls a `clutternav run --rrd` recording holds (empty when it has none)."""
-    from twin.viz.readback import read_recording
-
-    contents = read_recording(path)
-    series = [contents.scalars(f"/{GRIPPER_STREAM}/{n}", GRIPPER_TIME) for n in ("request", "speed", "position")]
-    if any(len(ts) == 0 for ts, _ in series) or any(not np.array_equal(ts, series[0][0]) for ts, _ in series):
+    table = contents.scalar_table(GRIPPER_STREAM, GRIPPER_COLUMNS, GRIPPER_TIME)
+    if table is None:
         return []
-    t = series[0][0] * 1e-9
-    return [(float(ti), int(a), int(b), int(c)) for ti, a, b, c in zip(t, *(v for _, v in series), strict=True)]
+    t, v = table
+    return [(float(ti), int(a), int(b), int(c)) for ti, (a, b, c) in zip(t, v, strict=True)]

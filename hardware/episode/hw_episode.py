@@ -31,7 +31,7 @@ import numpy as np
 
 from hardware.episode.bin_check import BinRegion
 from hardware.episode.identity import disturbance, pile_region, removal_confirmed
-from hardware.episode.world import CameraWorld, LocalWorld, World, observe
+from hardware.episode.world import CameraWorld, Frame, LocalWorld, World, observe
 from twin.geometry.box import Box
 from twin.rl.episode import EpisodeResult, Policy, StepRecord
 from twin.rl.observe import Observation, obstacle_points
@@ -99,14 +99,13 @@ def confirm_on_camera(world: CameraWorld, name: str, before: dict[str, np.ndarra
     return removal_confirmed(int(name[4:]), upd, pos, region)
 
 
-def seen_in_bin(world: CameraWorld, region: BinRegion | None, cloud_before: np.ndarray | None) -> bool:
-    """The last observation shows something arriving in the bin since ``cloud_before``; True when
-    there is nothing to check (no bin given, no earlier cloud, or the bin out of the camera's view)."""
-    if region is None or cloud_before is None or world.last_cloud is None or world.last_camera is None:
+def seen_in_bin(world: CameraWorld, region: BinRegion | None, before: Frame | None) -> bool:
+    """The last observation shows something arriving in the bin since the frame ``before``; True
+    when there is nothing to check (no bin given, no earlier frame, or the bin out of view)."""
+    after = world.last_frame
+    if region is None or before is None or after is None or not region.in_view(after.camera):
         return True
-    if not region.in_view(world.last_camera):
-        return True
-    return region.seen_arriving(cloud_before, world.last_cloud)
+    return region.seen_arriving(region.points(*before), region.points(*after))
 
 
 def _q(arm: Any) -> np.ndarray:
@@ -166,7 +165,7 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
             assert box is not None
             others: list[Box] = [b for i, b in enumerate(obs.boxes) if b is not None and i != slot]
             before = {n: p for n, p in positions().items() if n != name}
-            bin_before = world.last_cloud if isinstance(world, CameraWorld) else None
+            bin_before = world.last_frame if isinstance(world, CameraWorld) else None
             track = None if isinstance(world, CameraWorld) else (lambda n=name: world.pos(n))  # type: ignore[misc, union-attr]
             t_step = time.perf_counter()
             if hasattr(arm, "ignore"):

@@ -33,6 +33,8 @@ from hardware.episode.gripper_speed import GripperSpeed
 from twin.errors import UsageError
 from twin.robot.interface import FloatArray
 from twin.robot.servo import ServoParams
+from twin.viz.charts import log_scalar_table
+from twin.viz.readback import RecordingContents
 
 LATENCY_MAX, LATENCY_STEP = 0.2, 0.004  # s: the coarse grid of the one-step fit
 LATENCY_BRACKET, LATENCY_TOL = 0.012, 0.0005  # s: the output-error refinement around it
@@ -85,33 +87,25 @@ CONTROLLER_TIME = "robot_time"  # the controller's own timestamp (s), the timeli
 CONTROLLER_STREAM = "robot/controller"  # entities <this>/target_q/j0..5, <this>/actual_q/j0..5
 
 
-def read_rrd_joints(path: str | Path) -> JointLog:
-    """The controller stream a `clutternav run --rrd` recording holds (`log_controller_stream`)."""
-    from twin.viz.readback import read_recording
+JOINT_COLUMNS = [f"{k}/j{j}" for k in ("target_q", "actual_q") for j in range(6)]
 
-    contents = read_recording(path)
-    names = [f"{k}/j{j}" for k in ("target_q", "actual_q") for j in range(6)]
-    series = [contents.scalars(f"/{CONTROLLER_STREAM}/{n}", CONTROLLER_TIME) for n in names]
-    if any(len(ts) == 0 for ts, _ in series) or len({len(ts) for ts, _ in series}) != 1 \
-            or any(not np.array_equal(ts, series[0][0]) for ts, _ in series):
+
+def read_rrd_joints(contents: RecordingContents, path: str | Path) -> JointLog:
+    """The controller stream a `clutternav run --rrd` recording (read from ``path``) holds."""
+    table = contents.scalar_table(CONTROLLER_STREAM, JOINT_COLUMNS, CONTROLLER_TIME)
+    if table is None:
         raise UsageError(f"recording {path} holds no complete controller stream ({CONTROLLER_STREAM}/target_q, "
                          "actual_q): record it with `clutternav run --rrd` on a real or emulated arm (a dry run "
                          "has none)")
-    data = np.column_stack([series[0][0] * 1e-9, *(v for _, v in series)])
-    return joint_log(data, str(path))
+    t, values = table
+    return joint_log(np.column_stack([t, values]), str(path))
 
 
 def log_controller_stream(stream: Any, log_rows: NDArray[np.float64]) -> None:
     """Write a controller stream (rows ``[timestamp s, target_q 0..5, actual_q 0..5]``, e.g. ur_rtde's
     file recording) into an open Rerun recording on the ``robot_time`` timeline."""
-    import rerun as rr
-
     rows = np.asarray(log_rows, dtype=np.float64).reshape(-1, 13)
-    times = rr.TimeColumn(CONTROLLER_TIME, duration=rows[:, 0])
-    for k, name in enumerate(("target_q", "actual_q")):
-        for j in range(6):
-            stream.send_columns(f"{CONTROLLER_STREAM}/{name}/j{j}", indexes=[times],
-                                columns=rr.Scalars.columns(scalars=rows[:, 1 + 6 * k + j]))
+    log_scalar_table(stream, CONTROLLER_STREAM, JOINT_COLUMNS, CONTROLLER_TIME, rows[:, 0], rows[:, 1:])
 
 
 def log_rows(log: JointLog) -> NDArray[np.float64]:

@@ -14,9 +14,11 @@ order; ``perception`` slots are the detections of `twin.perception.perceive` on 
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -31,6 +33,15 @@ from twin.rl.features import N_MAX
 from twin.rl.observe import Observation, link_to_truth, perceived_observation, truth_observation
 
 DepthSource = Callable[[], tuple[np.ndarray, CameraModel]]
+
+
+class Frame(NamedTuple):
+    """One observed depth frame as it was used: the image (m), its camera, and the robot
+    self-filter mask function it was observed with (None: no robot joints were given)."""
+
+    depth: np.ndarray
+    camera: CameraModel
+    exclude: Callable[[np.ndarray], np.ndarray] | None
 
 
 @dataclass
@@ -78,19 +89,17 @@ class CameraWorld:
     names: list[str] = field(default_factory=list)
     target: str | None = None
     time_scale: float = 1.0
+    settle_wait_s: float = 1.0  # s of wall time to give the pile after a removal (nothing to poll)
+    last_frame: Frame | None = None  # the last observation's frame (the bin check reads it after a release)
+    tracks: Tracks = field(default_factory=Tracks.empty)
+    last_update: Update | None = None
+    expected_gone: set[int] = field(default_factory=set)
 
     def truth(self) -> tuple[dict[str, Box], set[str], bool]:
         raise UsageError("no ground truth on a real cell; use --source perception")
 
     def depth(self) -> tuple[np.ndarray, CameraModel]:
         return self.source()
-
-    settle_wait_s: float = 1.0  # s of wall time to give the pile after a removal (nothing to poll)
-    last_cloud: np.ndarray | None = None  # the whole frame of the last observation as points (base, m), robot dropped
-    last_camera: CameraModel | None = None
-    tracks: Tracks = field(default_factory=Tracks.empty)
-    last_update: Update | None = None
-    expected_gone: set[int] = field(default_factory=set)
 
     def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
         time.sleep(min(settle_s, self.settle_wait_s))
@@ -115,7 +124,7 @@ def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0
     if source == "truth":
         boxes_by_name, removed, _ = world.truth()
         return truth_observation(world.names, boxes_by_name, removed, world.target, n_max), None
-    from twin.perception import PerceptionParams, deproject, perceive
+    from twin.perception import PerceptionParams, perceive
 
     depth, cam = world.depth()
     exclude = _self_filter().exclude(robot_q) if robot_q is not None else None
@@ -137,22 +146,15 @@ def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0
 
         t_slot, _ = find_target(colour(), result)
     obs = perceived_observation(dets, det_names, t_slot, result.points, n_max)
-    if isinstance(world, CameraWorld):  # the whole frame, for the checks after a release (the bin)
-        pts = deproject(depth, cam, stride=2).reshape(-1, 3)
-        pts = pts[np.all(np.isfinite(pts), axis=1)]
-        world.last_cloud = pts[~exclude(pts)] if exclude is not None else pts
-        world.last_camera = cam
+    if isinstance(world, CameraWorld):  # kept as it is: only a check after a release deprojects it
+        world.last_frame = Frame(depth, cam, exclude)
     return obs, obs.extras["cloud"]  # type: ignore[return-value]
 
 
-_SELF_FILTER: list[KinematicSelfFilter] = []
-
-
+@functools.cache
 def _self_filter() -> KinematicSelfFilter:
     """One kinematic copy of the arm per process (built on first use: ~0.2 s)."""
-    if not _SELF_FILTER:
-        _SELF_FILTER.append(KinematicSelfFilter())
-    return _SELF_FILTER[0]
+    return KinematicSelfFilter()
 
 
 @dataclass
@@ -175,26 +177,28 @@ class LocalWorld:
         return {b.name: b for b in scene.true_boxes()}, set(scene.removed), scene.at_rest()
 
     def depth(self) -> tuple[np.ndarray, CameraModel]:
-        import mujoco
-
         from twin.perception.camera import render
 
         scene = self.rig.scene  # type: ignore[attr-defined]
         cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(scene.model, cam.height, cam.width)
-        frame = render(self._renderer, scene.data, cam)  # type: ignore[arg-type]
+        frame = render(self._renderer_for(cam), scene.data, cam)
         return frame.depth, cam
+
+    def _renderer_for(self, cam: CameraModel) -> Any:
+        import mujoco
+
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.rig.scene.model, cam.height, cam.width)  # type: ignore[attr-defined]
+        return self._renderer
 
     def colour(self) -> np.ndarray:
         """RGB (H, W, 3) uint8 of the same camera, aligned to `depth` (same pinhole): the
         target is found in it by colour."""
         from twin.perception.camera import render
 
-        self.depth()  # creates the renderer when needed
         scene = self.rig.scene  # type: ignore[attr-defined]
         cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
-        frame = render(self._renderer, scene.data, cam, rgb=True)  # type: ignore[arg-type]
+        frame = render(self._renderer_for(cam), scene.data, cam, rgb=True)
         assert frame.rgb is not None
         return frame.rgb
 

@@ -22,6 +22,17 @@ from twin.errors import UsageError
 from twin.viz.primitives import as_rgba
 
 
+def log_scalar_table(stream: rr.RecordingStream, root: str, names: list[str], timeline: str,
+                     t_s: ArrayLike, values: ArrayLike) -> None:
+    """A table of time series in one go: column k of ``values`` (N, len(names)) at ``root/names[k]``,
+    row i at ``t_s[i]`` seconds on the duration timeline ``timeline`` (`RecordingContents.scalar_table`
+    reads it back)."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1, len(names))
+    times = rr.TimeColumn(timeline, duration=np.asarray(t_s, dtype=np.float64).reshape(-1))
+    for k, name in enumerate(names):
+        stream.send_columns(f"{root}/{name}", indexes=[times], columns=rr.Scalars.columns(scalars=v[:, k]))
+
+
 def log_scalar(stream: rr.RecordingStream, path: str, value: float) -> None:
     """Log one real number at ``path`` (NaN allowed: a gap in the series)."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):

@@ -100,6 +100,15 @@ class RecordingContents:
         order = np.argsort(np.asarray(t, dtype=np.int64), kind="stable")
         return np.asarray(t, dtype=np.int64)[order], np.asarray(v, dtype=np.float64)[order]
 
+    def scalar_table(self, root: str, names: list[str], timeline: str
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """What `twin.viz.log_scalar_table` wrote at ``root``: times (s) and values (N, len(names));
+        None when a column is missing or the columns' times differ."""
+        cols = [self.scalars(f"/{root.strip('/')}/{n}", timeline) for n in names]
+        if not cols or any(len(ts) == 0 or not np.array_equal(ts, cols[0][0]) for ts, _ in cols):
+            return None
+        return cols[0][0].astype(np.float64) * 1e-9, np.column_stack([v for _, v in cols])
+
     def decision_steps(self) -> list[DecisionStep]:
         """The `DecisionStep` records of ``/decision/record`` (`twin.viz.log_decision`), by time."""
         rows: list[tuple[int, str]] = []
