@@ -41,10 +41,13 @@ def commands() -> dict[str, str]:
     return dict(sorted(found.items()))
 
 
-def build_parser(names: list[str] | None = None) -> argparse.ArgumentParser:
+def build_parser(names: list[str] | None = None, registered: dict[str, str] | None = None
+                 ) -> argparse.ArgumentParser:
+    """The parser of ``names`` (default: every registered command); ``registered`` as `commands`
+    returns it (read again when not given)."""
     parser = OneLineParser(prog="clutternav", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    registered = commands()
+    registered = commands() if registered is None else registered
     if not registered:
         raise UsageError(f"no sub-commands are registered under {GROUP!r}: install the project "
                          "(pip install -e .) so its entry points exist")
@@ -113,7 +116,7 @@ def _main(argv: list[str] | None) -> int:
     try:
         # Build only the requested sub-command's parser when it is known (fast start-up).
         names = [argv[0]] if argv and argv[0] in known else None
-        parser = build_parser(names)
+        parser = build_parser(names, known)
         try:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # argparse exits 2 on bad usage already (one line: OneLineParser)

@@ -265,8 +265,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             log.event("episode end", success=result.success, removals=result.removals)
     finally:
         if recorder is not None and recorder.is_open:
-            if stream_csv is not None:
-                _log_controller_stream(ur, stream_csv, recorder.stream)
+            if stream_csv is not None and log is not None:
+                _log_controller_stream(ur, stream_csv, log)
             polls = getattr(grip, "status_log", None)
             if polls:
                 from hardware.episode.gripper_speed import log_gripper_stream
@@ -306,16 +306,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _log_controller_stream(ur: Any, csv_path: Path, stream: Any) -> None:
+def _log_controller_stream(ur: Any, csv_path: Path, log: Any) -> None:
     """The finished ur_rtde recording into the run's .rrd (`hardware.episode.identify`); a stream
     too short to use is said in the recording's events, never a failure of the run."""
-    import rerun as rr
-
     from hardware.episode.identify import log_controller_stream, log_rows, read_rtde_csv
     from twin.errors import UsageError
 
     ur.stop_recording()
     try:
-        log_controller_stream(stream, log_rows(read_rtde_csv(csv_path)))
+        log_controller_stream(log.stream, log_rows(read_rtde_csv(csv_path)))
     except UsageError as exc:
-        stream.log("events", rr.TextLog(f"controller stream not recorded: {exc}", level="WARN"))
+        log.event(f"controller stream not recorded: {exc}", "WARN")

@@ -137,9 +137,7 @@ class BlueprintView:
 
 def read_blueprint(path: str | os.PathLike[str]) -> list[BlueprintView]:
     """The views of the default blueprint stored in the ``.rrd`` at ``path`` ([] when none)."""
-    if not os.path.isfile(path):
-        raise UsageError(f"no recording at {os.fspath(path)!r}")
-    reader = RrdReader(os.fspath(path))
+    reader = _open(path)
     views: dict[str, dict[str, object]] = defaultdict(dict)
     for store in reader.blueprints():
         for chunk in reader.stream(store=store):
@@ -164,9 +162,7 @@ def read_blueprint(path: str | os.PathLike[str]) -> list[BlueprintView]:
 
 def read_recording(path: str | os.PathLike[str]) -> RecordingContents:
     """Load the first recording store of the ``.rrd`` at ``path``."""
-    if not os.path.isfile(path):
-        raise UsageError(f"no recording at {os.fspath(path)!r}")
-    reader = RrdReader(os.fspath(path))
+    reader = _open(path)
     stores = reader.recordings()
     if not stores:
         raise UsageError(f"{os.fspath(path)!r} holds no recording (only blueprints?)")
@@ -182,3 +178,14 @@ def read_recording(path: str | os.PathLike[str]) -> RecordingContents:
         (out.static_components if chunk.is_static else out.temporal_components)[entity] |= comps
         out._batches[entity].append(rb)
     return out
+
+
+def _open(path: str | os.PathLike[str]) -> RrdReader:
+    """An `RrdReader` on ``path``, or a `UsageError` saying what is wrong with the file."""
+    if not os.path.isfile(path):
+        raise UsageError(f"no recording at {os.fspath(path)!r}")
+    try:
+        return RrdReader(os.fspath(path))
+    except RuntimeError as exc:  # not an .rrd, truncated, or another Rerun version's encoding
+        raise UsageError(f"{os.fspath(path)!r} is not a readable Rerun recording: "
+                         f"{' '.join(str(exc).split())}") from None
