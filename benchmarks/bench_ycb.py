@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from twin.errors import UsageError
 from twin.sim.scenarios import make_scenario
-from twin.sim.ycb import ENV_DIR
+from twin.sim.ycb import ENV_DIR, find_objects, resolve_dir, short_name
 from twin.skill.rig import Rig
 
 
@@ -40,6 +41,14 @@ def main() -> None:
     args = ap.parse_args()
     if args.alone_seeds < 1 or args.removals < 0 or args.steps < 50:
         ap.error("--alone-seeds must be >= 1, --removals >= 0, --steps >= 50")
+    kinds = [k for k in args.alone.split(",") if k]
+    try:  # every name and the folder checked before the pile is built
+        known = find_objects(resolve_dir(args.ycb_dir))
+    except UsageError as exc:
+        ap.error(str(exc))
+    unknown = [k for k in kinds if short_name(k) not in known]
+    if unknown:
+        ap.error(f"--alone: unknown YCB object(s) {', '.join(unknown)}; found: {', '.join(known)}")
 
     t0 = time.perf_counter()
     sc = make_scenario("ycb", args.seed, args.objects, with_robot=True, ycb_dir=args.ycb_dir,
@@ -72,8 +81,7 @@ def main() -> None:
             rig.remove(name, "delete")
     out["removals"] = removals
     out["warnings"] = scene.warnings()
-    out["alone"] = [_alone(kind, s, args.ycb_dir) for kind in filter(None, args.alone.split(","))
-                    for s in range(args.alone_seeds)]
+    out["alone"] = [_alone(kind, s, args.ycb_dir) for kind in kinds for s in range(args.alone_seeds)]
     if args.json:
         print(json.dumps(out, indent=2))
         return
