@@ -158,7 +158,7 @@ def _critic(cfg: EvalConfig) -> Any:
 
 def run_task(task: Task, attempt: int = 1) -> dict[str, Any]:
     """One trial (in a worker). Never raises: errors become a record with ``error``."""
-    from policies.registry import make_policy
+    from policies.registry import READS_CRITIC, make_policy
     from twin.rl.env import RemovalEnv
     from twin.rl.episode import run_episode
 
@@ -172,8 +172,7 @@ def run_task(task: Task, attempt: int = 1) -> dict[str, Any]:
             _WORKER["env"] = RemovalEnv(mode=cfg.mode, source=cfg.source, max_steps=cfg.max_steps,
                                         scenario_options=opts, skill=cfg.skill(), predict=cfg.predictor())
         env = _WORKER["env"]
-        needs_critic = task.policy in ("clutternav", "conservative")
-        policy = make_policy(task.policy, _critic(cfg) if needs_critic else None, env)
+        policy = make_policy(task.policy, _critic(cfg) if task.policy in READS_CRITIC else None, env)
         scenario, target = split_scenario(task.scenario)
         res = run_episode(env, policy, task.policy, scenario, task.scenario_seed, cfg.objects,
                           max_steps=cfg.max_steps, seed=task.trial, target=target, feasibility=cfg.feasibility)

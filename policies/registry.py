@@ -117,6 +117,8 @@ FACTORIES: dict[str, Callable[[Critic | None, RemovalEnv], NamedPolicy]] = {
     "oracle": _oracle,
 }
 POLICIES = tuple(FACTORIES)
+# The policies whose choices depend on the critic (the others ignore ``--weights``).
+READS_CRITIC = frozenset({"clutternav", "conservative"})
 
 
 def make_policy(name: str, critic: Critic | None, env: RemovalEnv) -> NamedPolicy:

@@ -75,15 +75,32 @@ def _weights_line(cfg: EvalConfig) -> str:
         mode, steps = meta.get("removal_mode", "?"), meta.get("steps", "?")
         return f"`{path.name}` (trained on {mode} removals, {steps} steps{feats})"
 
+    from policies.registry import READS_CRITIC
+
     parts = []
-    if any(p in cfg.policies for p in ("clutternav", "conservative")):
+    if any(p in cfg.policies for p in READS_CRITIC):
         parts.append("critic " + trained(Path(cfg.weights) if cfg.weights else shipped_weights(cfg.mode)))
     if "sac_her" in cfg.policies:
         parts.append("SAC+HER actor " + trained(HER_SHIPPED))
     return ("Weights: " + "; ".join(parts) + ".\n\n") if parts else ""
 
 
-def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: int) -> str:
+def _reuse_line(records: list[dict[str, Any]]) -> str:
+    """Which policies' trials came from an earlier run (``clutternav eval --reuse``), and the check."""
+    reused: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        if r.get("reused_from"):
+            reused.setdefault((str(r["reused_from"]), str(r["policy"])), []).append(r)
+    if not reused:
+        return ""
+    parts = [f"{LABELS.get(p, p)} {len(rs)} from `{src}` ({sum(bool(r.get('reuse_checked')) for r in rs)} re-run "
+             "and equal)" for (src, p), rs in sorted(reused.items())]
+    return ("Reused trials (policies that do not read the critic, same settings and seeds): "
+            + "; ".join(parts) + ".\n\n")
+
+
+def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: int,
+             records: list[dict[str, Any]] | None = None) -> str:
     out = io.StringIO()
     w = out.write
     w(f"# Evaluation: {cfg.mode} removals, {cfg.source} observations\n\n")
@@ -101,6 +118,7 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
         w(f"Removal skill: guarded descent stopping at {cfg.contact_force:g} N, {push}, {pred}. "
           "Episodes end when the target is out, the pile is empty, nothing can be tried (stuck), or at the cap.\n\n")
     w(_weights_line(cfg))
+    w(_reuse_line(records or []))
     for title, key, paper, digits in (
         ("Removals to reach the target (mean ± std over trials that reached it)", "removals", PAPER_REMOVALS, 2),
         ("Disturbance: sum of D_total over the episode, m (mean ± std)", "disturbance", PAPER_DISTURBANCE, 3),
@@ -219,7 +237,7 @@ def write_all(
         wr.writerows(rows)
     files["csv"] = str(out_dir / "results.csv")
     with atomic_path(out_dir / "results.md") as tmp:
-        tmp.write_text(markdown(rows, cfg, command, failed))
+        tmp.write_text(markdown(rows, cfg, command, failed, records))
     files["md"] = str(out_dir / "results.md")
     plot(rows, cfg, out_dir / "results.png")
     files["png"] = str(out_dir / "results.png")

@@ -102,14 +102,14 @@ def _build_twin(scenario: str | None, seed: int, objects: int | None) -> Any:
 
 
 def _policy(args: argparse.Namespace) -> Any:
-    from policies.registry import make_policy
+    from policies.registry import READS_CRITIC, make_policy
     from twin.errors import UsageError
     from twin.rl.env import RemovalEnv
 
     if args.policy not in HARDWARE_POLICIES:
         raise UsageError(f"policy {args.policy!r} cannot run on hardware; allowed: {', '.join(HARDWARE_POLICIES)}")
     critic = None
-    if args.policy in ("clutternav", "conservative"):
+    if args.policy in READS_CRITIC:
         from policies.weights import load_critic, shipped_weights
 
         critic, _ = load_critic(args.weights or shipped_weights("physical"))

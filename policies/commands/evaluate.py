@@ -48,6 +48,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--address", default=None, help="HOST:PORT of a running Ray cluster's head (--backend ray)")
     p.add_argument("--out", default=None, help="output folder (config.json, trials.jsonl, results.*)")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out (else it resumes)")
+    p.add_argument("--reuse", default=None, metavar="DIR",
+                   help="take the trials of policies that do not read the critic (random, geometric, sac_her, "
+                        "oracle) from an earlier run under the same settings; one per policy is re-run and must match")
     p.add_argument("--report", default=None, metavar="DIR",
                    help="only regenerate the results files of DIR from its trials.jsonl")
     p.add_argument("--json", action="store_true")
@@ -68,6 +71,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         return _report(check_dir(args.report, "--report"), args.json)
     if not args.out:
         raise UsageError("--out is required (or --report DIR to regenerate a report)")
+    if args.reuse and Path(args.reuse).resolve() == Path(args.out).resolve():
+        raise UsageError("--reuse names the --out folder itself; an interrupted run resumes without it")
     check_out_dir(args.out)  # before any trial: a run that cannot be written is not started
     scenarios, policies = tuple(args.scenarios), tuple(args.policies)
     for s in scenarios:
@@ -118,17 +123,34 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                      predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
                      contact_force=args.contact_force)
     out = Path(args.out)
-    done = prepare(out, cfg, args.overwrite)  # refuses a folder holding another configuration
-    command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     from policies.backends import make_backend
 
     backend = make_backend(args.backend, args.workers, args.address)
+    reused = _reused(check_dir(args.reuse, "--reuse"), cfg, backend) if args.reuse else {}
+    done = prepare(out, cfg, args.overwrite)  # refuses a folder holding another configuration
+    command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with TrialLog(out) as log:
+        for key, rec in reused.items():
+            if key not in done:
+                done[key] = rec
+                log.append(rec)
         records = run_all(cfg, args.workers, progress=not args.json, backend=backend, done=done,
                           on_record=log.append)
     rows = aggregate(records, cfg)
     files = _write_results(out, records, rows, cfg, command)
     return _summary(records, rows, files, args.json, resumed=len(done))
+
+
+def _reused(source: Path, cfg: Any, backend: Any) -> dict[Any, dict[str, Any]]:
+    """``--reuse``: the reusable trials of ``source``, spot-checked on this code before anything is written."""
+    from policies.reuse import reusable, spot_check
+
+    reused = reusable(source, cfg)
+    if not reused:
+        return {}
+    print(f"--reuse {source}: {len(reused)} trials; re-running one per policy to check they reproduce",
+          file=sys.stderr)
+    return spot_check(reused, cfg, backend)
 
 
 def _check_layouts(scenarios: tuple[str, ...], seed: int, ycb_dir: str | None) -> None:
