@@ -166,9 +166,18 @@ def test_perception_episode_runs_without_ground_truth(monkeypatch):
         assert arm.obstacle_boxes is not None, "the arm avoided the true poses"
         return real_pick(arm, gripper, g, p, track, *rest)
 
+    import twin.robot.sim_arm
+
+    real_line = twin.robot.sim_arm.plan_line
+
+    def line(ik, q0, poses, *rest, **kw):  # type: ignore[no-untyped-def]
+        assert poses is None, "a line was planned around the true poses"
+        return real_line(ik, q0, poses, *rest, **kw)
+
     monkeypatch.setattr(SimArm, "_true_obstacle_poses", no_truth)
     monkeypatch.setattr(Scene, "true_boxes", no_truth)
     monkeypatch.setattr(twin.skill.skill, "try_pick", pick)
+    monkeypatch.setattr(twin.robot.sim_arm, "plan_line", line)
     env = RemovalEnv(mode="physical", source="perception")
 
     def top(obs, feas, rng):  # type: ignore[no-untyped-def]
@@ -198,3 +207,34 @@ def test_perceive_cli_records_rgb_and_reports_the_target(tmp_path, capsys):
     assert "Image:buffer" in read_recording(rrd).components("/perception/camera/image/rgb")
     assert main(["perceive", "--scenario", "stack", "--rgb"]) == 2  # --rgb needs --rrd
     assert "--rrd" in capsys.readouterr().err
+
+
+def test_a_detection_linked_to_no_true_object_is_still_attempted():
+    """Perception, physical: the robot side takes the detection it chose whatever the truth link
+    says; the twin scores what lands in the bin. The top graspable detection of a pyramid, its
+    link erased (as for a ghost or two boxes seen as one), is grasped, and the true object under
+    it is the one removed; the disturbance is measured on all the others."""
+    from twin.rl.env import RemovalEnv
+    from twin.rl.episode import feasible_slots
+    from twin.skill.predict import PredictParams
+
+    env = RemovalEnv(mode="physical", source="perception")
+    try:
+        env.reset(seed=0, options={"scenario": "pyramid", "scenario_seed": 1})
+        assert env.last is not None and env.scenario is not None
+        slots = [int(i) for i in np.flatnonzero(feasible_slots(env.last))]
+        slot = max(slots, key=lambda i: env.last.boxes[i].pos[2])  # type: ignore[union-attr]
+        box = env.last.boxes[slot]
+        assert box is not None
+        scene = env.scenario.scene
+        under = min(scene.present, key=lambda n: float(np.linalg.norm(scene.pos(n) - box.pos)))
+        env.last.names[slot] = None
+        outcome = env.remove_slot(slot)
+        with pytest.raises(UsageError, match="shadow"):
+            RemovalEnv(mode="physical", source="perception", predict=PredictParams(candidates=2))
+    finally:
+        env.close()
+    assert outcome.outcome != "unmatched"
+    assert outcome.success, outcome
+    assert outcome.object == under and under in scene.removed
+    assert under not in outcome.moved_names

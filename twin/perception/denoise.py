@@ -47,6 +47,8 @@ def decimate(depth: NDArray[np.floating], factor: int = 2) -> FloatArray:
     if factor == 1:
         return d.copy()
     h, w = d.shape[0] // factor, d.shape[1] // factor
+    if factor == 2:
+        return _median4([np.ascontiguousarray(d[i:2 * h:2, j:2 * w:2]) for i in (0, 1) for j in (0, 1)])
     blk = d[:h * factor, :w * factor].reshape(h, factor, w, factor).transpose(0, 2, 1, 3)
     flat = blk.reshape(h, w, factor * factor)
     flat = np.where(np.isfinite(flat) & (flat > 0), flat, np.float32(np.nan))
@@ -58,6 +60,23 @@ def decimate(depth: NDArray[np.floating], factor: int = 2) -> FloatArray:
     return out
 
 
+def _median4(planes: list[FloatArray]) -> FloatArray:
+    """Per pixel, the median of the valid (finite, > 0) values of four images, without sorting:
+    with n valid values, sum S, minimum m and maximum M it is S (n = 1), S/2 (n = 2), S − m − M
+    (n = 3), (S − m − M)/2 (n = 4); NaN for n = 0. NaN-skipping ``fmin``/``fmax`` keep it
+    branch-free (a few ms less than a sort per 640×480 frame)."""
+    with np.errstate(invalid="ignore"):
+        valid = [q > 0 for q in planes]  # False for NaN
+    qs = [np.where(v, q, np.float32(np.nan)) for q, v in zip(planes, valid, strict=True)]
+    n = np.sum(valid, axis=0, dtype=np.int8)
+    total = np.fmax(qs[0], 0) + np.fmax(qs[1], 0) + np.fmax(qs[2], 0) + np.fmax(qs[3], 0)
+    lo = np.fmin(np.fmin(qs[0], qs[1]), np.fmin(qs[2], qs[3]))
+    hi = np.fmax(np.fmax(qs[0], qs[1]), np.fmax(qs[2], qs[3]))
+    inner = total - lo - hi
+    out = np.select([n == 1, n == 2, n == 3, n == 4], [total, total / 2, inner, inner / 2], np.float32(np.nan))
+    return out.astype(np.float32)
+
+
 def guarded_mean(depth: NDArray[np.floating], jump_m: float = 0.012, passes: int = 2) -> FloatArray:
     """``passes`` rounds of the 3×3 mean over neighbours within ``jump_m`` of the centre."""
     if not jump_m > 0:
@@ -66,14 +85,15 @@ def guarded_mean(depth: NDArray[np.floating], jump_m: float = 0.012, passes: int
     h, w = d.shape
     for _ in range(passes):
         pad = np.pad(d, 1, constant_values=np.nan)
+        pad0 = np.fmax(pad, np.float32(0.0))  # NaN -> 0 (depths are > 0): summed times the mask
         total = np.zeros_like(d)
         count = np.zeros_like(d)
         for dv in (0, 1, 2):
             for du in (0, 1, 2):
                 q = pad[dv:dv + h, du:du + w]
                 with np.errstate(invalid="ignore"):
-                    inc = np.abs(q - d) < jump_m
-                total += np.where(inc, q, np.float32(0.0))
+                    inc = np.abs(q - d) < jump_m  # False where q or d is NaN
+                total += pad0[dv:dv + h, du:du + w] * inc
                 count += inc
         with np.errstate(invalid="ignore", divide="ignore"):
             d = np.where(count > 0, total / count, np.float32(np.nan)).astype(np.float32)

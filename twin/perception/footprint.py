@@ -43,8 +43,21 @@ class Rect:
     open_edges: NDArray[np.bool_]
 
 
+# Directions of the extreme-point prefilter of `min_area_rect`: every point extreme along one of
+# them is kept; a hull vertex extreme along none lies within R·(1 − cos(π/32)) < 0.5 % of the
+# radius R of the hull's chord between kept neighbours, i.e. it is nearly flat and barely moves
+# the edge angles the rectangle is searched over.
+_DIRS = np.stack([np.cos(np.arange(32) * np.pi / 16), np.sin(np.arange(32) * np.pi / 16)])
+
+
 def min_area_rect(xy: FloatArray) -> tuple[FloatArray, FloatArray, float]:
-    """Centre (2,), extents (2,) and angle (rad) of the smallest rectangle around 2-D points."""
+    """Centre (2,), extents (2,) and angle (rad) of the smallest rectangle around 2-D points.
+
+    The rectangle has a side on an edge of the convex hull (rotating calipers); the hull is
+    taken over the points extreme along 32 directions (`_DIRS`), which holds every hull vertex
+    that is not nearly flat, at a cost linear in the points instead of Qhull's on all of them."""
+    if len(xy) > 64:
+        xy = xy[np.unique(np.argmax(xy @ _DIRS, axis=0))]
     try:
         hull = xy[ConvexHull(xy).vertices]
     except (QhullError, ValueError):

@@ -62,6 +62,9 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise UsageError(f"unknown scenario {s!r}; allowed: {', '.join(ALL_SCENARIOS)}")
         if not 1 <= objects[0] <= objects[1] <= n_max:
             raise UsageError(f"objects range {objects} must lie within 1..{n_max}")
+        if source == "perception" and mode == "physical" and predict is not None and predict.mode == "snapshot":
+            raise UsageError("snapshot prediction plays each candidate on the twin's true state; with source "
+                             "perception use the shadow mode (a twin built from the perceived boxes)")
         self.mode, self.source, self.scenarios, self.objects = mode, source, tuple(scenarios), objects
         self.max_steps, self.n_max, self.noise = max_steps, n_max, noise
         self.moved_threshold, self.failure_penalty = moved_threshold, failure_penalty
@@ -145,20 +148,21 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         """Remove the object behind ``slot`` in the env's mode (perception: plan from estimates)."""
         assert self.scenario is not None and self.last is not None
         scene = self.scenario.scene
-        name = self.last.names[slot]
-        if name is None:  # a detection that matches no true object: nothing to remove
-            return RemovalOutcome(f"slot_{slot}", self.mode, False, "unmatched", 0.0, 0, [])
+        perceived = self.source == "perception"
+        name = self.last.names[slot]  # the true object linked to the slot (scoring in perception mode)
         if self.mode == "delete":
+            if name is None:  # deletion is by true name: a detection that matches none deletes nothing
+                return RemovalOutcome(f"slot_{slot}", self.mode, False, "unmatched", 0.0, 0, [])
             return remove_delete(scene, name, self.moved_threshold)
         box = self.last.boxes[slot]
         assert box is not None
         others: list[Box] = [b for i, b in enumerate(self.last.boxes) if b is not None and i != slot]
         cloud = self.last.extras.get("cloud")
         obstacles = obstacle_points(np.asarray(cloud), box) if cloud is not None else None
-        perceived = self.source == "perception"
-        # perception: the arm avoids the perceived boxes, not the true poses (`SimArm.obstacle_boxes`)
+        # perception: the arm avoids the perceived boxes, not the true poses (`SimArm.obstacle_boxes`),
+        # and the twin scores whatever lands in the bin (the robot side does not know the true name)
         self.rig.arm.obstacle_boxes = [box, *others] if perceived else None
-        return self.rig.remove(name, "physical", box=box, others=others, params=self.skill,
+        return self.rig.remove(name, "physical", box=box, others=others, params=self.skill, score_landed=perceived,
                                moved_threshold=self.moved_threshold, predict=self.predict, cloud=obstacles,
                                reobserve=self._reobserver(box), truth_track=not perceived)
 

@@ -180,8 +180,8 @@ class SimArm:
 
         t_wall = time.perf_counter()
         try:
-            poses = {n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}
-            return plan_line(self.ik, self.q_cmd, poses, self.ignore, T_goal, speed, accel,
+            self._update_obstacles()  # perception: the perceived boxes, never the true poses
+            return plan_line(self.ik, self.q_cmd, None, self.ignore, T_goal, speed, accel,
                              self.control_dt, self.line_tol, self.goal_tol)
         finally:
             self.ik_time_s += time.perf_counter() - t_wall
@@ -249,15 +249,17 @@ class SimArm:
         return self.finish(T_goal, t_start)
 
 
-def plan_line(ik: ArmIK, q0: np.ndarray, poses: dict[str, tuple[np.ndarray, np.ndarray]], ignore: set[str],
+def plan_line(ik: ArmIK, q0: np.ndarray, poses: dict[str, tuple[np.ndarray, np.ndarray]] | None, ignore: set[str],
               T_goal: np.ndarray, speed: float, accel: float, control_dt: float = 0.02, line_tol: float = 0.002,
               goal_tol: float = 0.001) -> Plan | MotionResult:
     """The straight TCP line from joints ``q0`` (rad) to ``T_goal`` (T_base_tcp, m) with the
     objects at ``poses`` (name -> (pos m, quat wxyz), base frame) as obstacles, less ``ignore``:
     one `ArmIK.step` per ``control_dt`` along the trapezoid; a typed failure if the line strays
-    by more than ``line_tol`` m or the goal is missed. The one planner of `SimArm` and of the
-    real arm, whose driver plans with it on the twin's model."""
-    ik.set_obstacles(poses, ignore)
+    by more than ``line_tol`` m or the goal is missed. ``poses=None``: the obstacles already set
+    on ``ik`` (e.g. perceived boxes, `ArmIK.set_obstacle_boxes`). The one planner of `SimArm`
+    and of the real arm, whose driver plans with it on the twin's model."""
+    if poses is not None:
+        ik.set_obstacles(poses, ignore)
     q_start = np.asarray(q0, float).copy()
     T0 = ik.tcp(q_start)
     p0, p1 = T0[:3, 3], T_goal[:3, 3]

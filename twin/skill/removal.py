@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.sim.scene import Scene
 from twin.skill.grasp import Grasp
@@ -94,39 +95,56 @@ def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle
                           scene.time - t_sim, time.perf_counter() - t_wall, moved_far=far)
 
 
-def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str, box: Box | None = None,
+def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str | None, box: Box | None = None,
                     others: list[Box] | None = None, params: SkillParams | None = None,
                     moved_threshold: float = 0.01, settle_s: float = 3.0, cloud: Any = None,
                     predictor: Predictor | None = None, reobserve: Reobserve | None = None,
-                    candidates: list[Grasp] | None = None, truth_track: bool = True
-                    ) -> tuple[RemovalOutcome, SkillResult]:
+                    candidates: list[Grasp] | None = None, truth_track: bool = True,
+                    score_landed: bool = False) -> tuple[RemovalOutcome, SkillResult]:
     """Run the removal skill on the twin. ``box``/``others`` are the estimates the skill plans
     with (ground truth when omitted); ``cloud``, ``predictor``, ``reobserve`` and ``candidates``
     go to `twin.skill.skill.remove_object`. ``truth_track``: the skill may check a lift on the
     object's true height (source "truth"); False (perception) leaves it the gripper status
-    only. ``name`` (the true object) otherwise only scores the removal."""
-    scene.check_object(name)
+    only. ``name`` (the true object) otherwise only scores the removal.
+
+    ``score_landed`` (perception): the robot side took the detection ``box`` without knowing
+    which true object it is, and the twin scores what physically happened — the objects that
+    landed in the bin are the removed ones (none: ``dropped``). ``name`` is then the true object
+    the detection was linked to for scoring (left out of the disturbance, as always), or None
+    when it matched none (a ghost, two boxes seen as one): such a detection is attempted like any
+    other and every object counts towards the disturbance."""
+    if name is None and (box is None or not score_landed):
+        raise UsageError("a removal without the true object's name needs the perceived box and score_landed")
+    if name is not None:
+        scene.check_object(name)
     t_wall, t_sim = time.perf_counter(), scene.time
-    box = box if box is not None else scene.true_boxes([name])[0]
+    box = box if box is not None else scene.true_boxes([name])[0]  # type: ignore[list-item]
     others = others if others is not None else scene.true_boxes([n for n in scene.present if n != name])
     before = {n: scene.pos(n) for n in scene.present if n != name}
     ignored = set(arm.ignore)
-    arm.ignore = ignored | {name, box.name}
-    track = (lambda: scene.pos(name)) if truth_track else None
+    arm.ignore = ignored | {box.name} | ({name} if name is not None else set())
+    track = (lambda: scene.pos(name)) if truth_track and name is not None else None
     try:
         res = remove_object(arm, gripper, box, others, params, track=track, cloud=cloud,
                             predictor=predictor, reobserve=reobserve, candidates=candidates)
     finally:
         arm.ignore = ignored  # as it was (a prediction runs inside the removal it predicts)
+    candidates_in_bin = [*before, *([name] if name else [])] if score_landed else [str(name)]
+
+    def landed() -> list[str]:
+        return [n for n in candidates_in_bin if scene.in_bin(n)]
+
     if res.success:  # released over the bin: it must land in it
-        settle_until(scene, lambda: scene.in_bin(name) and scene.at_rest(names=[name]), BIN_WAIT_S)
-        if not scene.in_bin(name):
+        settle_until(scene, lambda: bool(landed()) and scene.at_rest(names=landed()), BIN_WAIT_S)
+        if not landed():
             res.success, res.reason, res.message = False, "dropped", "the object did not land in the bin"
-    if res.success:
-        scene.delete(name)  # out of the cell (the bin never overflows); wakes the pile
+    removed = landed() if res.success else []
+    for n in removed:
+        scene.delete(n)  # out of the cell (the bin never overflows); wakes the pile
     settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
     total, moved, far = measure(scene, before, moved_threshold)
-    outcome = RemovalOutcome(name, "physical", res.success, "success" if res.success else res.reason, total,
+    label = name if name is not None else (removed[0] if removed else box.name)
+    outcome = RemovalOutcome(label, "physical", res.success, "success" if res.success else res.reason, total,
                              len(moved), moved, settled, scene.time - t_sim, time.perf_counter() - t_wall,
                              res.message, moved_far=far)
     return outcome, res

@@ -71,28 +71,38 @@ class Rig:
     def remove_top(self, mode: str = "physical") -> RemovalOutcome:
         return self.remove(self.top_object(), mode)
 
-    def remove(self, name: str, mode: str = "physical", box: Box | None = None, others: list[Box] | None = None,
-               params: SkillParams | None = None, moved_threshold: float = 0.01, predict: PredictParams | None = None,
-               cloud: np.ndarray | None = None, reobserve: Reobserve | None = None,
-               truth_track: bool = True) -> RemovalOutcome:
+    def remove(self, name: str | None, mode: str = "physical", box: Box | None = None,
+               others: list[Box] | None = None, params: SkillParams | None = None, moved_threshold: float = 0.01,
+               predict: PredictParams | None = None, cloud: np.ndarray | None = None,
+               reobserve: Reobserve | None = None, truth_track: bool = True,
+               score_landed: bool = False) -> RemovalOutcome:
         """Remove ``name`` in ``mode`` (``physical`` or ``delete``) and report the outcome.
         ``box``/``others``: the estimates the skill plans with (ground truth when omitted);
-        ``predict``: try the best candidates on a twin first (`twin.skill.predict`)."""
+        ``predict``: try the best candidates on a twin first (`twin.skill.predict`).
+        ``score_landed`` (perception, physical only): the removal is scored by what lands in the
+        bin, ``name`` (the linked true object, for scoring) may then be None (`remove_physical`)."""
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
+        if name is None and (mode == "delete" or box is None or not score_landed):
+            raise UsageError("removing an unnamed object needs mode 'physical', its perceived box and score_landed")
+        if name is None and predict is not None and predict.mode == "snapshot":
+            raise UsageError("snapshot prediction replays the removal on the twin's true state, which needs the "
+                             "true object; without it (perception) use the shadow mode")
         if mode == "delete":
+            assert name is not None
             return remove_delete(self.scene, name, moved_threshold)
-        box = box if box is not None else self.scene.true_boxes([name])[0]
+        box = box if box is not None else self.scene.true_boxes([name])[0]  # type: ignore[list-item]
         others = others if others is not None else self.scene.true_boxes([n for n in self.scene.present if n != name])
         predictor = None
         if predict is not None:
-            twin, target = (self, name) if predict.mode == "snapshot" else (
+            twin, target = (self, str(name)) if predict.mode == "snapshot" else (
                 shadow_rig([box, *others], self.arm.actual_q()), box.name)
             predictor = TwinPredictor(twin, target, box, others, params or SkillParams(), predict, moved_threshold,
                                       rebuild=shadow_rig)
         outcome, self.last_skill = remove_physical(self.scene, self.arm, self.gripper, name, box, others, params,
                                                    moved_threshold, cloud=cloud, predictor=predictor,
-                                                   reobserve=reobserve, truth_track=truth_track)
+                                                   reobserve=reobserve, truth_track=truth_track,
+                                                   score_landed=score_landed)
         skill = self.last_skill
         outcome.attempts = len(skill.attempts)
         outcome.pushed = skill.push is not None
