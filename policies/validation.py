@@ -15,6 +15,7 @@ meaningless, so a second Spearman treats true rewards within ``TIE_RESOLUTION`` 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,13 +43,26 @@ class SceneValidation:
 
 
 def validate_scene(
-    critic: Critic, env: RemovalEnv, scenario: str, seed: int, objects: int | None = None
-) -> SceneValidation:
+    critic: Critic | Sequence[Critic], env: RemovalEnv, scenario: str, seed: int, objects: int | None = None
+) -> SceneValidation | list[SceneValidation]:
+    """Validate one critic (returns one `SceneValidation`) or several (a list, one per critic,
+    in order) on one scene: the true costs are measured once and every critic is judged on
+    them. A critic reading another feature set than ``env`` gets its columns rebuilt from the
+    observed boxes (`twin.rl.features.state_from_boxes`)."""
+    from twin.rl.features import feature_names, state_from_boxes
+    from twin.sim.physics import TABLE_TOP_Z
+
+    critics = [critic] if isinstance(critic, Critic) else list(critic)
     env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": seed, "objects": objects})
     obs = env.last
     assert obs is not None
-    with torch.no_grad():
-        q_all = critic.q_all(torch.as_tensor(obs.obs, dtype=torch.float32)).numpy()
+    q_alls = []
+    for c in critics:
+        state = obs.obs
+        if c.feature_set is not None and state.shape[1] != len(feature_names(c.feature_set)) + 1:
+            state = state_from_boxes(obs.boxes, TABLE_TOP_Z, c.feature_set)
+        with torch.no_grad():
+            q_alls.append(c.q_all(torch.as_tensor(state, dtype=torch.float32)).numpy())
     # Every valid object is a candidate in both modes: in physical mode an object the skill
     # cannot grasp fails at once, and its true cost is the env's failure penalty.
     feasible = feasible_slots(obs)
@@ -59,14 +73,17 @@ def validate_scene(
         out = env.remove_slot(slot)
         rewards.append(out.reward - (0.0 if out.success else env.failure_penalty))
         env.restore(snap)
-    q = [float(q_all[s]) for s in slots]
-    rho = _spearman(q, rewards)
-    rho_ties = _spearman(q, list(np.round(np.asarray(rewards) / TIE_RESOLUTION) * TIE_RESOLUTION))
-    best = int(np.argmax(q)) if q else -1
+    tied = list(np.round(np.asarray(rewards) / TIE_RESOLUTION) * TIE_RESOLUTION)
     third = sorted(rewards, reverse=True)[min(2, len(rewards) - 1)] if rewards else math.nan
-    hit = bool(best >= 0 and rewards[best] >= third)
-    return SceneValidation(scenario, seed, slots, q, rewards, rho, hit,
-                           {"spearman_ties": rho_ties, "feasible": int(feasible[slots].sum()) if slots else 0})
+    n_feasible = int(feasible[slots].sum()) if slots else 0
+    out_list = []
+    for q_all in q_alls:
+        q = [float(q_all[s]) for s in slots]
+        best = int(np.argmax(q)) if q else -1
+        hit = bool(best >= 0 and rewards[best] >= third)
+        out_list.append(SceneValidation(scenario, seed, slots, q, list(rewards), _spearman(q, rewards), hit,
+                                        {"spearman_ties": _spearman(q, tied), "feasible": n_feasible}))
+    return out_list[0] if isinstance(critic, Critic) else out_list
 
 
 def _spearman(a: list[float], b: list[float]) -> float:

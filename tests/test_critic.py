@@ -140,3 +140,26 @@ def test_weights_errors_name_file_and_mismatch(tmp_path: Path, critic: Critic) -
     torch.save(blob, tmp_path / "bad.pt")
     with pytest.raises(UsageError, match="tensors do not match the metadata"):
         load_critic(tmp_path / "bad.pt")
+
+
+def test_critic_eval_judges_several_critics_on_one_set_of_true_costs(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Two critics of different feature sets in one run: the true costs are measured once and
+    each critic's file equals what a run of that critic alone writes."""
+    import json
+
+    from twin.cli import main
+
+    both = "policies/weights/critic_delete.pt,policies/weights/critic_delete_extended.pt"
+    common = ["critic-eval", "--scenarios", "pyramid", "--seeds", "500", "--json"]
+    assert main([*common, "--weights", both, "--out", str(tmp_path / "both")]) == 0
+    for name in ("critic_delete", "critic_delete_extended"):
+        assert main([*common, "--weights", f"policies/weights/{name}.pt", "--out", str(tmp_path / name)]) == 0
+        alone = json.loads((tmp_path / name / f"{name}_delete.json").read_text())
+        joint = json.loads((tmp_path / "both" / f"{name}_delete.json").read_text())
+        assert joint["scenes"] == alone["scenes"] and joint["results"] == alone["results"]
+    a, b = (json.loads((tmp_path / "both" / f"{n}_delete.json").read_text())["scenes"][0]
+            for n in ("critic_delete", "critic_delete_extended"))
+    assert a["reward"] == b["reward"] and a["q"] != b["q"]  # one truth, two critics
+    capsys.readouterr()
+    assert main([*common, "--weights", "policies/weights/critic_delete.pt,policies/weights/nope.pt"]) == 2
+    assert "nope.pt" in capsys.readouterr().err

@@ -10,7 +10,9 @@ from typing import Any
 def add_args(p: argparse.ArgumentParser) -> None:
     """Validate a critic against true removal costs on held-out scenes."""
     p.add_argument("--mode", choices=("delete", "physical"), default="delete", help="how the true cost is measured")
-    p.add_argument("--weights", default=None, help="critic file (default: the shipped critic of --mode)")
+    p.add_argument("--weights", default=None,
+                   help="critic file, or several comma-separated (judged on the same true costs, measured once); "
+                        "default: the shipped critic of --mode")
     from twin import args as types
     from twin.sim.scenarios import SCENARIOS
 
@@ -66,46 +68,54 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     seeds = parse_seeds(args.seeds)
     if not seeds:
         raise UsageError("give at least one seed")
-    path = args.weights or str(shipped_weights(args.mode))
-    critic, meta = load_critic(path)
-    if critic.feature_set is None:
-        raise UsageError(f"critic {path} reads columns of no known feature set: {list(meta.feature_names)[:4]}…")
-    env = RemovalEnv(mode=args.mode, features=critic.feature_set)  # the columns this critic reads
-    scenes = [
-        validate_scene(critic, env, s, k)
+    paths = [w for w in args.weights.split(",") if w] if args.weights else [str(shipped_weights(args.mode))]
+    if len(set(Path(w).stem for w in paths)) < len(paths):
+        raise UsageError(f"--weights names two critics of one file name: {', '.join(paths)}")
+    loaded = [load_critic(w) for w in paths]  # every file checked before any scene is measured
+    for w, (critic, meta) in zip(paths, loaded, strict=True):
+        if critic.feature_set is None:
+            raise UsageError(f"critic {w} reads columns of no known feature set: {list(meta.feature_names)[:4]}…")
+    critics = [c for c, _ in loaded]
+    env = RemovalEnv(mode=args.mode, features=str(critics[0].feature_set))  # others rebuild their columns
+    per_scene = [
+        validate_scene(critics, env, s, k)
         for s, k in tqdm([(s, k) for s in scenarios for k in seeds], desc="critic-eval", disable=args.json)
     ]
-    rows = summarise(scenes)
-    if not args.json:
-        print(f"critic {path} (trained in {meta.removal_mode} mode) judged on {args.mode} removals")
-        print("| scenario | scenes | objects | Spearman (mean / min) | best in true top 3 |")
-        print("|---|---|---|---|---|")
-        for r in rows:
-            print(
-                f"| {r['scenario']} | {r['scenes']} | {r['objects_scored']} | {r['spearman_mean']:.2f} / "
-                f"{r['spearman_min']:.2f} | {r['best_in_top3']:.0%} |"
-            )
-    result = {
-        "weights": path,
-        "features": critic.feature_set,
-        "trained_mode": meta.removal_mode,
-        "trained_steps": meta.steps,
-        "judged_mode": args.mode,
-        "seeds": args.seeds,
-        "results": rows,
-        "scenes": [s.__dict__ for s in scenes],
-    }
+    results = []
+    for i, (path, (critic, meta)) in enumerate(zip(paths, loaded, strict=True)):
+        scenes = [v[i] for v in per_scene]  # type: ignore[index]
+        rows = summarise(scenes)
+        if not args.json:
+            print(f"critic {path} (trained in {meta.removal_mode} mode) judged on {args.mode} removals")
+            print("| scenario | scenes | objects | Spearman (mean / min) | best in true top 3 |")
+            print("|---|---|---|---|---|")
+            for r in rows:
+                print(
+                    f"| {r['scenario']} | {r['scenes']} | {r['objects_scored']} | {r['spearman_mean']:.2f} / "
+                    f"{r['spearman_min']:.2f} | {r['best_in_top3']:.0%} |"
+                )
+        results.append({
+            "weights": path,
+            "features": critic.feature_set,
+            "trained_mode": meta.removal_mode,
+            "trained_steps": meta.steps,
+            "judged_mode": args.mode,
+            "seeds": args.seeds,
+            "results": rows,
+            "scenes": [s.__dict__ for s in scenes],
+        })
     if out_dir is not None:
         from twin.io import atomic_path, write_json
 
         out_dir.mkdir(parents=True, exist_ok=True)
-        stem = out_dir / f"{Path(path).stem}_{args.mode}"
-        write_json(stem.with_suffix(".json"), result)
-        with atomic_path(stem.with_suffix(".md")) as tmp:
-            tmp.write_text(markdown([result]))
-        if not args.json:
-            print(f"written: {stem}.json, {stem}.md")
-    return result
+        for result in results:
+            stem = out_dir / f"{Path(result['weights']).stem}_{args.mode}"
+            write_json(stem.with_suffix(".json"), result)
+            with atomic_path(stem.with_suffix(".md")) as tmp:
+                tmp.write_text(markdown([result]))
+            if not args.json:
+                print(f"written: {stem}.json, {stem}.md")
+    return results[0] if len(results) == 1 else {"critics": results}
 
 
 def _rho(v: float) -> str:
