@@ -262,3 +262,30 @@ def test_degenerate_frames_give_empty_results():
         PerceptionParams(table="guess")
     with pytest.raises(UsageError, match="stride"):
         PerceptionParams(stride=0)
+
+
+def test_batched_planes_equal_one_fit_per_surface():
+    """`planes_of` (bincount moments, one batched eigh) gives each label the centroid and normal
+    `plane_of` fits to that label's points alone; unlabelled points (-1) are ignored."""
+    from twin.perception.footprint import plane_of, planes_of
+
+    rng = np.random.default_rng(3)
+    pts, labels = [], []
+    for k in range(6):
+        c = rng.uniform(0.3, 1.0, 3)
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        a = np.cross(n, [1.0, 0.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(n, a)
+        m = 50 + 40 * k
+        pts.append(c + rng.uniform(-0.03, 0.03, (m, 1)) * a + rng.uniform(-0.02, 0.02, (m, 1)) * b
+                   + rng.normal(0, 2e-4, (m, 1)) * n)
+        labels.append(np.full(m, k))
+    p, lab = np.vstack(pts), np.concatenate(labels)
+    lab[::11] = -1
+    up = np.array([0.0, 0.0, 1.0])
+    for k, (c, n) in enumerate(planes_of(p, lab, 6, up)):
+        c1, n1 = plane_of(p[lab == k], up)
+        assert np.allclose(c, c1, atol=1e-12) and np.allclose(n, n1, atol=1e-9)
+        assert n @ up > 0

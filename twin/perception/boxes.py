@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from twin.geometry.box import Box
-from twin.perception.footprint import Rect, fit_rect, grow_hidden, plane_of
+from twin.perception.footprint import Rect, fit_rect, grow_hidden, planes_of
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -95,7 +95,7 @@ def fit_boxes(points: FloatArray, scene_points: FloatArray, rays: FloatArray, or
     starts = np.searchsorted(flat[order], np.arange(n_surf + 1))
     members = [order[starts[k]:starts[k + 1]] for k in range(n_surf)]
     pts, hflat = points.reshape(-1, 3), height.ravel()
-    planes = [plane_of(pts[m], n_t) for m in members]
+    planes = planes_of(pts, flat, n_surf, n_t) if n_surf else []
     cap = np.array([n @ n_t >= np.cos(np.deg2rad(params.cap_tilt_deg)) for _, n in planes], bool)
     side_of: dict[int, tuple[int, float]] = {}
     for s, c in _adjacent_pairs(labels) if n_surf else []:

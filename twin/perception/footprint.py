@@ -83,6 +83,26 @@ def plane_of(p: FloatArray, up: FloatArray) -> tuple[FloatArray, FloatArray]:
     return c, (n if n @ up > 0 else -n)
 
 
+def planes_of(points: FloatArray, labels: NDArray[np.integer], n_labels: int,
+              up: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
+    """`plane_of` for every label ``0 … n_labels − 1`` of ``points`` (N, 3) at once: per-label
+    sums of the coordinates and of their products (``np.bincount``) give each centroid ``μ``
+    and covariance ``Σ = E[xxᵀ] − μμᵀ``; one batched ``eigh`` gives the normals (smallest
+    eigenvector, towards ``up``). Labels < 0 are ignored; every label needs ≥ 3 points."""
+    keep = labels >= 0
+    lab, p = labels[keep], points[keep].astype(float)
+    n = np.bincount(lab, minlength=n_labels).astype(float)[:, None]
+    mu = np.stack([np.bincount(lab, p[:, i], n_labels) for i in range(3)], 1) / n
+    second = np.empty((n_labels, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            second[:, i, j] = second[:, j, i] = np.bincount(lab, p[:, i] * p[:, j], n_labels) / n[:, 0]
+    cov = second - mu[:, :, None] * mu[:, None, :]
+    normals = np.linalg.eigh(cov)[1][:, :, 0]
+    normals *= np.where(normals @ up > 0, 1.0, -1.0)[:, None]
+    return list(zip(mu, normals, strict=True))
+
+
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """3-vector cross product (np.cross has a large per-call overhead)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
