@@ -37,6 +37,9 @@ from twin.rl.features import build_state
 from twin.sim.scenarios import make_scenario
 
 STAGES = ("render", "cloud", "normals", "segment", "boxes", "features", "total")
+# CPU time of this process per frame (all its threads): on a machine whose other cores are busy
+# it still tells the work a frame costs, where the wall times above measure the queue as well.
+CPU = ("cpu_total", "cpu_perception")
 
 
 def params_for(pipeline: str, noise: bool, stride: int) -> PerceptionParams:
@@ -53,18 +56,18 @@ def bench_one(name: str, seed: int, noise: bool, repeats: int, stride: int,
     params = params_for(pipeline, noise, stride)
     depth_noise = DepthNoise() if noise else None
     rng = np.random.default_rng(seed)
-    times: dict[str, list[float]] = {s: [] for s in STAGES}
+    times: dict[str, list[float]] = {s: [] for s in (*STAGES, *CPU)}
     result = None
     for _ in range(repeats + 1):  # the first run warms up caches and the GL context
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         frame = render(renderer, scene.data, noise=depth_noise, rng=rng)
-        t1 = time.perf_counter()
+        c1, t1 = time.process_time(), time.perf_counter()
         result = perceive(frame.depth, frame.camera, params)
         t2 = time.perf_counter()
         build_state(result.boxes, params.table_z)
-        t3 = time.perf_counter()
+        c3, t3 = time.process_time(), time.perf_counter()
         for k, v in {"render": t1 - t0, **result.timings, "features": t3 - t2,
-                     "total": t3 - t0}.items():
+                     "total": t3 - t0, "cpu_total": c3 - c0, "cpu_perception": c3 - c1}.items():
             times[k].append(v)
     truth_frame = render(renderer, scene.data, rgb=True, segmentation=True)
     renderer.close()
@@ -115,9 +118,12 @@ def main() -> None:
         for z in noises:
             tot = [t for r in rows if r["pipeline"] == pl and r["noise"] == z
                    for t in r["totals_ms"]]
+            cpu = {k: [r["stages"][k]["median_ms"] for r in rows if r["pipeline"] == pl and r["noise"] == z]
+                   for k in CPU}
             summary.append({"pipeline": pl, "noise": z, "frames": len(tot),
                             "total_median_ms": float(np.median(tot)),
-                            "total_p95_ms": float(np.percentile(tot, 95))})
+                            "total_p95_ms": float(np.percentile(tot, 95)),
+                            **{f"{k}_median_ms": float(np.median(v)) for k, v in cpu.items()}})
     if args.json:
         print(json.dumps({"rows": rows, "summary": summary}, indent=2))
         return
@@ -135,7 +141,8 @@ def main() -> None:
     for s_ in summary:
         print(f"{s_['pipeline']:8s} noise {'on ' if s_['noise'] else 'off'}: total median "
               f"{s_['total_median_ms']:.1f} ms, p95 {s_['total_p95_ms']:.1f} ms "
-              f"over {s_['frames']} frames")
+              f"over {s_['frames']} frames; CPU per frame {s_['cpu_total_median_ms']:.1f} ms "
+              f"(perception alone {s_['cpu_perception_median_ms']:.1f} ms)")
 
 
 if __name__ == "__main__":
