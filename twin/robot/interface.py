@@ -111,20 +111,25 @@ def _six_finite(value: object, need: str) -> FloatArray:
     return arr
 
 
+def _finite_number(value: object) -> bool:
+    """A real, finite number (a bool is a caller's mistake, not 0 or 1)."""
+    return (isinstance(value, int | float | np.floating) and not isinstance(value, bool)
+            and bool(np.isfinite(value)))
+
+
 def check_speed(speed: float, accel: float, joint_space: bool) -> None:
     """Speed and acceleration in (0, max] — the joint maxima (rad/s, rad/s²) for a joint move, the
     tool maxima (m/s, m/s²) for a line — or `MotionRejected`."""
     vmax, amax, unit = ((MAX_JOINT_SPEED, MAX_JOINT_ACCEL, "rad") if joint_space
                         else (MAX_TOOL_SPEED, MAX_TOOL_ACCEL, "m"))
     for name, value, cap, per in (("speed", speed, vmax, "/s"), ("acceleration", accel, amax, "/s²")):
-        ok = isinstance(value, int | float | np.floating) and not isinstance(value, bool)
-        if not (ok and np.isfinite(value) and 0 < value <= cap):
+        if not (_finite_number(value) and 0 < value <= cap):
             raise MotionRejected(f"{name} {value!r} {unit}{per} outside (0, {cap}]")
 
 
 def check_contact_force(force: float) -> None:
     """The guarded move's threshold must be a positive, finite force (N)."""
-    if not (isinstance(force, int | float | np.floating) and np.isfinite(force) and force > 0):
+    if not (_finite_number(force) and force > 0):
         raise MotionRejected(f"contact force threshold must be a positive number of newtons, got {force!r}")
 
 
@@ -260,8 +265,7 @@ class Gripper(Protocol):
 def check_timeout(timeout_s: float) -> float:
     """A gripper wait bound: a finite number of seconds ≥ 0 (0: do not wait, report the status
     now — what the Modbus server asks of its backend), or `MotionRejected`."""
-    ok = isinstance(timeout_s, int | float | np.floating) and not isinstance(timeout_s, bool)
-    if not (ok and np.isfinite(timeout_s) and timeout_s >= 0):
+    if not (_finite_number(timeout_s) and timeout_s >= 0):
         raise MotionRejected(f"timeout_s must be a finite number of seconds >= 0, got {timeout_s!r}")
     return float(timeout_s)
 
