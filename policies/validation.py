@@ -9,7 +9,8 @@ third-best true reward). Per scenario: the means over scenes.
 
 Many removals cost almost nothing (D of a few 0.1 mm from settling), and ranking that noise is
 meaningless, so a second Spearman treats true rewards within ``TIE_RESOLUTION`` (0.001, i.e.
-1 cm of D) as ties.
+1 cm of D) as ties. A third, ``spearman_feasible``, ranks only the objects the removal skill
+finds graspable — what the planner chooses among in physical episodes.
 """
 
 from __future__ import annotations
@@ -81,8 +82,11 @@ def validate_scene(
         q = [float(q_all[s]) for s in slots]
         best = int(np.argmax(q)) if q else -1
         hit = bool(best >= 0 and rewards[best] >= third)
+        can = [i for i, sl in enumerate(slots) if feasible[sl]]  # what the planner chooses among
+        rho_feasible = _spearman([q[i] for i in can], [rewards[i] for i in can])
         out_list.append(SceneValidation(scenario, seed, slots, q, list(rewards), _spearman(q, rewards), hit,
-                                        {"spearman_ties": _spearman(q, tied), "feasible": n_feasible}))
+                                        {"spearman_ties": _spearman(q, tied), "feasible": n_feasible,
+                                         "spearman_feasible": rho_feasible}))
     return out_list[0] if isinstance(critic, Critic) else out_list
 
 
@@ -98,6 +102,8 @@ def summarise(scenes: list[SceneValidation]) -> list[dict[str, Any]]:
         vs = [v for v in scenes if v.scenario == s]
         rhos = [v.spearman for v in vs if math.isfinite(v.spearman)]
         ties = [v.extra["spearman_ties"] for v in vs if math.isfinite(v.extra["spearman_ties"])]
+        feas = [v.extra.get("spearman_feasible", math.nan) for v in vs]
+        feas = [r for r in feas if math.isfinite(r)]
         rows.append(
             {
                 "scenario": s,
@@ -105,7 +111,8 @@ def summarise(scenes: list[SceneValidation]) -> list[dict[str, Any]]:
                 "objects_scored": sum(len(v.slots) for v in vs),
                 "spearman_mean": float(np.mean(rhos)) if rhos else math.nan,
                 "spearman_min": float(np.min(rhos)) if rhos else math.nan,
-            "spearman_ties_mean": float(np.mean(ties)) if ties else math.nan,
+                "spearman_ties_mean": float(np.mean(ties)) if ties else math.nan,
+                "spearman_feasible_mean": float(np.mean(feas)) if feas else math.nan,
                 "best_in_top3": float(np.mean([v.best_in_top3 for v in vs])) if vs else math.nan,
                 "seeds": [v.seed for v in vs],
             }
