@@ -143,7 +143,7 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str | None, box:
         scene.delete(n)  # out of the cell (the bin never overflows); wakes the pile
     settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
     total, moved, far = measure(scene, before, moved_threshold)
-    label = name if name is not None else (removed[0] if removed else box.name)
+    label = removed[0] if removed else (name if name is not None else box.name)  # what was taken
     outcome = RemovalOutcome(label, "physical", res.success, "success" if res.success else res.reason, total,
                              len(moved), moved, settled, scene.time - t_sim, time.perf_counter() - t_wall,
                              res.message, moved_far=far)
