@@ -152,8 +152,13 @@ def load_critic(
     return critic.to(device).eval(), meta
 
 
+# The default critic of each removal mode, chosen by held-out validation (`clutternav critic-eval`,
+# results/critic/) and the evaluation headline (README, "Removability critic").
+DEFAULT_CRITICS = {"delete": "critic_delete_extended.pt", "physical": "critic_physical.pt"}
+
+
 def shipped_weights(mode: str) -> Path:
-    """Path of the shipped critic for a removal mode (``delete`` or ``physical``)."""
-    if mode not in ("delete", "physical"):
+    """Path of the default shipped critic for a removal mode (``delete`` or ``physical``)."""
+    if mode not in DEFAULT_CRITICS:
         raise UsageError(f"removal mode must be 'delete' or 'physical', got {mode!r}")
-    return SHIPPED_DIR / f"critic_{mode}.pt"
+    return SHIPPED_DIR / DEFAULT_CRITICS[mode]

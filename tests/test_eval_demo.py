@@ -21,9 +21,9 @@ def critic():
 def test_policies_differ_where_the_pile_makes_them_differ():
     """Pyramid, any object may be deleted (the paper's setting), seeds 1000-1002 — a pile where
     the choice matters (in a stack only the top can go, so every policy is the same there). With
-    the shipped critic and SAC+HER weights, every informed policy reaches the target in far fewer
-    removals than random choices (57 here); ClutterNav also beats its own critic used alone
-    (conservative, 57), so its influence term does work. An untrained critic, a planner that
+    the default critic (extended features) and the SAC+HER weights, every informed policy reaches
+    the target in far fewer removals than random choices (57 here); ClutterNav (18) also beats its
+    own critic used alone (conservative, 68), so its influence term does work. An untrained critic, a planner that
     ignores the target, or a policy that chooses at random would fail these."""
     from policies.evaluation import EvalConfig, run_all
 
@@ -62,7 +62,7 @@ def test_eval_writes_all_outputs(tmp_path, capsys):
         assert (out / f).stat().st_size > 0
     md = (out / "results.md").read_text()
     assert "paper" in md
-    assert "Weights: critic `critic_delete.pt` (trained on delete removals" in md  # which critic made the numbers
+    assert "Weights: critic `critic_delete_extended.pt` (trained on delete removals" in md  # which critic made them
     # the same command again resumes from the trial log (nothing left to run) ...
     assert main(args) == 0
     assert json.loads(capsys.readouterr().out)["resumed"] == 4

@@ -39,7 +39,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     layout(args.scenario, args.seed, args.objects, args.target, **opts)  # bad count, target, YCB folder: now
     critic, _ = load_critic(args.weights or shipped_weights(args.mode))
     env = RemovalEnv(mode="delete", source=args.source,  # scoring moves nothing: no robot needed
-                     scenario_options={k: v for k, v in opts.items() if v is not None})
+                     scenario_options={k: v for k, v in opts.items() if v is not None},
+                     features=critic.feature_set or "paper")  # the columns this critic reads
     env.reset(
         seed=args.seed,
         options={"scenario": args.scenario, "scenario_seed": args.seed, "objects": args.objects, "target": args.target},
