@@ -154,7 +154,7 @@ def load_critic(
 
 # The default critic of each removal mode, chosen by held-out validation (`clutternav critic-eval`,
 # results/critic/) and the evaluation headline (README, "Removability critic").
-DEFAULT_CRITICS = {"delete": "critic_delete_extended.pt", "physical": "critic_physical.pt"}
+DEFAULT_CRITICS = {"delete": "critic_delete_extended.pt", "physical": "critic_physical_20k.pt"}
 
 
 def shipped_weights(mode: str) -> Path:
