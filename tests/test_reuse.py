@@ -32,6 +32,8 @@ def test_critic_free_trials_are_carried_over_and_the_rest_is_run(earlier, tmp_pa
     capsys.readouterr()
     out = tmp_path / "now"
     assert main([*BASE, "--reuse", str(earlier), "--out", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["reused"], summary["resumed"]) == (4, 0)  # random and geometric, 2 trials each
     old, new = _records(earlier), _records(out)
     assert set(new) == set(old)
     for key, rec in new.items():

@@ -129,6 +129,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     reused = _reused(check_dir(args.reuse, "--reuse"), cfg, backend) if args.reuse else {}
     done = prepare(out, cfg, args.overwrite)  # refuses a folder holding another configuration
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    resumed = len(done)
     with TrialLog(out) as log:
         for key, rec in reused.items():
             if key not in done:
@@ -138,7 +139,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                           on_record=log.append)
     rows = aggregate(records, cfg)
     files = _write_results(out, records, rows, cfg, command)
-    return _summary(records, rows, files, args.json, resumed=len(done))
+    return _summary(records, rows, files, args.json, resumed=resumed, reused=len(done) - resumed)
 
 
 def _reused(source: Path, cfg: Any, backend: Any) -> dict[Any, dict[str, Any]]:
@@ -208,7 +209,7 @@ def _report(folder: Path, as_json: bool) -> dict[str, Any]:
 
 
 def _summary(records: list[dict[str, Any]], rows: list[dict[str, Any]], files: dict[str, str], as_json: bool,
-             resumed: int) -> dict[str, Any]:
+             resumed: int, reused: int = 0) -> dict[str, Any]:
     failed = sum(1 for r in records if r.get("error"))
     keys = ("scenario", "policy", "trials", "removals_mean", "removals_std", "disturbance_mean_m",
             "disturbance_std_m", "success_rate")
@@ -216,6 +217,7 @@ def _summary(records: list[dict[str, Any]], rows: list[dict[str, Any]], files: d
     if not as_json:
         print(Path(files["md"]).read_text())
         print(f"{failed} of {len(records)} trials crashed" if failed else f"all {len(records)} trials ran"
-              + (f" ({resumed} from an earlier, interrupted run)" if resumed else ""))
+              + (f" ({resumed} from an earlier, interrupted run)" if resumed else "")
+              + (f" ({reused} reused, --reuse)" if reused else ""))
         print("written: " + ", ".join(files.values()))
-    return {"results": summary, "crashed": failed, "resumed": resumed, "files": files}
+    return {"results": summary, "crashed": failed, "resumed": resumed, "reused": reused, "files": files}
