@@ -43,14 +43,12 @@ def as_episode_policy(base: SlotPolicy, n_max: int, feature_set: str | None = No
                       ) -> Policy:
     """``base`` on the slot view of an observation; ``feature_set``: the columns a critic reads —
     rebuilt from the observed boxes when the observation carries another set."""
-    from twin.rl.features import feature_names, state_from_boxes
+    from twin.rl.features import state_for
     from twin.sim.physics import TABLE_TOP_Z
 
     def call(obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
         target = obs.target_slot if obs.target_slot is not None else int(np.flatnonzero(obs.valid)[0])
-        state = obs.obs
-        if feature_set is not None and state.shape[1] != len(feature_names(feature_set)) + 1:
-            state = state_from_boxes(obs.boxes, TABLE_TOP_Z, feature_set)
+        state = state_for(obs.obs, obs.boxes, TABLE_TOP_Z, feature_set)
         return int(base(state, target, SlotBoxes.from_boxes(obs.boxes, n_max), feasible, rng))
 
     return call

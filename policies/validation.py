@@ -43,25 +43,21 @@ class SceneValidation:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def validate_scene(
-    critic: Critic | Sequence[Critic], env: RemovalEnv, scenario: str, seed: int, objects: int | None = None
-) -> SceneValidation | list[SceneValidation]:
-    """Validate one critic (returns one `SceneValidation`) or several (a list, one per critic,
-    in order) on one scene: the true costs are measured once and every critic is judged on
-    them. A critic reading another feature set than ``env`` gets its columns rebuilt from the
-    observed boxes (`twin.rl.features.state_from_boxes`)."""
-    from twin.rl.features import feature_names, state_from_boxes
+def validate_critics(
+    critics: Sequence[Critic], env: RemovalEnv, scenario: str, seed: int, objects: int | None = None
+) -> list[SceneValidation]:
+    """Several critics on one scene, one `SceneValidation` each, in order: the true costs are
+    measured once and every critic is judged on them. A critic reading another feature set than
+    ``env`` gets its columns rebuilt from the observed boxes (`twin.rl.features.state_for`)."""
+    from twin.rl.features import state_for
     from twin.sim.physics import TABLE_TOP_Z
 
-    critics = [critic] if isinstance(critic, Critic) else list(critic)
     env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": seed, "objects": objects})
     obs = env.last
     assert obs is not None
     q_alls = []
     for c in critics:
-        state = obs.obs
-        if c.feature_set is not None and state.shape[1] != len(feature_names(c.feature_set)) + 1:
-            state = state_from_boxes(obs.boxes, TABLE_TOP_Z, c.feature_set)
+        state = state_for(obs.obs, obs.boxes, TABLE_TOP_Z, c.feature_set)
         with torch.no_grad():
             q_alls.append(c.q_all(torch.as_tensor(state, dtype=torch.float32)).numpy())
     # Every valid object is a candidate in both modes: in physical mode an object the skill
@@ -76,18 +72,18 @@ def validate_scene(
         env.restore(snap)
     tied = list(np.round(np.asarray(rewards) / TIE_RESOLUTION) * TIE_RESOLUTION)
     third = sorted(rewards, reverse=True)[min(2, len(rewards) - 1)] if rewards else math.nan
-    n_feasible = int(feasible[slots].sum()) if slots else 0
-    out_list = []
+    can = [i for i, sl in enumerate(slots) if feasible[sl]]  # what the planner chooses among
+    extra = {"feasible": len(can)}
+    results = []
     for q_all in q_alls:
         q = [float(q_all[s]) for s in slots]
         best = int(np.argmax(q)) if q else -1
         hit = bool(best >= 0 and rewards[best] >= third)
-        can = [i for i, sl in enumerate(slots) if feasible[sl]]  # what the planner chooses among
-        rho_feasible = _spearman([q[i] for i in can], [rewards[i] for i in can])
-        out_list.append(SceneValidation(scenario, seed, slots, q, list(rewards), _spearman(q, rewards), hit,
-                                        {"spearman_ties": _spearman(q, tied), "feasible": n_feasible,
-                                         "spearman_feasible": rho_feasible}))
-    return out_list[0] if isinstance(critic, Critic) else out_list
+        results.append(SceneValidation(scenario, seed, slots, q, list(rewards), _spearman(q, rewards), hit,
+                                       {"spearman_ties": _spearman(q, tied), **extra,
+                                        "spearman_feasible": _spearman([q[i] for i in can],
+                                                                       [rewards[i] for i in can])}))
+    return results
 
 
 def _spearman(a: list[float], b: list[float]) -> float:

@@ -49,7 +49,7 @@ def parse_seeds(text: str) -> list[int]:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from tqdm import tqdm
 
-    from policies.validation import summarise, validate_scene
+    from policies.validation import summarise, validate_critics
     from policies.weights import load_critic, shipped_weights
     from twin.errors import UsageError
     from twin.io import check_dir, check_out_dir
@@ -78,12 +78,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     critics = [c for c, _ in loaded]
     env = RemovalEnv(mode=args.mode, features=str(critics[0].feature_set))  # others rebuild their columns
     per_scene = [
-        validate_scene(critics, env, s, k)
+        validate_critics(critics, env, s, k)
         for s, k in tqdm([(s, k) for s in scenarios for k in seeds], desc="critic-eval", disable=args.json)
     ]
     results = []
     for i, (path, (critic, meta)) in enumerate(zip(paths, loaded, strict=True)):
-        scenes = [v[i] for v in per_scene]  # type: ignore[index]
+        scenes = [v[i] for v in per_scene]
         rows = summarise(scenes)
         if not args.json:
             print(f"critic {path} (trained in {meta.removal_mode} mode) judged on {args.mode} removals")

@@ -161,3 +161,13 @@ def state_from_boxes(boxes: Sequence[Box | None], table_z: float, feature_set: s
     slots = [i for i, b in enumerate(boxes) if b is not None]
     feats, mask = build_state([boxes[i] for i in slots], table_z, slots, len(boxes), feature_set)  # type: ignore[misc]
     return observation(feats, mask)
+
+
+def state_for(state: NDArray[np.floating], boxes: Sequence[Box | None], table_z: float,
+              feature_set: str | None) -> NDArray[np.floating]:
+    """``state`` when it holds the columns of ``feature_set`` (or the set is unknown), else the
+    same slots' observation rebuilt in that set from ``boxes`` (`state_from_boxes`): what a critic
+    of another feature set than the observation's reads."""
+    if feature_set is None or state.shape[1] == len(feature_names(feature_set)) + 1:
+        return state
+    return state_from_boxes(boxes, table_z, feature_set)

@@ -95,6 +95,13 @@ def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle
                           scene.time - t_sim, time.perf_counter() - t_wall, moved_far=far)
 
 
+def check_unnamed(name: str | None, box: Box | None, score_landed: bool) -> None:
+    """A physical removal without the true object's name needs the perceived ``box`` and
+    ``score_landed`` (the twin then scores what lands in the bin), or `UsageError`."""
+    if name is None and (box is None or not score_landed):
+        raise UsageError("a removal without the true object's name needs the perceived box and score_landed")
+
+
 def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str | None, box: Box | None = None,
                     others: list[Box] | None = None, params: SkillParams | None = None,
                     moved_threshold: float = 0.01, settle_s: float = 3.0, cloud: Any = None,
@@ -113,8 +120,7 @@ def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str | None, box:
     the detection was linked to for scoring (left out of the disturbance, as always), or None
     when it matched none (a ghost, two boxes seen as one): such a detection is attempted like any
     other and every object counts towards the disturbance."""
-    if name is None and (box is None or not score_landed):
-        raise UsageError("a removal without the true object's name needs the perceived box and score_landed")
+    check_unnamed(name, box, score_landed)
     if name is not None:
         scene.check_object(name)
     t_wall, t_sim = time.perf_counter(), scene.time

@@ -17,7 +17,7 @@ from twin.sim.scenarios import Scenario, make_scenario
 from twin.sim.scene import Scene
 from twin.skill.grasp import top_z
 from twin.skill.predict import PredictParams, TwinPredictor
-from twin.skill.removal import MODES, RemovalOutcome, remove_delete, remove_physical
+from twin.skill.removal import MODES, RemovalOutcome, check_unnamed, remove_delete, remove_physical
 from twin.skill.skill import Reobserve, SkillParams, SkillResult
 
 
@@ -83,8 +83,9 @@ class Rig:
         bin, ``name`` (the linked true object, for scoring) may then be None (`remove_physical`)."""
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
-        if name is None and (mode == "delete" or box is None or not score_landed):
-            raise UsageError("removing an unnamed object needs mode 'physical', its perceived box and score_landed")
+        if name is None and mode == "delete":
+            raise UsageError("a deletion needs the true object's name")
+        check_unnamed(name, box, score_landed)
         if name is None and predict is not None and predict.mode == "snapshot":
             raise UsageError("snapshot prediction replays the removal on the twin's true state, which needs the "
                              "true object; without it (perception) use the shadow mode")
