@@ -50,6 +50,9 @@ CASES: list[tuple[list[str], str]] = [
     ([*_T, "--scenarios", ",,"], "--scenarios"),
     ([*_E, "--scenarios", ",,"], "--scenarios"),
     ([*_E, "--policies", ",,"], "--policies"),
+    (["critic-eval", "--weights", ""], "--weights"),
+    (["critic-eval", "--weights", "a.pt,,b.pt"], "--weights"),
+    ([*_E, "--reuse", ""], "--reuse"),
     # seed lists and ranges
     (["critic-eval", "--seeds=-5-3"], "--seeds"),
     (["critic-eval", "--seeds", "0-1000000000"], "--seeds"),

@@ -10,7 +10,7 @@ from typing import Any
 def add_args(p: argparse.ArgumentParser) -> None:
     """Validate a critic against true removal costs on held-out scenes."""
     p.add_argument("--mode", choices=("delete", "physical"), default="delete", help="how the true cost is measured")
-    p.add_argument("--weights", default=None,
+    p.add_argument("--weights", type=_weights_list, default=None,
                    help="critic file, or several comma-separated (judged on the same true costs, measured once); "
                         "default: the shipped critic of --mode")
     from twin import args as types
@@ -24,6 +24,14 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--table", default=None, metavar="DIR",
                    help="only print the README table of every validation file in DIR")
     p.add_argument("--json", action="store_true")
+
+
+def _weights_list(text: str) -> list[str]:
+    """``--weights FILE[,FILE...]`` checked while parsing: no empty entry."""
+    items = [w.strip() for w in text.split(",")]
+    if not all(items):
+        raise argparse.ArgumentTypeError(f"{text!r}: give FILE or FILE,FILE,... without empty entries")
+    return items
 
 
 def _seed_text(text: str) -> str:
@@ -68,7 +76,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     seeds = parse_seeds(args.seeds)
     if not seeds:
         raise UsageError("give at least one seed")
-    paths = [w for w in args.weights.split(",") if w] if args.weights else [str(shipped_weights(args.mode))]
+    paths = args.weights or [str(shipped_weights(args.mode))]
     if len(set(Path(w).stem for w in paths)) < len(paths):
         raise UsageError(f"--weights names two critics of one file name: {', '.join(paths)}")
     loaded = [load_critic(w) for w in paths]  # every file checked before any scene is measured

@@ -48,7 +48,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--address", default=None, help="HOST:PORT of a running Ray cluster's head (--backend ray)")
     p.add_argument("--out", default=None, help="output folder (config.json, trials.jsonl, results.*)")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out (else it resumes)")
-    p.add_argument("--reuse", default=None, metavar="DIR",
+    p.add_argument("--reuse", type=types.non_empty, default=None, metavar="DIR",
                    help="take the trials of policies that do not read the critic (random, geometric, sac_her, "
                         "oracle) from an earlier run under the same settings; one per policy is re-run and must match")
     p.add_argument("--report", default=None, metavar="DIR",
