@@ -108,6 +108,13 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         self.last = self.observer.observe(self.scenario.target)
         return self.last.obs.copy(), self._info()
 
+    def observe(self) -> Observation:
+        """Observe the scene again (after `restore` or any change made from outside): refreshes
+        and returns `last`."""
+        assert self.scenario is not None and self.observer is not None
+        self.last = self.observer.observe(self.scenario.target)
+        return self.last
+
     def _info(self, **extra: Any) -> dict[str, Any]:
         assert self.scenario is not None and self.last is not None
         return {

@@ -29,7 +29,8 @@ from twin.skill.grasp import GraspParams
 NEAR = 0.25  # m, horizontal radius of an object's neighbourhood
 
 
-def _near(boxes: list[Box | None], i: int) -> list[Box]:
+def neighbours(boxes: list[Box | None], i: int) -> list[Box]:
+    """The boxes within `NEAR` (horizontally) of slot ``i``'s box."""
     me = boxes[i]
     assert me is not None
     return [b for j, b in enumerate(boxes)
@@ -50,13 +51,34 @@ class Feasibility:
 
     params: GraspParams | None = None
     push: object | None = None  # twin.skill.push.PushParams; None: never push
+    ref_yaw: float = 0.0  # rad, the TCP yaw the ranking prefers (orders candidates, never changes a verdict)
     _grasp: dict[tuple, bool] = field(default_factory=dict)
     _push: dict[tuple, bool] = field(default_factory=dict)
+    _ranked: dict[tuple, list] = field(default_factory=dict)
 
     def graspable(self, obs: Observation) -> np.ndarray:
-        from twin.skill.grasp_rank import plan_grasp
+        return self._judge(obs, self._grasp, self._can_grasp)
 
-        return self._judge(obs, self._grasp, lambda me, near: plan_grasp(me, near, self.params)[0] is not None)
+    def ranked(self, me: Box, near: list[Box]) -> list:
+        """``me``'s pinch candidates ranked among ``near`` (`twin.skill.grasp_rank.rank_grasps`,
+        which reads only neighbours within its own radius), cached like the verdicts."""
+        from twin.skill.grasp_rank import rank_grasps
+
+        key = _key(me, near)
+        if key not in self._ranked:
+            self._ranked[key] = rank_grasps(me, near, self.params, self.ref_yaw)
+        return self._ranked[key]
+
+    def _can_grasp(self, me: Box, near: list[Box]) -> bool:
+        ranked = self.ranked(me, near)
+        return bool(ranked) and bool(ranked[0].feasible)
+
+    def grasp_verdict(self, me: Box, near: list[Box]) -> bool:
+        """Whether ``me`` can be grasped among its neighbours ``near`` (cached as `graspable`)."""
+        key = _key(me, near)
+        if key not in self._grasp:
+            self._grasp[key] = self._can_grasp(me, near)
+        return self._grasp[key]
 
     def pushable(self, obs: Observation) -> np.ndarray:
         from twin.skill.push import PushParams, plan_push
@@ -73,7 +95,7 @@ class Feasibility:
             me = obs.boxes[i]
             if me is None:
                 continue
-            near = _near(obs.boxes, int(i))
+            near = neighbours(obs.boxes, int(i))
             key = _key(me, near)
             if key not in cache:
                 cache[key] = bool(verdict(me, near))  # type: ignore[operator]
@@ -92,7 +114,7 @@ class FailureMemory:
     def add(self, obs: Observation, slot: int) -> None:
         me = obs.boxes[slot]
         if me is not None:
-            near = np.array([b.pos for b in _near(obs.boxes, slot)]).reshape(-1, 3)
+            near = np.array([b.pos for b in neighbours(obs.boxes, slot)]).reshape(-1, 3)
             self.entries.append((np.asarray(me.pos, float).copy(), near))
 
     def blocked(self, obs: Observation) -> np.ndarray:
@@ -104,7 +126,7 @@ class FailureMemory:
             slot = self._find(obs, centre)
             if slot is None:
                 continue  # gone (removed, or moved away: a new object as far as we know)
-            now = np.array([b.pos for b in _near(obs.boxes, slot)]).reshape(-1, 3)
+            now = np.array([b.pos for b in neighbours(obs.boxes, slot)]).reshape(-1, 3)
             if _same_set(before, now, self.moved):
                 out[slot] = True
                 keep.append((centre, before))

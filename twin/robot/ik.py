@@ -96,9 +96,20 @@ class ArmIK:
         self.min_distance, self.detection_distance = min_distance, detection_distance
         self._ignore: frozenset[str] = frozenset()
         self._present: list[str] = [o.name for o in objects]
+        self._limit_cache: dict[tuple[tuple[str, ...], frozenset[str]], list[mink.Limit]] = {}
         self._limits = self._make_limits()
 
     def _make_limits(self) -> list[mink.Limit]:
+        """The limits for the current obstacle set, built once per (present, ignored) set: the
+        collision limit holds geom pairs only, their poses are read from the IK data each tick."""
+        key = (tuple(self._present), self._ignore)
+        if key not in self._limit_cache:
+            if len(self._limit_cache) > 256:
+                self._limit_cache.clear()
+            self._limit_cache[key] = self._build_limits()
+        return self._limit_cache[key]
+
+    def _build_limits(self) -> list[mink.Limit]:
         obstacles = list(self.static_geoms)
         for name in self._present:
             if name not in self._ignore:

@@ -135,7 +135,7 @@ class SimGripper:
         else:
             v_pad = SPEED_MIN + (SPEED_MAX - SPEED_MIN) * self._cmd.speed / 255.0
             rate = v_pad * 255.0 / ((PINCH_GAP_OPEN_M - PINCH_GAP_CLOSED_M) / 2.0)
-        self._ramp += float(np.clip(self._cmd.position - self._ramp, -rate * dt, rate * dt))
+        self._ramp += min(max(self._cmd.position - self._ramp, -rate * dt), rate * dt)  # scalar clip
         ctrl = self.data.ctrl
         if self._mode == GripperMode.SCISSOR and self._phase == 3:
             ctrl[self._close] = 0.0
