@@ -20,6 +20,8 @@ slot is always valid (mask 1) and feasible.
   "covers the target" (what rests on a blocker blocks too); remove the highest feasible blocker
   (by top z) first, then the target; if neither is feasible, the highest feasible object.
 * `ClutterNavPolicy`: the planner (`policies.planner.plan`).
+* `ExposurePolicy`: the planner's exposure variant (`policies.planner.plan_exposure`): the
+  set critic's exposure head in place of the integrated gradients.
 """
 
 from __future__ import annotations
@@ -32,8 +34,16 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from policies.critic import Critic
-from policies.planner import K_SAMPLES, LAMBDA_PER_M, PlannerDecision, check_inputs, plan
+from policies.critic import QCritic
+from policies.planner import (
+    EXPOSURE_WEIGHT,
+    K_SAMPLES,
+    LAMBDA_PER_M,
+    PlannerDecision,
+    check_inputs,
+    plan,
+    plan_exposure,
+)
 from twin.errors import UsageError
 from twin.geometry.box import Box
 
@@ -92,7 +102,7 @@ class RandomPolicy:
 class ConservativePolicy:
     """argmax_i Q(s, e_i) over valid, feasible slots; ignores the target."""
 
-    def __init__(self, critic: Critic) -> None:
+    def __init__(self, critic: QCritic) -> None:
         self.critic = critic
 
     def __call__(
@@ -113,7 +123,7 @@ class ConservativePolicy:
 class ClutterNavPolicy:
     """The planner as a policy; ``last`` keeps the most recent `PlannerDecision` for logging."""
 
-    def __init__(self, critic: Critic, k: int = K_SAMPLES, lam: float = LAMBDA_PER_M) -> None:
+    def __init__(self, critic: QCritic, k: int = K_SAMPLES, lam: float = LAMBDA_PER_M) -> None:
         self.critic, self.k, self.lam = critic, k, lam
         self.last: PlannerDecision | None = None
 
@@ -126,6 +136,25 @@ class ClutterNavPolicy:
         rng: np.random.Generator,
     ) -> int:
         self.last = plan(self.critic, obs, target, boxes.pos, feasible, rng, self.k, self.lam)
+        return self.last.choice
+
+
+class ExposurePolicy:
+    """`policies.planner.plan_exposure` as a policy; ``last`` keeps the latest decision."""
+
+    def __init__(self, critic: QCritic, weight: float = EXPOSURE_WEIGHT) -> None:
+        self.critic, self.weight = critic, weight
+        self.last: PlannerDecision | None = None
+
+    def __call__(
+        self,
+        obs: NDArray[np.floating],
+        target: int,
+        boxes: SlotBoxes,
+        feasible: NDArray[np.bool_] | None,
+        rng: np.random.Generator,
+    ) -> int:
+        self.last = plan_exposure(self.critic, obs, target, boxes.pos, feasible, self.weight)
         return self.last.choice
 
 

@@ -19,7 +19,8 @@ zero. Everything is differentiable with respect to the state (the planner needs 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from typing import Any, Protocol
 
 import torch
 from torch import nn
@@ -27,6 +28,23 @@ from torch import nn
 from twin.errors import UsageError
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "elu": nn.ELU, "tanh": nn.Tanh}
+
+
+class QCritic(Protocol):
+    """What the planner, the baselines and the validation need of any critic architecture (the
+    paper's MLP here, the set critic of `policies.set_critic`): Q per slot and its directional
+    derivatives in the state rows, on the same padded observation."""
+
+    n_max: int
+    n_features: int
+    feature_set: str | None
+    arch: str
+
+    def q_all(self, state: torch.Tensor) -> torch.Tensor: ...
+    def row_gradients(self, state: torch.Tensor, target: int, rows: torch.Tensor, alphas: torch.Tensor
+                      ) -> torch.Tensor: ...
+    def parameters(self, recurse: bool = True) -> Iterator[nn.Parameter]: ...
+    def config(self) -> dict[str, Any]: ...
 
 
 class Critic(nn.Module):
@@ -38,6 +56,8 @@ class Critic(nn.Module):
         hidden: sizes of the two hidden layers (three linear layers in total).
         activation: ``"relu"``, ``"elu"`` or ``"tanh"``.
     """
+
+    arch = "mlp"
 
     def __init__(
         self,
@@ -138,6 +158,10 @@ class Critic(nn.Module):
             q = self.fc3(self.act(self.fc2(self.act(pre))))  # (R, K, 1)
             (delta,) = torch.autograd.grad(q.sum(), pre)
         return (delta * c[:, None, :]).sum(-1)
+
+    def config(self) -> dict[str, Any]:
+        """The constructor's arguments beyond the state's shape (stored with the weights)."""
+        return {"hidden": list(self.hidden), "activation": self.activation}
 
     def n_parameters(self) -> int:
         """Number of trainable parameters."""

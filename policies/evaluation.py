@@ -95,7 +95,7 @@ class EvalConfig:
     source: str = "truth"
     seed0: int = 1000
     max_steps: int = 40
-    weights: str | None = None  # critic file; None = the shipped one for ``mode``
+    weights: str | None = None  # critic file; None = the shipped one for ``mode`` (new runs record the file)
     objects: int | None = None
     ycb_dir: str | None = None  # for ``ycb:<target kind>`` scenarios
     feasibility: bool = True  # offer policies only what the removal skill can grasp
@@ -104,6 +104,7 @@ class EvalConfig:
     push: bool = True  # physical: the skill may push when nothing is graspable
     push_length: float = 0.04  # m
     contact_force: float = 15.0  # N, guarded descent threshold
+    weights_sha256: str = ""  # of ``weights``, recorded when the run starts; workers refuse another file
     fault_kill_once: str = ""  # test hook "scenario|policy|trial": that trial's first start kills its process
 
     def skill(self) -> Any:
@@ -149,9 +150,12 @@ def _init_worker(cfg: EvalConfig) -> None:
 
 def _critic(cfg: EvalConfig) -> Any:
     if "critic" not in _WORKER:
-        from policies.weights import load_critic, shipped_weights
+        from policies.weights import file_sha256, load_critic, resolve_weights, shipped_weights
 
-        path = cfg.weights or shipped_weights(cfg.mode)
+        path = resolve_weights(cfg.weights) if cfg.weights else shipped_weights(cfg.mode)
+        if cfg.weights_sha256 and file_sha256(path) != cfg.weights_sha256:
+            raise RuntimeError(f"critic weights {path} changed since the run started (SHA-256 differs from "
+                               f"the one in config.json)")
         _WORKER["critic"] = load_critic(path)[0]
     return _WORKER["critic"]
 

@@ -39,8 +39,9 @@ class LabelConfig:
 
 
 def tasks(cfg: LabelConfig) -> list[LabelTask]:
+    """Scene by scene across the scenarios (a run stopped early still covers them all)."""
     return [LabelTask(s, cfg.behaviours[k % len(cfg.behaviours)], k, cfg.seed0 + k, cfg.depth)
-            for s in cfg.scenarios for k in range(cfg.scenes)]
+            for k in range(cfg.scenes) for s in cfg.scenarios]
 
 
 _WORKER: dict[str, Any] = {}

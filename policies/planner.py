@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from policies.critic import Critic
+from policies.critic import QCritic
 from twin.errors import UsageError
 
 K_SAMPLES = 5
@@ -80,7 +80,7 @@ def check_inputs(
 
 
 def plan(
-    critic: Critic,
+    critic: QCritic,
     obs: NDArray[np.floating],
     target: int,
     positions: NDArray[np.floating],
@@ -118,3 +118,43 @@ def plan(
     score[idx] = minmax(q[idx]) + minmax(np.abs(g[idx]))
     choice = int(np.argmax(np.where(allowed, score, -np.inf)))
     return PlannerDecision(q, g, score, choice, int(target), alphas)
+
+
+EXPOSURE_WEIGHT = 1.0  # w in S_i = minmax(Q)_i + w·minmax(E)_i (chosen on validation seeds, README)
+
+
+def plan_exposure(
+    critic: QCritic,
+    obs: NDArray[np.floating],
+    target: int,
+    positions: NDArray[np.floating],
+    feasible: NDArray[np.bool_] | None = None,
+    weight: float = EXPOSURE_WEIGHT,
+) -> PlannerDecision:
+    """The exposure variant (``clutternav_exposure``): the paper's normalised removability plus
+    the critic's exposure head instead of the integrated gradients,
+
+        S_i = minmax(Q)_i + w · minmax(E_i|t),
+
+    with ``E_i|t`` the predicted drop of the target's occlusion when object i is removed
+    (`policies.set_critic.SetCritic.exposure_all`, trained on the dense labels), min-max over the
+    valid objects as in `plan`. One forward pass of the critic: no gradients."""
+    obs = np.asarray(obs)
+    valid, allowed = check_inputs(obs, target, np.asarray(positions, float), feasible)
+    exposure_all = getattr(critic, "exposure_all", None)
+    if exposure_all is None or getattr(critic, "x_head", None) is None:
+        raise UsageError("the exposure planner needs a set critic with an exposure head (clutternav train "
+                         "--from-labels DIR --arch set)")
+    if not (np.isfinite(weight) and weight >= 0):
+        raise UsageError(f"exposure weight must be a finite number >= 0, got {weight!r}")
+    dtype = next(critic.parameters()).dtype
+    s = torch.as_tensor(obs, dtype=dtype)
+    with torch.no_grad():
+        q_t = critic.q_all(s).numpy()
+        e_t = exposure_all(s, int(target)).numpy()
+    idx = np.flatnonzero(valid)
+    q, e, score = (np.full(obs.shape[0], np.nan) for _ in range(3))
+    q[idx], e[idx] = q_t[idx], e_t[idx]
+    score[idx] = minmax(q[idx]) + weight * minmax(e[idx])
+    choice = int(np.argmax(np.where(allowed, score, -np.inf)))
+    return PlannerDecision(q, e, score, choice, int(target), np.zeros(0))

@@ -62,3 +62,29 @@ def plot_training(log_dir: Path, png: Path, title: str = "training") -> Path:
     """The critic's training curve: mean episode reward and critic loss."""
     return plot_progress(log_dir, png, (("rollout/ep_rew_mean", "episode reward (mean)"),
                                         ("train/critic_loss", "critic loss")), title)
+
+
+def plot_label_training(curve: list[dict[str, float]], png: Path, title: str) -> Path:
+    """Supervised training on dense labels: train and validation loss per epoch, one panel per
+    loss term present (total, Q regression, ranking, exposure)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    terms = [t for t in ("loss", "q", "rank", "exposure") if f"train_{t}" in curve[0]]
+    fig, axes = plt.subplots(1, len(terms), figsize=(3.6 * len(terms) + 1, 3.4), squeeze=False)
+    epochs = [row["epoch"] for row in curve]
+    for ax, t in zip(axes[0], terms, strict=True):
+        for split, style in (("train", "-"), ("val", "--")):
+            ax.plot(epochs, [row.get(f"{split}_{t}", np.nan) for row in curve], style, lw=1.5, label=split)
+        ax.set_xlabel("epoch")
+        ax.set_title({"loss": "total loss", "q": "Q (Huber)", "rank": "ranking", "exposure": "exposure (Huber)"}[t])
+        ax.grid(alpha=0.3)
+    axes[0][0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_path(png) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+    return Path(png)

@@ -1,6 +1,7 @@
 """Policies by name, as the episode runner's `twin.rl.episode.Policy` (observation, feasible, rng).
 
-``clutternav`` (the planner), ``random``, ``conservative`` (argmax Q), ``geometric`` (occlusion
+``clutternav`` (the planner), ``clutternav_exposure`` (its variant with the set critic's
+exposure head), ``random``, ``conservative`` (argmax Q), ``geometric`` (occlusion
 heuristic), ``sac_her`` (goal-conditioned SAC+HER, shipped weights) and ``oracle`` (one-step
 lookahead on physics snapshots). Each factory takes the critic and the environment; ``info()``
 returns what the last decision looked like (per-object Q, influence, score for the planner).
@@ -17,12 +18,13 @@ import numpy as np
 from policies.baselines import (
     ClutterNavPolicy,
     ConservativePolicy,
+    ExposurePolicy,
     GeometricPolicy,
     RandomPolicy,
     SlotBoxes,
     SlotPolicy,
 )
-from policies.critic import Critic
+from policies.critic import QCritic
 from twin.errors import UsageError
 from twin.rl.env import RemovalEnv
 from twin.rl.episode import Policy
@@ -54,7 +56,7 @@ def as_episode_policy(base: SlotPolicy, n_max: int, feature_set: str | None = No
     return call
 
 
-def _decision(planner: ClutterNavPolicy) -> Callable[[], dict[str, Any]]:
+def _decision(planner: ClutterNavPolicy | ExposurePolicy) -> Callable[[], dict[str, Any]]:
     def info() -> dict[str, Any]:
         d = planner.last
         if d is None:
@@ -68,46 +70,53 @@ def _decision(planner: ClutterNavPolicy) -> Callable[[], dict[str, Any]]:
     return info
 
 
-def _needs(critic: Critic | None, name: str) -> Critic:
+def _needs(critic: QCritic | None, name: str) -> QCritic:
     if critic is None:
         raise UsageError(f"policy {name!r} needs a critic")
     return critic
 
 
-def _random(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+def _random(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
     return NamedPolicy("random", as_episode_policy(RandomPolicy(), env.n_max))
 
 
-def _geometric(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+def _geometric(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
     return NamedPolicy("geometric", as_episode_policy(GeometricPolicy(), env.n_max))
 
 
-def _conservative(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+def _conservative(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
     q = _needs(critic, "conservative")
     return NamedPolicy("conservative", as_episode_policy(ConservativePolicy(q), env.n_max, q.feature_set))
 
 
-def _clutternav(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+def _clutternav(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
     planner = ClutterNavPolicy(_needs(critic, "clutternav"))
     fn = as_episode_policy(planner, env.n_max, planner.critic.feature_set)
     return NamedPolicy("clutternav", fn, _decision(planner))
 
 
-def _oracle(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+def _exposure(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+    planner = ExposurePolicy(_needs(critic, "clutternav_exposure"))
+    fn = as_episode_policy(planner, env.n_max, planner.critic.feature_set)
+    return NamedPolicy("clutternav_exposure", fn, _decision(planner))
+
+
+def _oracle(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
     from policies.oracle import OraclePolicy
 
     oracle = OraclePolicy(env)
     return NamedPolicy("oracle", oracle, lambda: dict(oracle.last))
 
 
-def _sac_her(critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+def _sac_her(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
     from policies.her import load_her_policy
 
     return NamedPolicy("sac_her", load_her_policy(env))
 
 
-FACTORIES: dict[str, Callable[[Critic | None, RemovalEnv], NamedPolicy]] = {
+FACTORIES: dict[str, Callable[[QCritic | None, RemovalEnv], NamedPolicy]] = {
     "clutternav": _clutternav,
+    "clutternav_exposure": _exposure,
     "random": _random,
     "conservative": _conservative,
     "sac_her": _sac_her,
@@ -116,10 +125,10 @@ FACTORIES: dict[str, Callable[[Critic | None, RemovalEnv], NamedPolicy]] = {
 }
 POLICIES = tuple(FACTORIES)
 # The policies whose choices depend on the critic (the others ignore ``--weights``).
-READS_CRITIC = frozenset({"clutternav", "conservative"})
+READS_CRITIC = frozenset({"clutternav", "clutternav_exposure", "conservative"})
 
 
-def make_policy(name: str, critic: Critic | None, env: RemovalEnv) -> NamedPolicy:
+def make_policy(name: str, critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
     """The named policy bound to ``env`` (the oracle and SAC+HER need it)."""
     if name not in FACTORIES:
         raise UsageError(f"unknown policy {name!r}; allowed: {', '.join(FACTORIES)}")

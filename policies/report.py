@@ -63,23 +63,29 @@ def _weights_line(cfg: EvalConfig) -> str:
     import json as _json
 
     from policies.her import SHIPPED as HER_SHIPPED
-    from policies.weights import shipped_weights
+    from policies.weights import resolve_weights
 
-    def trained(path: Path) -> str:
+    def trained(path: Path, sha: str = "") -> str:
+        digest = f", SHA-256 {sha[:12]}…" if sha else ""
         try:
             meta = _json.loads(path.with_suffix(".json").read_text())
         except (OSError, ValueError):
-            return f"`{path.name}`"
+            return f"`{path.name}`" + (f" ({digest[2:]})" if sha else "")
         n = len(meta.get("feature_names") or []) or meta.get("n_features")
         feats = f", {n} features" if n else ""
         mode, steps = meta.get("removal_mode", "?"), meta.get("steps", "?")
-        return f"`{path.name}` (trained on {mode} removals, {steps} steps{feats})"
+        arch = f", {meta['arch']} critic" if meta.get("arch", "mlp") != "mlp" else ""
+        return f"`{path.name}` (trained on {mode} removals, {steps} steps{feats}{arch}{digest})"
 
     from policies.registry import READS_CRITIC
 
     parts = []
     if any(p in cfg.policies for p in READS_CRITIC):
-        parts.append("critic " + trained(Path(cfg.weights) if cfg.weights else shipped_weights(cfg.mode)))
+        if cfg.weights:
+            parts.append("critic " + trained(resolve_weights(cfg.weights), cfg.weights_sha256))
+        else:  # runs from before the file was recorded in config.json: say so, never guess today's default
+            parts.append(f"critic: the shipped default for {cfg.mode} removals when the run was made "
+                         "(not recorded in config.json)")
     if "sac_her" in cfg.policies:
         parts.append("SAC+HER actor " + trained(HER_SHIPPED))
     return ("Weights: " + "; ".join(parts) + ".\n\n") if parts else ""

@@ -27,7 +27,7 @@ from policies.trial_log import CONFIG, Key, config_dict, read_trials
 from twin.errors import UsageError
 
 # Keys that may differ between the two runs: what is run, and the critic the reused policies ignore.
-FREE_KEYS = frozenset({"weights", "policies", "scenarios", "trials"})
+FREE_KEYS = frozenset({"weights", "weights_sha256", "policies", "scenarios", "trials"})
 # What an episode measured; the spot check compares these (timings and the trial's bookkeeping differ).
 MEASURED = ("target", "success", "removals", "attempts", "failures", "disturbance_m", "moved", "end",
             "stuck_reason", "moved_far", "pushes", "predictions", "prediction_matches")

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from scipy.stats import spearmanr
 
-from policies.critic import Critic
+from policies.critic import QCritic
 from twin.rl.env import RemovalEnv
 from twin.rl.episode import feasible_slots
 
@@ -44,7 +44,7 @@ class SceneValidation:
 
 
 def validate_critics(
-    critics: Sequence[Critic], env: RemovalEnv, scenario: str, seed: int, objects: int | None = None
+    critics: Sequence[QCritic], env: RemovalEnv, scenario: str, seed: int, objects: int | None = None
 ) -> list[SceneValidation]:
     """Several critics on one scene, one `SceneValidation` each, in order: the true costs are
     measured once and every critic is judged on them. A critic reading another feature set than

@@ -5,9 +5,11 @@ The ``.pt`` is self-contained: ``torch.save({"format", "metadata", "state_dict"}
 and READMEs; loading reads the ``.pt`` only. Both are written to a temp file and renamed.
 
 Metadata: ``n_max``, ``n_features`` (F, without the mask column), ``feature_names``,
-``hidden``, ``activation``, ``command`` (the training command), ``seed``, ``removal_mode``
-(``delete`` or ``physical``), ``gamma``, ``steps`` and free-form ``extra`` (the trainers put the
-wall time and the code commit there, `code_commit`).
+``arch`` (``mlp``, the paper's; ``set``, `policies.set_critic`) with ``arch_config`` (the
+network's own settings), ``hidden`` and ``activation`` (the MLP's), ``command`` (the training
+command), ``seed``, ``removal_mode`` (``delete`` or ``physical``), ``gamma``, ``steps`` and
+free-form ``extra`` (the trainers put the wall time, the code commit, `code_commit`, and the
+hash of the data trained on there). Files written before ``arch`` existed are MLPs.
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from typing import Any
 
 import torch
 
-from policies.critic import Critic
+from policies.critic import Critic, QCritic
+from policies.set_critic import SetCritic
 from twin.errors import UsageError
 
 FORMAT = "clutternav-critic/1"
@@ -42,6 +45,8 @@ class CriticMeta:
     gamma: float = 0.0
     steps: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    arch: str = "mlp"
+    arch_config: dict[str, Any] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         data = asdict(self)
@@ -64,9 +69,22 @@ class CriticMeta:
                 gamma=float(data.get("gamma", 0.0)),
                 steps=int(data.get("steps", 0)),
                 extra=dict(data.get("extra", {})),
+                arch=str(data.get("arch", "mlp")),
+                arch_config=dict(data.get("arch_config", {})),
             )
         except (KeyError, IndexError, TypeError, ValueError) as exc:
             raise UsageError(f"critic weights {source}: metadata is incomplete ({exc!r})") from None
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file (weights are recorded with it in every results folder)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def code_commit() -> str:
@@ -89,19 +107,36 @@ def _atomic_write(path: Path, write: Any) -> None:
         write(tmp)
 
 
-def save_critic(path: str | Path, critic: Critic, meta: CriticMeta) -> Path:
+def _build_mlp(meta: CriticMeta) -> Critic:
+    return Critic(meta.n_max, meta.n_features, meta.hidden, meta.activation)
+
+
+def _build_set(meta: CriticMeta) -> SetCritic:
+    cfg = meta.arch_config
+    return SetCritic(meta.n_max, meta.n_features, int(cfg.get("d_model", 64)), int(cfg.get("heads", 4)),
+                     int(cfg.get("layers", 2)), int(cfg.get("ff", 128)), bool(cfg.get("exposure", True)))
+
+
+# How a critic of each architecture is built from its metadata.
+ARCHS: dict[str, Any] = {"mlp": _build_mlp, "set": _build_set}
+
+
+def _shape_of(critic: QCritic) -> tuple[Any, ...]:
+    return (critic.arch, critic.n_max, critic.n_features, critic.config())
+
+
+def save_critic(path: str | Path, critic: QCritic, meta: CriticMeta) -> Path:
     """Write ``path`` (.pt) and ``path.with_suffix('.json')``; returns the .pt path."""
     path = Path(path)
     if path.suffix != ".pt":
         raise UsageError(f"critic weights file must end in .pt, got {path}")
-    ours = (critic.n_max, critic.n_features, critic.hidden)
-    if (meta.n_max, meta.n_features, meta.hidden) != ours:
-        raise UsageError(
-            f"metadata (n_max {meta.n_max}, n_features {meta.n_features}, hidden {meta.hidden}) "
-            f"does not match the critic ({critic.n_max}, {critic.n_features}, {critic.hidden})"
-        )
+    if _shape_of(ARCHS[meta.arch](meta)) != _shape_of(critic):
+        raise UsageError(f"metadata ({meta.arch}, n_max {meta.n_max}, n_features {meta.n_features}, "
+                         f"{meta.arch_config or meta.hidden}) does not match the critic {_shape_of(critic)}")
+    if not all(bool(torch.isfinite(p).all()) for p in critic.parameters()):
+        raise UsageError(f"critic weights {path}: the critic has NaN or infinite parameters; not written")
     path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu().float().clone() for k, v in critic.state_dict().items()}
+    state = {k: v.detach().cpu().float().clone() for k, v in critic.state_dict().items()}  # type: ignore[attr-defined]
     blob = {"format": FORMAT, "metadata": meta.to_json(), "state_dict": state}
     _atomic_write(path, lambda tmp: torch.save(blob, tmp))
     text = json.dumps({"format": FORMAT, **meta.to_json()}, indent=2) + "\n"
@@ -114,9 +149,10 @@ def load_critic(
     n_max: int | None = None,
     n_features: int | None = None,
     device: str = "cpu",
-) -> tuple[Critic, CriticMeta]:
-    """Load and validate a critic. ``n_max`` / ``n_features`` (F) are what the caller's
-    observations have; a mismatch raises `UsageError` naming the file and both values."""
+) -> tuple[Any, CriticMeta]:
+    """Load and validate a critic (a `QCritic`: `Critic` or `SetCritic` by its ``arch``).
+    ``n_max`` / ``n_features`` (F) are what the caller's observations have; a mismatch raises
+    `UsageError` naming the file and both values; so do non-finite parameters."""
     path = Path(path)
     if path.is_dir():
         raise UsageError(f"critic weights {path}: is a folder, expected a .pt file")
@@ -139,13 +175,19 @@ def load_critic(
             f"critic weights {path}: trained for {meta.n_features} features per object, "
             f"observations have {n_features}"
         )
-    critic = Critic(meta.n_max, meta.n_features, meta.hidden, meta.activation)
+    if meta.arch not in ARCHS:
+        raise UsageError(f"critic weights {path}: unknown architecture {meta.arch!r}; this code knows "
+                         f"{', '.join(ARCHS)}")
     try:
+        critic = ARCHS[meta.arch](meta)
         critic.load_state_dict(blob["state_dict"])
-    except (KeyError, RuntimeError) as exc:
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
         raise UsageError(
-            f"critic weights {path}: tensors do not match the metadata ({exc})"
+            f"critic weights {path}: tensors do not match the metadata ({str(exc).splitlines()[0][:200]})"
         ) from None
+    bad = [k for k, v in blob["state_dict"].items() if not bool(torch.isfinite(v).all())]
+    if bad:
+        raise UsageError(f"critic weights {path}: parameter {bad[0]} holds NaN or infinite values (unusable)")
     from twin.rl.features import feature_set_of
 
     critic.feature_set = feature_set_of(meta.feature_names)  # which columns it reads
@@ -155,6 +197,27 @@ def load_critic(
 # The default critic of each removal mode, chosen by held-out validation (`clutternav critic-eval`,
 # results/critic/) and the evaluation headline (README, "Removability critic").
 DEFAULT_CRITICS = {"delete": "critic_delete_extended.pt", "physical": "critic_physical_20k.pt"}
+
+
+REPO_ROOT = SHIPPED_DIR.parent.parent
+
+
+def resolve_weights(path: str | Path) -> Path:
+    """A weights path as recorded in a results folder: as given when it exists, else relative to
+    the repository (results record shipped weights as ``policies/weights/NAME.pt``)."""
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    return REPO_ROOT / p if (REPO_ROOT / p).exists() else p
+
+
+def recorded_path(path: str | Path) -> str:
+    """How a results folder records ``path``: relative to the repository when inside it."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(REPO_ROOT))
+    except ValueError:
+        return str(p)
 
 
 def shipped_weights(mode: str) -> Path:

@@ -108,20 +108,26 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             check_reachable(args.address, 10.0)  # before anything is written
     if args.weights:
         check_file(args.weights, "critic weights")
-    if any(p in ("clutternav", "conservative") for p in policies):
-        from policies.weights import load_critic, shipped_weights
+    from policies.registry import READS_CRITIC
 
-        load_critic(args.weights or shipped_weights(args.mode))  # fail early on a bad file
+    weights, weights_sha = None, ""
+    if args.weights or any(p in READS_CRITIC for p in policies):
+        from policies.weights import file_sha256, load_critic, recorded_path, shipped_weights
+
+        path = Path(args.weights) if args.weights else shipped_weights(args.mode)
+        load_critic(path)  # fail early on a bad file, even when no policy would read it
+        if any(p in READS_CRITIC for p in policies):  # the run records exactly which file it used
+            weights, weights_sha = recorded_path(path), file_sha256(path)
     ycb_dir = args.ycb_dir or os.environ.get("CLUTTERNAV_YCB_DIR")
     if any(s.startswith("ycb:") for s in scenarios):
         from twin.sim.ycb import resolve_dir
 
         ycb_dir = str(resolve_dir(ycb_dir))  # a clear error when there is no YCB folder
     _check_layouts(scenarios, args.seed, ycb_dir)
-    cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, args.weights,
+    cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, weights,
                      ycb_dir=ycb_dir, feasibility=not args.any_object, predict=args.predict,
                      predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
-                     contact_force=args.contact_force)
+                     contact_force=args.contact_force, weights_sha256=weights_sha)
     out = Path(args.out)
     from policies.backends import make_backend
 

@@ -58,7 +58,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("--address needs --backend ray")
     if args.weights:
         check_file(args.weights, "critic weights")
-    if any(b in ("clutternav", "conservative") for b in args.behaviours):
+    from policies.registry import READS_CRITIC
+
+    if any(b in READS_CRITIC for b in args.behaviours):
         from policies.weights import load_critic, shipped_weights
 
         load_critic(args.weights or shipped_weights("physical"))

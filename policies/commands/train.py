@@ -29,7 +29,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--features", choices=("paper", "extended"), default="paper",
                    help="per-object features: the paper's 11, or those plus 7 on support and room (twin.rl.support)")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
-    p.add_argument("--steps", type=types.int_range(1, 10**9), required=True, help="environment steps in total")
+    p.add_argument("--steps", type=types.int_range(1, 10**9), default=None,
+                   help="environment steps in total (SAC; not with --from-labels)")
     p.add_argument(
         "--scenarios",
         type=types.name_list(SCENARIOS, "scenario"),
@@ -51,6 +52,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-episode-steps", type=types.int_range(1, 1000), default=40)
     p.add_argument("--plot", default=None, help="write the training curve as PNG")
     p.add_argument("--json", action="store_true")
+    from policies.commands.train_labels import add_label_args
+
+    add_label_args(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -61,8 +65,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out = check_writable(args.out, ".pt", what="--out")
     if args.plot is not None:
         check_writable(args.plot, ".png", what="--plot")  # before the training, not after it
-    if args.steps < 1:
-        raise UsageError(f"--steps must be >= 1, got {args.steps}")
+    command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "clutternav train"
+    if args.from_labels:
+        if args.steps is not None or args.algo != "sac":
+            raise UsageError("--from-labels trains on the labels' removals: --steps and --algo her do not apply")
+        if args.backend != "local" or args.envs != 1:
+            raise UsageError("--from-labels trains in this process: --backend and --envs do not apply")
+        from policies.commands.train_labels import run_from_labels
+
+        return run_from_labels(args, out, command)
+    if args.steps is None:
+        raise UsageError("--steps is required (environment steps of SAC), or --from-labels DIR")
     cores = os.cpu_count() or 1
     if args.backend == "local" and not 1 <= args.envs <= cores:
         raise UsageError(f"--envs must be within 1..{cores} (the cores of this machine), got {args.envs}")
@@ -87,7 +100,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         RemovalEnv, mode=args.mode, source=args.source, scenarios=scenarios, max_steps=args.max_episode_steps,
         features=args.features,
     )
-    command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "clutternav train"
     if args.algo == "her":
         return _run_her(args, out, command)
     if args.backend == "ray":
