@@ -104,6 +104,7 @@ class EvalConfig:
     push: bool = True  # physical: the skill may push when nothing is graspable
     push_length: float = 0.04  # m
     contact_force: float = 15.0  # N, guarded descent threshold
+    lookahead_budget: int = 24  # label removals per decision of the lookahead reference
     weights_sha256: str = ""  # of ``weights``, recorded when the run starts; workers refuse another file
     fault_kill_once: str = ""  # test hook "scenario|policy|trial": that trial's first start kills its process
 
@@ -176,7 +177,8 @@ def run_task(task: Task, attempt: int = 1) -> dict[str, Any]:
             _WORKER["env"] = RemovalEnv(mode=cfg.mode, source=cfg.source, max_steps=cfg.max_steps,
                                         scenario_options=opts, skill=cfg.skill(), predict=cfg.predictor())
         env = _WORKER["env"]
-        policy = make_policy(task.policy, _critic(cfg) if task.policy in READS_CRITIC else None, env)
+        policy = make_policy(task.policy, _critic(cfg) if task.policy in READS_CRITIC else None, env,
+                             {"lookahead_budget": cfg.lookahead_budget})
         scenario, target = split_scenario(task.scenario)
         res = run_episode(env, policy, task.policy, scenario, task.scenario_seed, cfg.objects,
                           max_steps=cfg.max_steps, seed=task.trial, target=target, feasibility=cfg.feasibility)

@@ -2,14 +2,15 @@
 
 ``clutternav`` (the planner), ``clutternav_exposure`` (its variant with the set critic's
 exposure head), ``random``, ``conservative`` (argmax Q), ``geometric`` (occlusion
-heuristic), ``sac_her`` (goal-conditioned SAC+HER, shipped weights) and ``oracle`` (one-step
-lookahead on physics snapshots). Each factory takes the critic and the environment; ``info()``
+heuristic), ``sac_her`` (goal-conditioned SAC+HER, shipped weights), ``oracle`` (one-step
+lookahead on physics snapshots) and ``lookahead`` (multi-step search on snapshots, budgeted:
+`policies.lookahead`). Each factory takes the critic and the environment; ``info()``
 returns what the last decision looked like (per-object Q, influence, score for the planner).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -76,45 +77,52 @@ def _needs(critic: QCritic | None, name: str) -> QCritic:
     return critic
 
 
-def _random(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+def _random(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
     return NamedPolicy("random", as_episode_policy(RandomPolicy(), env.n_max))
 
 
-def _geometric(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+def _geometric(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
     return NamedPolicy("geometric", as_episode_policy(GeometricPolicy(), env.n_max))
 
 
-def _conservative(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+def _conservative(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
     q = _needs(critic, "conservative")
     return NamedPolicy("conservative", as_episode_policy(ConservativePolicy(q), env.n_max, q.feature_set))
 
 
-def _clutternav(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+def _clutternav(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
     planner = ClutterNavPolicy(_needs(critic, "clutternav"))
     fn = as_episode_policy(planner, env.n_max, planner.critic.feature_set)
     return NamedPolicy("clutternav", fn, _decision(planner))
 
 
-def _exposure(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+def _exposure(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
     planner = ExposurePolicy(_needs(critic, "clutternav_exposure"))
     fn = as_episode_policy(planner, env.n_max, planner.critic.feature_set)
     return NamedPolicy("clutternav_exposure", fn, _decision(planner))
 
 
-def _oracle(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+def _oracle(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
     from policies.oracle import OraclePolicy
 
     oracle = OraclePolicy(env)
     return NamedPolicy("oracle", oracle, lambda: dict(oracle.last))
 
 
-def _sac_her(critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
+def _lookahead(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
+    from policies.lookahead import LookaheadParams, LookaheadPolicy
+
+    policy = LookaheadPolicy(env, LookaheadParams(budget=int(opts.get("lookahead_budget", LookaheadParams.budget))))
+    return NamedPolicy("lookahead", policy, lambda: dict(policy.last))
+
+
+def _sac_her(critic: QCritic | None, env: RemovalEnv, opts: Mapping[str, Any]) -> NamedPolicy:
     from policies.her import load_her_policy
 
     return NamedPolicy("sac_her", load_her_policy(env))
 
 
-FACTORIES: dict[str, Callable[[QCritic | None, RemovalEnv], NamedPolicy]] = {
+FACTORIES: dict[str, Callable[[QCritic | None, RemovalEnv, Mapping[str, Any]], NamedPolicy]] = {
     "clutternav": _clutternav,
     "clutternav_exposure": _exposure,
     "random": _random,
@@ -122,14 +130,17 @@ FACTORIES: dict[str, Callable[[QCritic | None, RemovalEnv], NamedPolicy]] = {
     "sac_her": _sac_her,
     "geometric": _geometric,
     "oracle": _oracle,
+    "lookahead": _lookahead,
 }
 POLICIES = tuple(FACTORIES)
 # The policies whose choices depend on the critic (the others ignore ``--weights``).
 READS_CRITIC = frozenset({"clutternav", "clutternav_exposure", "conservative"})
 
 
-def make_policy(name: str, critic: QCritic | None, env: RemovalEnv) -> NamedPolicy:
-    """The named policy bound to ``env`` (the oracle and SAC+HER need it)."""
+def make_policy(name: str, critic: QCritic | None, env: RemovalEnv,
+                options: Mapping[str, Any] | None = None) -> NamedPolicy:
+    """The named policy bound to ``env`` (the oracle, the lookahead and SAC+HER need it);
+    ``options``: settings some policies read (``lookahead_budget``)."""
     if name not in FACTORIES:
         raise UsageError(f"unknown policy {name!r}; allowed: {', '.join(FACTORIES)}")
-    return FACTORIES[name](critic, env)
+    return FACTORIES[name](critic, env, options or {})

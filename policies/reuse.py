@@ -27,7 +27,7 @@ from policies.trial_log import CONFIG, Key, config_dict, read_trials
 from twin.errors import UsageError
 
 # Keys that may differ between the two runs: what is run, and the critic the reused policies ignore.
-FREE_KEYS = frozenset({"weights", "weights_sha256", "policies", "scenarios", "trials"})
+FREE_KEYS = frozenset({"weights", "weights_sha256", "policies", "scenarios", "trials", "lookahead_budget"})
 # What an episode measured; the spot check compares these (timings and the trial's bookkeeping differ).
 MEASURED = ("target", "success", "removals", "attempts", "failures", "disturbance_m", "moved", "end",
             "stuck_reason", "moved_far", "pushes", "predictions", "prediction_matches")
@@ -44,6 +44,8 @@ def reusable(source: Path, cfg: EvalConfig) -> dict[Key, dict[str, Any]]:
     except (OSError, ValueError) as exc:
         raise UsageError(f"--reuse {source}: unreadable {CONFIG} ({exc})") from None
     want = config_dict(cfg)
+    defaults = config_dict(EvalConfig((), (), 1))  # keys newer than the source run: at their defaults there
+    have = {**{k: v for k, v in defaults.items() if k not in have}, **have}
     differ = sorted(k for k in (set(have) | set(want)) - FREE_KEYS if have.get(k) != want.get(k))
     if differ:
         shown = "; ".join(f"{k}: {have.get(k)!r} there, {want.get(k)!r} now" for k in differ[:4])

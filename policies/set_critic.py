@@ -10,8 +10,8 @@ validity mask ``m`` in the last column. Each row is a token; nothing depends on 
     E_i|t  = w_eᵀ φ(W_x [h_i; h_t; h_i ⊙ h_t] + b_x) + c_e,  h = LN(x)   (exposure head, optional)
 
 Permutation-equivariant: permuting the rows of ``s`` permutes ``Q`` (and every gradient) the
-same way. A padded row (m = 0) gets ``log m = −∞`` as a key, so it changes no other token, and
-its own Q is set to −∞ (as the MLP's). The mask enters the attention as a weight, not a switch:
+same way. A padded row (m = 0) gets ``log m = −∞`` as a key, so it changes no other token at
+all, and its own Q is set to −∞ (as the MLP's). The mask enters the attention as a weight, not a switch:
 on the planner's integrated-gradient path, where a row is scaled by α (``s_base`` = the row
 zeroed), the object fades out continuously (weight α), so ∂Q_t/∂s_i exists along the whole path
 and the integral measures what removing ``i`` does to the target's Q.
@@ -33,7 +33,7 @@ from torch import nn
 
 from twin.errors import UsageError
 
-MASK_FLOOR = 1e-6  # the smallest key weight (log of it stands in for log 0)
+MASK_FLOOR = 1e-12  # clamp under the log: a mask of exactly 0 is −∞ (padding), above it the log is smooth
 
 
 class Block(nn.Module):
@@ -106,7 +106,9 @@ class SetCritic(nn.Module):
     def encode(self, batch: torch.Tensor) -> torch.Tensor:
         """Token states h (B, n, d) of a batch (B, n, F+1)."""
         mask = batch[..., -1]
-        log_m = torch.log(mask.clamp(min=MASK_FLOOR))
+        log_m = torch.where(mask > 0, torch.log(mask.clamp(min=MASK_FLOOR)), float("-inf"))
+        empty = ~(mask > 0).any(-1, keepdim=True)  # no object at all: any finite weights (all masked anyway)
+        log_m = torch.where(empty, torch.zeros_like(log_m), log_m)
         x = self.embed(batch)
         for blk in self.blocks:
             x = blk(x, log_m)

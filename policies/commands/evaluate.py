@@ -53,6 +53,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
                         "oracle) from an earlier run under the same settings; one per policy is re-run and must match")
     p.add_argument("--report", default=None, metavar="DIR",
                    help="only regenerate the results files of DIR from its trials.jsonl")
+    p.add_argument("--lookahead-budget", type=types.int_range(1, 100000), default=24,
+                   help="label removals per decision of the lookahead reference policy (>= 1)")
     p.add_argument("--json", action="store_true")
     from twin.commands.skill_args import add_skill_args
 
@@ -82,6 +84,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for pol in policies:
         if pol not in POLICIES:
             raise UsageError(f"unknown policy {pol!r}; allowed: {', '.join(POLICIES)}")
+    if "lookahead" in policies and args.mode != "physical":
+        raise UsageError("the lookahead reference searches physical removals: it needs --mode physical")
     if not scenarios or not policies:
         raise UsageError("give at least one scenario and one policy")
     if not 1 <= args.trials <= 10000:
@@ -127,7 +131,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, weights,
                      ycb_dir=ycb_dir, feasibility=not args.any_object, predict=args.predict,
                      predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
-                     contact_force=args.contact_force, weights_sha256=weights_sha)
+                     contact_force=args.contact_force, weights_sha256=weights_sha,
+                     lookahead_budget=args.lookahead_budget)
     out = Path(args.out)
     from policies.backends import make_backend
 

@@ -9,7 +9,9 @@ the scene and lets it settle.
 * ``pyramid`` — 4×4 + 3×3 + 2×2 + 1 = 30 cuboids at a 12 cm pitch, each upper box on the
   corners of four below (the gaps leave room for the pinch fingers);
 * ``stack`` — a single column;
-* ``wall`` — 6 columns × 5 courses, one brick thick, target embedded (not on top, not at the ends).
+* ``wall`` — 6 columns × 5 courses, one brick thick, target embedded (not on top, not at the ends);
+* ``covered`` — the smallest pile whose answer is known: the target, one box resting on it and
+  free boxes 18–24 cm away (tests and the tutorial).
 """
 
 from __future__ import annotations
@@ -150,6 +152,24 @@ def stack(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]
         specs.append(cuboid_spec(i, size, pos, yaw_quat(float(rng.uniform(-0.1, 0.1))), rng))
         z += size[2] / 2
     return specs, list(range(n))
+
+
+def covered(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:
+    """The target (``box_00``) on the table, ``box_01`` resting on it, ``n − 2`` free boxes
+    around at 18–24 cm: taking ``box_01`` exposes the target, a free box changes nothing."""
+    cx, cy = physics.PILE_CENTER[0] - 0.05, physics.PILE_CENTER[1]
+    z0 = physics.TABLE_TOP_Z
+    base, top = random_sides(rng), random_sides(rng)
+    specs = [cuboid_spec(0, base, (cx, cy, z0 + GAP + base[2] / 2), yaw_quat(float(rng.uniform(-0.2, 0.2))), rng),
+             cuboid_spec(1, top, (cx + float(rng.uniform(-0.005, 0.005)), cy + float(rng.uniform(-0.005, 0.005)),
+                                  z0 + 2 * GAP + base[2] + top[2] / 2), yaw_quat(float(rng.uniform(-0.2, 0.2))), rng)]
+    for i in range(2, n):
+        a = float(rng.uniform(-0.4, 0.4)) + (i - 2) * 2 * np.pi / max(n - 2, 1) + np.pi / 2
+        r = float(rng.uniform(0.18, 0.24))
+        size = random_sides(rng)
+        pos = (cx + r * np.cos(a), cy + r * np.sin(a), z0 + GAP + size[2] / 2)
+        specs.append(cuboid_spec(i, size, pos, yaw_quat(float(rng.uniform(-0.3, 0.3))), rng))
+    return specs, [0]
 
 
 def wall(rng: np.random.Generator, n: int) -> tuple[list[ObjectSpec], list[int]]:

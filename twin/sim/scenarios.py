@@ -12,6 +12,7 @@ the time limit. The cuboid generators live in `twin.sim.cuboids`.
 * ``hw_surface``, ``hw_occluded``, ``hw_perimeter`` — the paper's three hardware-validation
   settings (`twin.sim.hw_scenarios`): target on the surface at the pile's edge, under several
   layers, confined at the perimeter of a less dense single layer;
+* ``covered`` — the target, one box on it, free boxes around (the smallest known answer);
 * ``ycb`` — layered drop of N YCB objects (default 30; `twin.sim.ycb.ycb_pile`). It needs data (the
   YCB models) and takes keyword options (``ycb_dir``, ``objects``, ``density``), so it is listed
   in `DATA_SCENARIOS`, not in `SCENARIOS` (the self-contained cuboid scenarios).
@@ -27,7 +28,7 @@ import numpy as np
 
 from twin.errors import UsageError
 from twin.sim.compose import ObjectSpec
-from twin.sim.cuboids import SIDE_RANGE, TARGET_RGBA, clutter, pyramid, stack, wall
+from twin.sim.cuboids import SIDE_RANGE, TARGET_RGBA, clutter, covered, pyramid, stack, wall
 from twin.sim.hw_scenarios import hw_occluded, hw_perimeter, hw_surface
 from twin.sim.scene import Scene
 from twin.sim.ycb import MeshScene, ycb_pile
@@ -62,6 +63,7 @@ SCENARIOS: dict[str, ScenarioInfo] = {
     "stack": ScenarioInfo(stack, 10, (1, 12)),
     "wall": ScenarioInfo(wall, 30, (30, 30)),
     **_hardware_scenarios(),
+    "covered": ScenarioInfo(covered, 3, (2, 6)),
 }
 PAPER_SCENARIOS = ("clutter", "pyramid", "stack", "wall")  # the paper's simulation settings
 

@@ -1,0 +1,146 @@
+"""Dense labels: the label removal against the full one, exact restores, determinism, the store
+(hashes, versions, feature sets), resuming without duplicates or gaps."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.errors import UsageError
+from twin.rl.env import RemovalEnv
+from twin.rl.features import FEATURE_SETS
+from twin.rl.label_store import check_manifest, done_keys, read_labels
+from twin.rl.labels import SLOT_FIELDS, Labeller, LabelTask
+from twin.skill.label_removal import label_removal
+
+SMALL = Path(__file__).parent / "data" / "labels_small"
+
+
+@pytest.fixture(scope="module")
+def env() -> RemovalEnv:
+    return RemovalEnv(mode="physical", features="extended")
+
+
+def _first(obs: object, mask: np.ndarray, rng: np.random.Generator) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+@pytest.mark.parametrize("scenario, seed", [("hw_surface", 1), ("covered", 3)])
+def test_label_removal_agrees_with_the_full_removal(env: RemovalEnv, scenario: str, seed: int) -> None:
+    from twin.rl.episode import feasible_slots
+
+    env.reset(seed=0, options={"scenario": scenario, "scenario_seed": seed})
+    obs, snap = env.last, env.snapshot()
+    assert obs is not None
+    slots = np.flatnonzero(feasible_slots(obs))
+    assert len(slots) >= 2
+    for slot in slots:
+        full = env.remove_slot(int(slot))
+        env.restore(snap)
+        lab = label_removal(env.scenario.scene, env.rig.arm, env.rig.gripper, obs.names[slot])  # type: ignore[union-attr]
+        env.restore(snap)
+        assert lab.success == full.success and lab.moved == full.moved, (obs.names[slot], lab, full)
+        assert abs(lab.disturbance_m - full.disturbance_m) <= max(0.002, 0.2 * full.disturbance_m)
+        assert lab.sim_time_s < 0.5 * full.sim_time_s  # what makes it a cheap label
+
+
+def test_labelling_a_state_restores_it_exactly(env: RemovalEnv) -> None:
+    env.reset(seed=0, options={"scenario": "covered", "scenario_seed": 7})
+    scene = env.scenario.scene  # type: ignore[union-attr]
+    qpos, qvel, t = scene.data.qpos.copy(), scene.data.qvel.copy(), scene.time
+    lab = Labeller(env)
+    rec, ends = lab.label_state()
+    assert rec["labelled"].sum() == 2 and len(ends) == 2  # the box on the target and the free one
+    np.testing.assert_array_equal(scene.data.qpos, qpos)
+    np.testing.assert_array_equal(scene.data.qvel, qvel)
+    assert scene.time == t and not scene.removed
+    # the box on the target uncovers it, the free box does not
+    on_top = rec["target_occlusion"] - rec["target_occlusion_after"]
+    names = env.last.names  # type: ignore[union-attr]
+    assert on_top[names.index("box_01")] >= 1 and on_top[names.index("box_02")] == 0
+
+
+def test_a_label_task_is_deterministic(env: RemovalEnv) -> None:
+    task = LabelTask("covered", "first", 0, 11, 2)
+    a = Labeller(env).label_task(task, _first)
+    b = Labeller(env).label_task(task, _first)
+    assert set(a) == set(b)
+    for k in a:
+        if k != "wall_time":
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert a["labelled"].sum() >= 3 and set(SLOT_FIELDS) <= set(a)
+
+
+def test_the_committed_labels_read_back_checked() -> None:
+    m = check_manifest(SMALL)
+    ls = read_labels([SMALL], "extended")
+    assert m["config"]["scenarios"] == ["covered"] and len(ls.files) == 16
+    assert ls.obs.shape[1:] == (40, len(FEATURE_SETS["extended"]) + 1)
+    assert ls.labelled.sum() > 40 and np.all(ls.labelled <= ls.graspable)
+    assert np.all(ls.reward[~ls.labelled] == 0) and np.all(ls.reward[ls.labelled] <= 0.0 + 1e-9)
+    assert read_labels([SMALL], "paper").obs.shape[2] == len(FEATURE_SETS["paper"]) + 1
+
+
+def _copy(tmp_path: Path) -> Path:
+    dst = tmp_path / "labels"
+    shutil.copytree(SMALL, dst)
+    return dst
+
+
+def test_doctored_truncated_or_foreign_labels_are_refused(tmp_path: Path) -> None:
+    root = _copy(tmp_path)
+    shard = sorted((root / "shards").glob("*.npz"))[0]
+    data = bytearray(shard.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    shard.write_bytes(bytes(data))
+    with pytest.raises(UsageError, match="SHA-256"):
+        read_labels([root], "extended")
+    shard.write_bytes(bytes(data[: len(data) // 3]))
+    with pytest.raises(UsageError, match="SHA-256"):
+        read_labels([root], "extended")
+    root = _copy(tmp_path / "b")
+    man = json.loads((root / "manifest.json").read_text())
+    man["feature_sets"]["extended"] = man["feature_sets"]["extended"][:-1]
+    (root / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(UsageError, match="another feature set"):
+        read_labels([root], "extended")
+    man["label_version"] = 0
+    (root / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(UsageError, match="label version"):
+        read_labels([root], "paper")
+    with pytest.raises(UsageError, match="does not exist"):
+        read_labels([tmp_path / "nowhere"], "paper")
+    empty = tmp_path / "c"
+    shutil.copytree(SMALL, empty)
+    shutil.rmtree(empty / "shards")
+    with pytest.raises(UsageError, match="no shards"):
+        read_labels([empty], "paper")
+    with pytest.raises(UsageError, match="unknown feature set"):
+        read_labels([SMALL], "colour")
+
+
+def test_an_interrupted_run_resumes_without_duplicates_or_gaps(tmp_path: Path) -> None:
+    from policies.label_job import LabelConfig, run_labels, tasks
+
+    root = _copy(tmp_path)
+    cfg = json.loads((root / "manifest.json").read_text())["config"]
+    config = LabelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
+    keys = {t.key for t in tasks(config)}
+    assert done_keys(root) == keys
+    victim = sorted((root / "shards").glob("*.json"))[3]
+    with np.load(victim.with_suffix(".npz")) as z:
+        before = {k: z[k] for k in z.files}
+    victim.unlink()  # interrupted between the arrays and their sidecar
+    stats = run_labels(config, root, progress=False)
+    assert stats["written"] == 1 and stats["resumed"] == len(keys) - 1
+    assert done_keys(root) == keys and len(list((root / "shards").glob("*.npz"))) == len(keys)
+    with np.load(victim.with_suffix(".npz")) as z:  # the same labels again (same seeds)
+        for k in before:
+            if k != "wall_time":
+                np.testing.assert_array_equal(z[k], before[k], err_msg=k)
+    with pytest.raises(UsageError, match="another configuration"):
+        run_labels(LabelConfig(("covered",), 3, 1), root, progress=False)
