@@ -182,15 +182,16 @@ def train(ls: LabelSet, cfg: TrainConfig, on_epoch: Callable[[int, dict[str, flo
     return model, curve, facts
 
 
-def ranking(model: Any, ls: LabelSet, penalty: float = 1.0) -> dict[str, dict[str, float]]:
+def ranking(model: Any, ls: LabelSet, penalty: float = 1.0) -> dict[str, dict[str, float | None]]:
     """Per scenario: mean Spearman ρ of Q against the targets over supervised slots, and over
-    labelled (graspable) slots only, per state with ≥ 3 slots and untied targets."""
+    labelled (graspable) slots only, per state with ≥ 3 slots and untied targets (None: no such
+    state)."""
     from scipy.stats import spearmanr
 
     q_t, q_m = targets(ls, penalty)
     with torch.no_grad():
         q = model.q_all(torch.as_tensor(ls.obs)).numpy()
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, float | None]] = {}
     for s in sorted(set(ls.scenario.tolist())):
         rho: dict[str, list[float]] = {"all": [], "graspable": []}
         for i in np.flatnonzero(ls.scenario == s):
@@ -199,5 +200,5 @@ def ranking(model: Any, ls: LabelSet, penalty: float = 1.0) -> dict[str, dict[st
                     r = spearmanr(q[i][m], q_t[i][m]).statistic
                     if np.isfinite(r):
                         rho[key].append(float(r))
-        out[s] = {k: float(np.mean(v)) if v else float("nan") for k, v in rho.items()}
+        out[s] = {k: float(np.mean(v)) if v else None for k, v in rho.items()}
     return out

@@ -138,7 +138,8 @@ def plan_exposure(
 
     with ``E_i|t`` the predicted drop of the target's occlusion when object i is removed
     (`policies.set_critic.SetCritic.exposure_all`, trained on the dense labels), min-max over the
-    valid objects as in `plan`. One forward pass of the critic: no gradients."""
+    valid objects as in `plan`; a feasible target is taken at once (nothing else ends the
+    episode sooner). One forward pass of the critic: no gradients."""
     obs = np.asarray(obs)
     valid, allowed = check_inputs(obs, target, np.asarray(positions, float), feasible)
     exposure_all = getattr(critic, "exposure_all", None)
@@ -156,5 +157,5 @@ def plan_exposure(
     q, e, score = (np.full(obs.shape[0], np.nan) for _ in range(3))
     q[idx], e[idx] = q_t[idx], e_t[idx]
     score[idx] = minmax(q[idx]) + weight * minmax(e[idx])
-    choice = int(np.argmax(np.where(allowed, score, -np.inf)))
+    choice = int(target) if allowed[int(target)] else int(np.argmax(np.where(allowed, score, -np.inf)))
     return PlannerDecision(q, e, score, choice, int(target), np.zeros(0))

@@ -9,6 +9,8 @@ whose last name is 300 bytes long.
 
 from __future__ import annotations
 
+import json
+import shutil
 import sys
 from collections import Counter
 from pathlib import Path
@@ -19,6 +21,8 @@ L = "a" * 300
 _R = ["run", "--robot", "127.0.55.1", "--gripper", "127.0.55.1", "--camera", "twin", "--dry-run"]
 _E = ["eval", "--trials", "1", "--scenarios", "stack", "--policies", "random", "--out", "{tmp}/e"]
 _T = ["train", "--steps", "10", "--out", "{tmp}/c.pt"]
+_TL = ["train", "--out", "{tmp}/c.pt", "--features", "extended", "--from-labels"]
+_LB = ["labels", "--scenarios", "covered", "--out", "{tmp}/l"]
 
 # (argv, text the one stderr line must contain)
 CASES: list[tuple[list[str], str]] = [
@@ -126,6 +130,26 @@ CASES: list[tuple[list[str], str]] = [
     (["critic-eval", "--table", "{file}"], "is a file, expected a folder"),
     (["critic-eval", "--out", "{file}"], "is a file, expected a folder"),
     (["score", "--scenario", "stack", "--weights", "{empty}"], "is a folder, expected a .pt file"),
+    # dense labels and the critics trained on them
+    ([*_TL, "{tmp}/nowhere"], "does not exist"),
+    ([*_TL, "{empty}"], "manifest.json does not exist"),
+    ([*_TL, "{labels_doctored}"], "SHA-256"),
+    ([*_TL, "{labels_v0}"], "label version"),
+    ([*_TL, "{labels_feat}"], "another feature set"),
+    ([*_TL, "{labels_none}"], "no shards"),
+    ([*_TL, "{labels}", "--arch", "gnn"], "--arch"),
+    ([*_TL, "{labels}", "--steps", "10"], "--steps"),
+    ([*_TL, "{labels}", "--d-model", "10", "--heads", "3"], "divisible"),
+    ([*_TL, "{labels}", "--epochs", "0"], "--epochs"),
+    ([*_TL, ",,"], "--from-labels"),
+    ([*_LB, "--depth", "0"], "--depth"),
+    ([*_LB, "--scenes", "0"], "--scenes"),
+    ([*_LB, "--behaviours", "oracle"], "unknown behaviour policy 'oracle'"),
+    (["labels", "--out", "{file}"], "is a file"),
+    (["labels", "--inspect", "{empty}"], "manifest.json does not exist"),
+    ([*_E, "--lookahead-budget", "0"], "--lookahead-budget"),
+    ([*_E, "--policies", "lookahead"], "needs --mode physical"),
+    ([*_E, "--policies", "clutternav_exposure", "--weights", "{labels}/manifest.json"], "critic weights"),
 ]
 
 
@@ -152,7 +176,18 @@ def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     bad = root / "nan" / "YcbBad"
     bad.mkdir(parents=True)
     (bad / "collision_vhacd.obj").write_text("v nan 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 2 3 4\nf 1 3 4\n")
-    return {"file": root / "afile", "empty": root / "empty", "lib": root / "lib", "nan": root / "nan"}
+    labels = Path(__file__).parent / "data" / "labels_small"
+    out = {"file": root / "afile", "empty": root / "empty", "lib": root / "lib", "nan": root / "nan", "labels": labels}
+    for name in ("labels_doctored", "labels_v0", "labels_feat", "labels_none"):
+        shutil.copytree(labels, root / name)
+        out[name] = root / name
+    shard = sorted((root / "labels_doctored" / "shards").glob("*.npz"))[0]
+    shard.write_bytes(shard.read_bytes()[:-100])
+    for name, change in (("labels_v0", {"label_version": 0}), ("labels_feat", {"feature_sets": {"extended": ["x"]}})):
+        man = json.loads((root / name / "manifest.json").read_text())
+        (root / name / "manifest.json").write_text(json.dumps({**man, **change}))
+    shutil.rmtree(root / "labels_none" / "shards")
+    return out
 
 
 def _listing(folder: Path) -> set[str]:

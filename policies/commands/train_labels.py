@@ -29,6 +29,7 @@ def add_label_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--layers", type=types.int_range(1, 16), default=2, help="set critic: attention blocks")
     g.add_argument("--heads", type=types.int_range(1, 64), default=4, help="set critic: attention heads")
     g.add_argument("--no-exposure", action="store_true", help="set critic: without the exposure head")
+    g.add_argument("--threads", type=types.int_range(1, 256), default=1, help="torch threads (default 1)")
 
 
 def _digest(files: list[str]) -> str:
@@ -57,6 +58,9 @@ def run_from_labels(args: argparse.Namespace, out: Path, command: str) -> dict[s
     if args.plot:
         check_writable(args.plot, ".png", what="--plot")
     ls = read_labels(roots, args.features)  # every shard checked before the first step
+    import torch
+
+    torch.set_num_threads(args.threads)  # small networks: one thread beats contended ones
     cfg = TrainConfig(arch=args.arch, epochs=args.epochs, batch=args.batch, lr=args.lr, val_share=args.val_share,
                       rank_weight=args.rank_weight, exposure_weight=args.exposure_weight, seed=args.seed,
                       set_config={"d_model": args.d_model, "heads": args.heads, "layers": args.layers,
@@ -101,8 +105,11 @@ def run_from_labels(args: argparse.Namespace, out: Path, command: str) -> dict[s
     if not args.json:
         print(f"{cfg.arch} critic written to {path}: {len(ls)} states, {int(ls.labelled.sum())} labels, best val "
               f"loss {facts['best_val_loss']:.4f} at epoch {facts['best_epoch']} ({facts['wall_time_s']:.0f} s)")
+        def num(x: float | None) -> str:
+            return "–" if x is None else f"{x:.2f}"
+
         print("held-out Spearman (all / graspable): " + ", ".join(
-            f"{s} {r['all']:.2f}/{r['graspable']:.2f}" for s, r in val_rho.items()))
+            f"{s} {num(r['all'])}/{num(r['graspable'])}" for s, r in val_rho.items()))
     return result
 
 

@@ -137,7 +137,8 @@ class LabelSet:
 
     ``obs`` (N, n_max, F+1) float32; ``labelled``, ``graspable``, ``success``, ``valid`` (N, n_max)
     bool; ``reward`` (N, n_max): −O_d − 0.1·D_total − penalty on failure, 0 where not labelled;
-    ``progress`` (N, n_max): the target's occlusion before minus after the removal;
+    ``progress`` (N, n_max): the target's occlusion before minus after the removal, plus one for
+    taking the target itself (the removals still needed drop by one);
     ``target_slot`` (N,); ``scene`` (N,) an integer per task (split by scene, never by state);
     ``scenario`` (N,) names; ``pos`` (N, n_max, 3) m."""
 
@@ -233,7 +234,10 @@ def read_labels(roots: list[Path], feature_set: str, failure_penalty: float = 1.
     cat = {k: np.concatenate([p[k] for p in parts]) for k in (*STATE_FIELDS, *SLOT_FIELDS, f"obs_{feature_set}")}
     fail = cat["labelled"] & ~cat["success"]
     reward = np.where(cat["labelled"], -cat["moved"] - weight * cat["disturbance"] - failure_penalty * fail, 0.0)
-    progress = np.where(cat["labelled"], cat["target_occlusion"][:, None] - cat["target_occlusion_after"], 0)
+    # removing the target itself is the last step of all: one unit of progress (its occlusion after is 0
+    # whether it was graspable or taken, so the taking is counted here)
+    took = (np.arange(cat["labelled"].shape[1])[None, :] == cat["target_slot"][:, None]) & cat["success"]
+    progress = np.where(cat["labelled"], cat["target_occlusion"][:, None] - cat["target_occlusion_after"] + took, 0)
     return LabelSet(obs=cat[f"obs_{feature_set}"].astype(np.float32), valid=cat["valid"], graspable=cat["graspable"],
                     labelled=cat["labelled"], success=cat["success"], reward=reward.astype(np.float32),
                     progress=progress.astype(np.float32), target_slot=cat["target_slot"].astype(int),
