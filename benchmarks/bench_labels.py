@@ -61,7 +61,8 @@ def measure(env: RemovalEnv, scenario: str, seed: int) -> list[dict[str, float]]
 
 def summary(rows: list[dict[str, float]]) -> dict[str, float]:
     a = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    corr = float(np.corrcoef(a["d_full"], a["d_label"])[0, 1]) if len(rows) > 2 and a["d_full"].std() > 0 else float("nan")
+    spread = len(rows) > 2 and a["d_full"].std() > 0
+    corr = float(np.corrcoef(a["d_full"], a["d_label"])[0, 1]) if spread else float("nan")
     return {"objects": len(rows), "success_agree": float(a["success_agree"].mean()),
             "moved_agree": float(a["moved_agree"].mean()),
             "d_mae_mm": float(1000 * np.abs(a["d_full"] - a["d_label"]).mean()), "d_corr": corr,
