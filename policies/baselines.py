@@ -53,11 +53,21 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True)
 class SlotBoxes:
     """Per-slot box geometry in the base frame: ``pos`` (n_max, 3) m, ``size`` (n_max, 3) m
-    full extents, ``yaw`` (n_max,) rad. Empty slots may hold anything (they are masked)."""
+    full extents, ``yaw`` (n_max,) rad, ``quat`` (n_max, 4) (w, x, y, z) when known. Empty slots
+    may hold anything (they are masked); ``valid`` (n_max,) which slots hold a box."""
 
     pos: FloatArray
     size: FloatArray
     yaw: FloatArray
+    quat: FloatArray | None = None
+    valid: NDArray[np.bool_] | None = None
+
+    def boxes(self) -> list[Box | None]:
+        """The slots as `Box` es (None where empty); needs ``quat`` and ``valid``."""
+        if self.quat is None or self.valid is None:
+            raise UsageError("these slot boxes carry no orientations")
+        return [Box(f"slot_{k}", self.pos[k], self.size[k], self.quat[k]) if self.valid[k] else None
+                for k in range(len(self.pos))]
 
     @staticmethod
     def from_boxes(boxes: Sequence[Box | None], n_max: int) -> SlotBoxes:
@@ -65,10 +75,11 @@ class SlotBoxes:
         if len(boxes) > n_max:
             raise UsageError(f"{len(boxes)} boxes do not fit into {n_max} slots")
         pos, size, yaw = np.zeros((n_max, 3)), np.zeros((n_max, 3)), np.zeros(n_max)
+        quat, valid = np.tile([1.0, 0.0, 0.0, 0.0], (n_max, 1)), np.zeros(n_max, bool)
         for k, box in enumerate(boxes):
             if box is not None:
-                pos[k], size[k], yaw[k] = box.pos, box.size, box.yaw
-        return SlotBoxes(pos, size, yaw)
+                pos[k], size[k], yaw[k], quat[k], valid[k] = box.pos, box.size, box.yaw, box.quat, True
+        return SlotBoxes(pos, size, yaw, quat, valid)
 
 
 class SlotPolicy(Protocol):
@@ -154,7 +165,12 @@ class ExposurePolicy:
         feasible: NDArray[np.bool_] | None,
         rng: np.random.Generator,
     ) -> int:
-        self.last = plan_exposure(self.critic, obs, target, boxes.pos, feasible, self.weight)
+        goal = None
+        if getattr(self.critic, "goal_dim", 0):
+            from twin.rl.goal import goal_features
+
+            goal = goal_features(boxes.boxes(), int(target))
+        self.last = plan_exposure(self.critic, obs, target, boxes.pos, feasible, self.weight, goal)
         return self.last.choice
 
 

@@ -104,14 +104,28 @@ def _rank(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, tie: flo
     return (loss * better).sum() / better.sum().clamp(min=1)
 
 
+def goal_of(ls: LabelSet) -> np.ndarray:
+    """(N, n_max, G) goal features of every state (`twin.rl.goal`), from the labels' true boxes."""
+    from twin.geometry.box import Box
+    from twin.rl.goal import GOAL_NAMES, goal_features
+
+    out = np.zeros((*ls.valid.shape, len(GOAL_NAMES)), np.float32)
+    for i in range(len(ls)):
+        boxes = [Box(f"s{k}", ls.pos[i, k].astype(float), ls.size[i, k].astype(float), ls.quat[i, k].astype(float))
+                 if ls.valid[i, k] else None for k in range(ls.valid.shape[1])]
+        out[i] = goal_features(boxes, int(ls.target_slot[i]))
+    return out
+
+
 def batch_loss(model: Any, cfg: TrainConfig, obs: torch.Tensor, q_t: torch.Tensor, q_m: torch.Tensor,
-               x_t: torch.Tensor, x_m: torch.Tensor, tgt: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+               x_t: torch.Tensor, x_m: torch.Tensor, tgt: torch.Tensor, goal: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, dict[str, float]]:
     q = model.q_all(obs)
     q = torch.where(torch.isfinite(q), q, torch.zeros_like(q))
     parts = {"q": _huber(q, q_t, q_m, cfg.huber), "rank": _rank(q, q_t, q_m, cfg.tie, cfg.rank_tau)}
     loss = parts["q"] + cfg.rank_weight * parts["rank"]
     if getattr(model, "x_head", None) is not None and bool(x_m.any()):
-        e = model.exposure_all(obs, tgt.clamp(min=0))
+        e = model.exposure_all(obs, tgt.clamp(min=0), goal if getattr(model, "goal_dim", 0) else None)
         e = torch.where(torch.isfinite(e), e, torch.zeros_like(e))
         parts["exposure"] = _huber(e, x_t, x_m, cfg.huber)
         loss = loss + cfg.exposure_weight * parts["exposure"]
@@ -133,8 +147,9 @@ def train(ls: LabelSet, cfg: TrainConfig, on_epoch: Callable[[int, dict[str, flo
     tr, va = split_scenes(ls, cfg.val_share, cfg.seed)
     if not tr.any() or not va.any():
         raise UsageError("labels from a single scene cannot be split into training and validation scenes")
+    goal = goal_of(ls) if getattr(model, "goal_dim", 0) else np.zeros((len(ls), 1, 1), np.float32)
     t = {k: torch.as_tensor(v) for k, v in {"obs": ls.obs, "q": q_np, "qm": qm_np, "x": ls.progress,
-                                            "xm": xm_np, "tgt": ls.target_slot}.items()}
+                                            "xm": xm_np, "tgt": ls.target_slot, "goal": goal}.items()}
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     tr_idx, va_idx = np.flatnonzero(tr), np.flatnonzero(va)
     steps = cfg.epochs * math.ceil(len(tr_idx) / cfg.batch)
@@ -150,7 +165,7 @@ def train(ls: LabelSet, cfg: TrainConfig, on_epoch: Callable[[int, dict[str, flo
             b = torch.as_tensor(idx[start: start + cfg.batch])
             with torch.set_grad_enabled(learn):
                 loss, parts = batch_loss(model, cfg, t["obs"][b], t["q"][b], t["qm"][b], t["x"][b], t["xm"][b],
-                                         t["tgt"][b])
+                                         t["tgt"][b], t["goal"][b])
             if learn:
                 opt.zero_grad()
                 loss.backward()

@@ -130,6 +130,7 @@ def plan_exposure(
     positions: NDArray[np.floating],
     feasible: NDArray[np.bool_] | None = None,
     weight: float = EXPOSURE_WEIGHT,
+    goal: NDArray[np.floating] | None = None,
 ) -> PlannerDecision:
     """The exposure variant (``clutternav_exposure``): the paper's normalised removability plus
     the critic's exposure head instead of the integrated gradients,
@@ -139,7 +140,8 @@ def plan_exposure(
     with ``E_i|t`` the predicted drop of the target's occlusion when object i is removed
     (`policies.set_critic.SetCritic.exposure_all`, trained on the dense labels), min-max over the
     valid objects as in `plan`; a feasible target is taken at once (nothing else ends the
-    episode sooner). One forward pass of the critic: no gradients."""
+    episode sooner). ``goal``: the goal features (n_max, G) of `twin.rl.goal`, for a head that
+    reads them. One forward pass of the critic: no gradients."""
     obs = np.asarray(obs)
     valid, allowed = check_inputs(obs, target, np.asarray(positions, float), feasible)
     exposure_all = getattr(critic, "exposure_all", None)
@@ -152,7 +154,8 @@ def plan_exposure(
     s = torch.as_tensor(obs, dtype=dtype)
     with torch.no_grad():
         q_t = critic.q_all(s).numpy()
-        e_t = exposure_all(s, int(target)).numpy()
+        g = None if goal is None else torch.as_tensor(np.asarray(goal), dtype=dtype)
+        e_t = exposure_all(s, int(target), g).numpy()
     idx = np.flatnonzero(valid)
     q, e, score = (np.full(obs.shape[0], np.nan) for _ in range(3))
     q[idx], e[idx] = q_t[idx], e_t[idx]

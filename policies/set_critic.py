@@ -7,7 +7,7 @@ validity mask ``m`` in the last column. Each row is a token; nothing depends on 
     x      ← x + MHA(LN(x)),   x ← x + FF(LN(x))                    (L pre-norm blocks)
     MHA:   softmax_j( q_i·k_j / √d_h + log m_j ) v_j                 (soft mask: key j weighs m_j)
     Q_i    = w_qᵀ φ(W_q LN(x_i) + b_q) + c_q                         (per-object head)
-    E_i|t  = w_eᵀ φ(W_x [h_i; h_t; h_i ⊙ h_t] + b_x) + c_e,  h = LN(x)   (exposure head, optional)
+    E_i|t  = w_eᵀ φ(W_x [h_i; h_t; h_i ⊙ h_t; g_i] + b_x) + c_e,  h = LN(x)   (exposure head, optional)
 
 Permutation-equivariant: permuting the rows of ``s`` permutes ``Q`` (and every gradient) the
 same way. A padded row (m = 0) gets ``log m = −∞`` as a key, so it changes no other token at
@@ -18,6 +18,8 @@ and the integral measures what removing ``i`` does to the target's Q.
 
 ``E_i|t`` (trained on the dense labels' ``progress``: how much removing ``i`` lowers the target's
 occlusion) is the goal-conditioned part; the encoder and Q stay goal-agnostic as in the paper.
+``g_i`` are the goal features of `twin.rl.goal` (how object i stands to the target: covers it,
+blocks it, stands where a finger must go, …), when the head was built with ``goal_dim > 0``.
 
 `row_gradients` has the MLP's signature, so `policies.planner.plan` works unchanged; it batches
 the len(rows)·K interpolated states through one forward and one backward pass.
@@ -68,12 +70,13 @@ class SetCritic(nn.Module):
         layers: transformer blocks.
         ff: hidden width of each block's feed-forward layer.
         exposure: with the goal-conditioned exposure head.
+        goal_dim: goal features per object the exposure head reads (0: none).
     """
 
     arch = "set"
 
     def __init__(self, n_max: int, n_features: int, d_model: int = 64, heads: int = 4, layers: int = 2,
-                 ff: int = 128, exposure: bool = True) -> None:
+                 ff: int = 128, exposure: bool = True, goal_dim: int = 0) -> None:
         super().__init__()
         if n_max < 1 or n_features < 1:
             raise UsageError(f"set critic needs n_max >= 1 and n_features >= 1, got {n_max}, {n_features}")
@@ -82,19 +85,19 @@ class SetCritic(nn.Module):
                              f"{d_model}, heads {heads}, layers {layers}, ff {ff}")
         self.n_max, self.n_features = int(n_max), int(n_features)
         self.d_model, self.heads, self.layers, self.ff = int(d_model), int(heads), int(layers), int(ff)
-        self.has_exposure = bool(exposure)
+        self.has_exposure, self.goal_dim = bool(exposure), int(goal_dim)
         self.feature_set: str | None = "extended"
         self.embed = nn.Sequential(nn.Linear(self.n_features + 1, d_model), nn.GELU(), nn.Linear(d_model, d_model))
         self.blocks = nn.ModuleList(Block(d_model, heads, ff) for _ in range(layers))
         self.norm = nn.LayerNorm(d_model)
         self.q_head = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, 1))
-        self.x_head = (nn.Sequential(nn.Linear(3 * d_model, d_model), nn.GELU(), nn.Linear(d_model, 1))
-                       if exposure else None)
+        self.x_head = (nn.Sequential(nn.Linear(3 * d_model + self.goal_dim, d_model), nn.GELU(),
+                                     nn.Linear(d_model, 1)) if exposure else None)
 
     def config(self) -> dict[str, Any]:
         """The constructor's arguments (stored with the weights)."""
         return {"d_model": self.d_model, "heads": self.heads, "layers": self.layers, "ff": self.ff,
-                "exposure": self.has_exposure}
+                "exposure": self.has_exposure, "goal_dim": self.goal_dim}
 
     def _check(self, state: torch.Tensor) -> torch.Tensor:
         batch = state.unsqueeze(0) if state.dim() == 2 else state
@@ -125,9 +128,11 @@ class SetCritic(nn.Module):
         q = self._q(self.encode(batch), batch[..., -1] >= 0.5)
         return q[0] if single else q
 
-    def exposure_all(self, state: torch.Tensor, target: torch.Tensor | int) -> torch.Tensor:
+    def exposure_all(self, state: torch.Tensor, target: torch.Tensor | int,
+                     goal: torch.Tensor | None = None) -> torch.Tensor:
         """E_i|t for every slot i (predicted drop of the target's occlusion when i is removed):
-        (n_max,) or (B, n_max); −∞ where the mask is < 0.5. ``target``: slot(s), int or (B,)."""
+        (n_max,) or (B, n_max); −∞ where the mask is < 0.5. ``target``: slot(s), int or (B,);
+        ``goal``: the goal features (n_max, goal_dim) or (B, n_max, goal_dim) when the head reads them."""
         if self.x_head is None:
             raise UsageError("this set critic was trained without the exposure head")
         single = state.dim() == 2
@@ -135,7 +140,16 @@ class SetCritic(nn.Module):
         h = self.encode(batch)
         t = torch.as_tensor(target, dtype=torch.long).reshape(-1).expand(batch.shape[0])
         ht = h[torch.arange(batch.shape[0]), t][:, None, :].expand_as(h)
-        e = self.x_head(torch.cat([h, ht, h * ht], dim=-1)).squeeze(-1)
+        parts = [h, ht, h * ht]
+        if self.goal_dim:
+            if goal is None:
+                raise UsageError(f"this exposure head reads {self.goal_dim} goal features per object (twin.rl.goal)")
+            g = goal.unsqueeze(0) if goal.dim() == 2 else goal
+            if g.shape != (batch.shape[0], self.n_max, self.goal_dim):
+                raise UsageError(f"goal features must have shape (B, {self.n_max}, {self.goal_dim}), "
+                                 f"got {tuple(g.shape)}")
+            parts.append(g.to(h.dtype))
+        e = self.x_head(torch.cat(parts, dim=-1)).squeeze(-1)
         e = torch.where(batch[..., -1] >= 0.5, e, torch.full_like(e, float("-inf")))
         return e[0] if single else e
 

@@ -29,6 +29,8 @@ def add_label_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--layers", type=types.int_range(1, 16), default=2, help="set critic: attention blocks")
     g.add_argument("--heads", type=types.int_range(1, 64), default=4, help="set critic: attention heads")
     g.add_argument("--no-exposure", action="store_true", help="set critic: without the exposure head")
+    g.add_argument("--no-goal", action="store_true",
+                   help="set critic: an exposure head without the goal features (twin.rl.goal)")
     g.add_argument("--threads", type=types.int_range(1, 256), default=1, help="torch threads (default 1)")
 
 
@@ -46,6 +48,7 @@ def run_from_labels(args: argparse.Namespace, out: Path, command: str) -> dict[s
     from twin.errors import UsageError
     from twin.io import check_dir, check_writable, write_json
     from twin.rl.features import FEATURE_SETS
+    from twin.rl.goal import GOAL_NAMES
     from twin.rl.label_store import read_labels
 
     if args.d_model % args.heads:
@@ -64,7 +67,8 @@ def run_from_labels(args: argparse.Namespace, out: Path, command: str) -> dict[s
     cfg = TrainConfig(arch=args.arch, epochs=args.epochs, batch=args.batch, lr=args.lr, val_share=args.val_share,
                       rank_weight=args.rank_weight, exposure_weight=args.exposure_weight, seed=args.seed,
                       set_config={"d_model": args.d_model, "heads": args.heads, "layers": args.layers,
-                                  "ff": 2 * args.d_model, "exposure": not args.no_exposure})
+                                  "ff": 2 * args.d_model, "exposure": not args.no_exposure,
+                                  "goal_dim": 0 if args.no_goal or args.no_exposure else len(GOAL_NAMES)})
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.epochs, desc=f"train {cfg.arch}", unit="epoch", disable=args.json)

@@ -140,7 +140,8 @@ class LabelSet:
     ``progress`` (N, n_max): the target's occlusion before minus after the removal, plus one for
     taking the target itself (the removals still needed drop by one);
     ``target_slot`` (N,); ``scene`` (N,) an integer per task (split by scene, never by state);
-    ``scenario`` (N,) names; ``pos`` (N, n_max, 3) m."""
+    ``scenario`` (N,) names; ``pos``, ``size`` (N, n_max, 3) m and ``quat`` (N, n_max, 4): the true
+    boxes."""
 
     obs: np.ndarray
     valid: np.ndarray
@@ -153,6 +154,8 @@ class LabelSet:
     scene: np.ndarray
     scenario: np.ndarray
     pos: np.ndarray
+    size: np.ndarray
+    quat: np.ndarray
     files: list[str]
 
     def __len__(self) -> int:
@@ -241,4 +244,5 @@ def read_labels(roots: list[Path], feature_set: str, failure_penalty: float = 1.
     return LabelSet(obs=cat[f"obs_{feature_set}"].astype(np.float32), valid=cat["valid"], graspable=cat["graspable"],
                     labelled=cat["labelled"], success=cat["success"], reward=reward.astype(np.float32),
                     progress=progress.astype(np.float32), target_slot=cat["target_slot"].astype(int),
-                    scene=np.concatenate(scene_ids), scenario=np.concatenate(names), pos=cat["pos"], files=files)
+                    scene=np.concatenate(scene_ids), scenario=np.concatenate(names), pos=cat["pos"], size=cat["size"],
+                    quat=cat["quat"], files=files)
