@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from policies.baselines import GeometricPolicy, SlotBoxes
-from policies.planner import plan, plan_exposure
+from policies.planner import EXPOSURE_WEIGHT, plan, plan_exposure
 from twin.rl.label_store import LabelSet
 
 
@@ -42,8 +42,10 @@ def contested(ls: LabelSet) -> np.ndarray:
     return present & ~target_ok & hit.any(1) & miss.any(1)
 
 
-def hit_rates(ls: LabelSet, critic: Any, weight: float = 1.0, seed: int = 0) -> dict[str, dict[str, float]]:
-    """Per scenario (and ``all``): states judged and the hit rate of every planner above."""
+def hit_rates(ls: LabelSet, critic: Any, weight: float = EXPOSURE_WEIGHT, seed: int = 0
+              ) -> dict[str, dict[str, float | None]]:
+    """Per scenario (and ``all``): states judged and the hit rate of every planner above (None:
+    no contested state)."""
     rng = np.random.default_rng(seed)
     geometric = GeometricPolicy()
     chooser: dict[str, Callable[[int], int]] = {}
@@ -77,11 +79,11 @@ def hit_rates(ls: LabelSet, critic: Any, weight: float = 1.0, seed: int = 0) -> 
         hits["chance"].append((s, float(good.sum() / ls.labelled[i].sum())))
         for name, choose in chooser.items():
             hits[name].append((s, float(good[choose(int(i))])))
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, float | None]] = {}
     for s in [*sorted(set(ls.scenario[rows].tolist())), "all"]:
-        row: dict[str, float] = {"states": float(sum(1 for sc, _ in hits["chance"] if s in (sc, "all")))}
+        row: dict[str, float | None] = {"states": float(sum(1 for sc, _ in hits["chance"] if s in (sc, "all")))}
         for name, vals in hits.items():
             v = [h for sc, h in vals if s in (sc, "all")]
-            row[name] = float(np.mean(v)) if v else float("nan")
+            row[name] = float(np.mean(v)) if v else None
         out[s] = row
     return out

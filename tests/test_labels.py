@@ -144,3 +144,55 @@ def test_an_interrupted_run_resumes_without_duplicates_or_gaps(tmp_path: Path) -
                 np.testing.assert_array_equal(z[k], before[k], err_msg=k)
     with pytest.raises(UsageError, match="another configuration"):
         run_labels(LabelConfig(("covered",), 3, 1), root, progress=False)
+
+
+def test_goal_features_see_the_box_on_the_target(env: RemovalEnv) -> None:
+    from twin.rl.goal import GOAL_NAMES, goal_features
+
+    env.reset(seed=0, options={"scenario": "covered", "scenario_seed": 21})
+    obs = env.last
+    assert obs is not None and obs.target_slot is not None
+    g = goal_features(obs.boxes, obs.target_slot)
+    col = {n: i for i, n in enumerate(GOAL_NAMES)}
+    on, free, t = obs.names.index("box_01"), obs.names.index("box_02"), obs.target_slot
+    assert g[t, col["is_target"]] == 1 and g[on, col["is_target"]] == 0
+    assert g[on, col["covers"]] == 1 and g[on, col["blocks"]] == 1 and g[on, col["overlap"]] > 0.5
+    assert g[free, col["covers"]] == 0 and g[free, col["blocks"]] == 0 and g[free, col["near"]] < g[on, col["near"]]
+    assert np.all(g[~obs.valid] == 0) and np.all((g >= 0) & (g <= 1))
+    perm = [free, on, t]  # the same objects in other slots: the same rows
+    g2 = goal_features([obs.boxes[i] for i in perm], 2)
+    np.testing.assert_array_equal(g2, g[perm])
+
+
+def test_the_lookahead_takes_the_box_off_the_target(env: RemovalEnv) -> None:
+    from policies.lookahead import LookaheadParams, LookaheadPolicy
+    from twin.rl.episode import feasible_slots
+
+    env.reset(seed=0, options={"scenario": "covered", "scenario_seed": 22})
+    obs = env.last
+    assert obs is not None
+    scene = env.scenario.scene  # type: ignore[union-attr]
+    qpos = scene.data.qpos.copy()
+    policy = LookaheadPolicy(env, LookaheadParams(depth=1, width=3, budget=3))
+    choice = policy(obs, feasible_slots(obs), np.random.default_rng(0))
+    assert obs.names[choice] == "box_01" and policy.last["tried"] == 2
+    np.testing.assert_array_equal(scene.data.qpos, qpos)  # searched on snapshots, restored
+    with pytest.raises(UsageError, match=">= 1"):
+        LookaheadParams(budget=0)
+
+
+def test_the_target_term_is_measured_against_the_labels() -> None:
+    import torch
+
+    from policies.label_train import TrainConfig, train
+    from policies.target_term import contested, hit_rates
+
+    torch.manual_seed(0)
+    ls = read_labels([SMALL], "extended")
+    assert contested(ls).sum() >= 5  # the box on the target uncovers it, the free box does not
+    model, _, _ = train(ls, TrainConfig(arch="set", epochs=15, batch=16, seed=0, val_share=0.2,
+                                        set_config={"d_model": 16, "heads": 2, "layers": 1, "ff": 32,
+                                                    "goal_dim": 7}))
+    rates = hit_rates(ls, model)["all"]
+    assert rates["geometric"] == 1.0 and 0.0 < rates["chance"] < 1.0  # the heuristic sees the cover
+    assert rates["exposure"] == 1.0 > rates["chance"]

@@ -166,3 +166,17 @@ def test_ray_vec_env_steps_like_the_local_vector_env_and_trains(cluster, tmp_pat
         train(env_fn, 32, n_envs=2, out=out, checkpoint_every=12, log_dir=tmp_path / "log", progress=False,
               learning_starts=8, batch_size=8, backend="ray", resume_from=ckpt)
         assert (tmp_path / "log" / "checkpoints" / "sac_32_steps.zip").is_file()
+
+
+def test_labels_on_the_cluster_equal_the_local_ones(cluster, tmp_path, capsys):
+    from twin.rl.label_store import read_labels
+
+    args = ["labels", "--scenarios", "covered", "--scenes", "2", "--depth", "1", "--behaviours", "random",
+            "--seed", "300", "--json"]
+    assert main([*args, "--out", str(tmp_path / "local")]) == 0
+    assert main([*args, "--out", str(tmp_path / "ray"), "--backend", "ray", "--address", cluster.address]) == 0
+    capsys.readouterr()
+    a, b = read_labels([tmp_path / "local"], "paper"), read_labels([tmp_path / "ray"], "paper")
+    assert a.labelled.sum() == b.labelled.sum() >= 2
+    for k in ("obs", "labelled", "success", "reward", "progress"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)

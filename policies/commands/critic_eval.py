@@ -21,6 +21,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help=f"held-out scene seeds: 'a-b' or 'a,b,c' (0..{types.SEED_MAX}, at most {types.MAX_SEEDS})")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="also write <critic>_<mode>.json and .md into DIR (e.g. results/critic)")
+    p.add_argument("--labels", type=types.name_list(what="label folder"), default=None, metavar="DIR[,DIR]",
+                   help="judge on dense labels (clutternav labels) instead of measuring removals: Spearman "
+                        "against the labelled costs and the target term's hit rate (policies.target_term)")
     p.add_argument("--table", default=None, metavar="DIR",
                    help="only print the README table of every validation file in DIR")
     p.add_argument("--json", action="store_true")
@@ -83,6 +86,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for w, (critic, meta) in zip(paths, loaded, strict=True):
         if critic.feature_set is None:
             raise UsageError(f"critic {w} reads columns of no known feature set: {list(meta.feature_names)[:4]}…")
+    if args.labels:
+        return _on_labels(args, paths, loaded, out_dir)
     critics = [c for c, _ in loaded]
     env = RemovalEnv(mode=args.mode, features=str(critics[0].feature_set))  # others rebuild their columns
     per_scene = [
@@ -126,9 +131,43 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return results[0] if len(results) == 1 else {"critics": results}
 
 
-def _rho(v: float) -> str:
+def _on_labels(args: argparse.Namespace, paths: list[str], loaded: list[Any], out_dir: Path | None) -> dict[str, Any]:
+    """``--labels``: every critic on the label folders' states (none of them should have trained on
+    these scenes: give a validation label set)."""
+    from policies.label_train import ranking
+    from policies.target_term import hit_rates
+    from twin.io import check_dir, write_json
+    from twin.rl.label_store import read_labels
+
+    roots = [check_dir(d, "--labels") for d in args.labels]
+    results = []
+    for path, (critic, meta) in zip(paths, loaded, strict=True):
+        ls = read_labels(roots, str(critic.feature_set))
+        rho, hits = ranking(critic, ls), hit_rates(ls, critic)
+        results.append({"weights": path, "features": critic.feature_set, "arch": meta.arch,
+                        "judged_on": [str(r) for r in roots], "states": len(ls), "spearman": rho, "target_term": hits})
+        if not args.json:
+            print(f"critic {path} ({meta.arch}, {critic.feature_set}) on {len(ls)} labelled states")
+            print("| scenario | ρ all | ρ graspable | hits: paper | influence | exposure | geometric | chance |")
+            print("|---|---|---|---|---|---|---|---|")
+            for s in sorted(set(rho) | set(hits)):
+                r, h = rho.get(s, {}), hits.get(s, {})
+                print(f"| {s} | {_rho(r.get('all'))} | {_rho(r.get('graspable'))} | " + " | ".join(
+                    _pct(h.get(k)) for k in ("paper", "influence", "exposure", "geometric", "chance")) + " |")
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for res in results:
+            write_json(out_dir / f"{Path(res['weights']).stem}_labels.json", res)
+    return results[0] if len(results) == 1 else {"critics": results}
+
+
+def _pct(v: float | None) -> str:
+    return "–" if v is None or v != v else f"{100 * v:.0f}%"
+
+
+def _rho(v: float | None) -> str:
     """ρ to two decimals; "–" where it is undefined (every true cost tied)."""
-    return "–" if v != v else f"{v:.2f}"
+    return "–" if v is None or v != v else f"{v:.2f}"
 
 
 def markdown(results: list[dict[str, Any]]) -> str:
