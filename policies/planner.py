@@ -120,7 +120,7 @@ def plan(
     return PlannerDecision(q, g, score, choice, int(target), alphas)
 
 
-EXPOSURE_WEIGHT = 1.0  # w in S_i = minmax(Q)_i + w·minmax(E)_i (chosen on validation seeds, README)
+EXPOSURE_WEIGHT = 2.0  # w in S_i = minmax(Q)_i + w·minmax(E)_i: progress first, Q among equals (validation, README)
 
 
 def plan_exposure(
@@ -144,8 +144,8 @@ def plan_exposure(
     reads them. One forward pass of the critic: no gradients."""
     obs = np.asarray(obs)
     valid, allowed = check_inputs(obs, target, np.asarray(positions, float), feasible)
-    exposure_all = getattr(critic, "exposure_all", None)
-    if exposure_all is None or getattr(critic, "x_head", None) is None:
+    both = getattr(critic, "q_and_exposure", None)
+    if both is None or getattr(critic, "x_head", None) is None:
         raise UsageError("the exposure planner needs a set critic with an exposure head (clutternav train "
                          "--from-labels DIR --arch set)")
     if not (np.isfinite(weight) and weight >= 0):
@@ -153,9 +153,9 @@ def plan_exposure(
     dtype = next(critic.parameters()).dtype
     s = torch.as_tensor(obs, dtype=dtype)
     with torch.no_grad():
-        q_t = critic.q_all(s).numpy()
         g = None if goal is None else torch.as_tensor(np.asarray(goal), dtype=dtype)
-        e_t = exposure_all(s, int(target), g).numpy()
+        q_e = both(s, int(target), g)
+        q_t, e_t = q_e[0].numpy(), q_e[1].numpy()
     idx = np.flatnonzero(valid)
     q, e, score = (np.full(obs.shape[0], np.nan) for _ in range(3))
     q[idx], e[idx] = q_t[idx], e_t[idx]

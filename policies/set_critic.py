@@ -128,16 +128,29 @@ class SetCritic(nn.Module):
         q = self._q(self.encode(batch), batch[..., -1] >= 0.5)
         return q[0] if single else q
 
+    def q_and_exposure(self, state: torch.Tensor, target: int, goal: torch.Tensor | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(`q_all`, `exposure_all`) of one state (n_max, F+1) from one encoding: what the exposure
+        planner needs per decision."""
+        batch = self._check(state)
+        h = self.encode(batch)
+        valid = batch[..., -1] >= 0.5
+        return self._q(h, valid)[0], self._exposure(h, batch, target, goal)[0]
+
     def exposure_all(self, state: torch.Tensor, target: torch.Tensor | int,
                      goal: torch.Tensor | None = None) -> torch.Tensor:
         """E_i|t for every slot i (predicted drop of the target's occlusion when i is removed):
         (n_max,) or (B, n_max); −∞ where the mask is < 0.5. ``target``: slot(s), int or (B,);
         ``goal``: the goal features (n_max, goal_dim) or (B, n_max, goal_dim) when the head reads them."""
-        if self.x_head is None:
-            raise UsageError("this set critic was trained without the exposure head")
         single = state.dim() == 2
         batch = self._check(state)
-        h = self.encode(batch)
+        e = self._exposure(self.encode(batch), batch, target, goal)
+        return e[0] if single else e
+
+    def _exposure(self, h: torch.Tensor, batch: torch.Tensor, target: torch.Tensor | int,
+                  goal: torch.Tensor | None) -> torch.Tensor:
+        if self.x_head is None:
+            raise UsageError("this set critic was trained without the exposure head")
         t = torch.as_tensor(target, dtype=torch.long).reshape(-1).expand(batch.shape[0])
         ht = h[torch.arange(batch.shape[0]), t][:, None, :].expand_as(h)
         parts = [h, ht, h * ht]
@@ -150,8 +163,7 @@ class SetCritic(nn.Module):
                                  f"got {tuple(g.shape)}")
             parts.append(g.to(h.dtype))
         e = self.x_head(torch.cat(parts, dim=-1)).squeeze(-1)
-        e = torch.where(batch[..., -1] >= 0.5, e, torch.full_like(e, float("-inf")))
-        return e[0] if single else e
+        return torch.where(batch[..., -1] >= 0.5, e, torch.full_like(e, float("-inf")))
 
     def row_gradients(self, state: torch.Tensor, target: int, rows: torch.Tensor, alphas: torch.Tensor
                       ) -> torch.Tensor:

@@ -164,5 +164,7 @@ def test_the_trained_set_critic_knows_the_box_on_the_target() -> None:
         d = plan(model, obs.obs, t, pos)
         assert d.q[t] < d.q[on] - 0.5 and d.q[t] < d.q[free] - 0.5  # the covered target cannot be taken
         assert abs(d.influence[on]) > 2 * abs(d.influence[free])  # the paper's influence points at it
-        e = plan_exposure(model, obs.obs, t, pos)
+        feasible = obs.valid.copy()
+        feasible[t] = False  # covered: the skill cannot grasp it (a feasible target would be taken at once)
+        e = plan_exposure(model, obs.obs, t, pos, feasible)
         assert e.influence[on] > e.influence[free] + 0.5 and e.choice == on

@@ -11,7 +11,7 @@ every valid object ``i`` (base frame, metres; each column in [0, 1]):
                   of t would close on (its narrower horizontal axis): a finger needs that room
     above         clip((bottom_i − top_t) / 0.1 + 0.5, 0, 1): how high i sits over t's top
     near          clip(1 − d_xy(i, t) / 0.3, 0, 1): horizontal closeness of the centres
-    overlap       share of t's top face under i seen from above (`twin.rl.support`)
+    overlap       share of t's top face under i seen from above (`under_share`), for the blockers
 
 Permutation-equivariant in the other objects, deterministic.
 """
@@ -23,79 +23,104 @@ from collections.abc import Sequence
 import numpy as np
 
 from twin.geometry.box import Box
-from twin.geometry.transforms import quat_to_matrix
 
 GOAL_NAMES: tuple[str, ...] = ("is_target", "covers", "blocks", "pinch_side", "above", "near", "overlap")
 PINCH_REACH = 0.035  # m beyond a face: a finger's thickness and its opening margin
 
 
-def _top_bottom(b: Box) -> tuple[float, float]:
-    R = quat_to_matrix(b.quat)
-    r = float(np.abs(R[2, :]) @ (0.5 * np.asarray(b.size, float)))
-    return float(b.pos[2]) + r, float(b.pos[2]) - r
+def _matrices(quats: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices of (n, 4) quaternions (w, x, y, z), normalised."""
+    q = quats / np.linalg.norm(quats, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
 
 
-def _pinch_side(t: Box, o: Box) -> bool:
-    """Whether ``o`` is beside ``t`` where a pinch's finger would go (see the module docstring)."""
-    R = quat_to_matrix(t.quat)
-    half = 0.5 * np.asarray(t.size, float)
-    horiz = [k for k in range(3) if k != int(np.argmax(np.abs(R[2, :])))]
-    k = min(horiz, key=lambda j: half[j])  # the closing axis: the narrower horizontal one
-    a = R[:, k].copy()
+def covers_matrix(c: np.ndarray, R: np.ndarray, h: np.ndarray, margin: float = 0.005) -> np.ndarray:
+    """(n, n) bool, [i, j]: box j covers box i — lies higher and overlaps the column over i's
+    footprint (the test of `twin.skill.grasp.covering`, batched in one separating-axis call)."""
+    from twin.geometry.obb import OBB, column, penetration
+
+    cols = [column(OBB(c[i], R[i], h[i] - margin), shrink=1.0) for i in range(len(c))]
+    a = (np.array([o.centre for o in cols]), np.array([o.R for o in cols]), np.array([o.half for o in cols]))
+    out = (penetration(a, (c, R, h)) > 0.0) & (c[None, :, 2] > c[:, None, 2])
+    np.fill_diagonal(out, False)
+    return out
+
+
+def _pinch_side(t: int, c: np.ndarray, R: np.ndarray, h: np.ndarray, top: np.ndarray, bot: np.ndarray) -> np.ndarray:
+    """(n,) bool: boxes beside box ``t`` where a pinch of it puts a finger (module docstring)."""
+    Rt, ht = R[t], h[t]
+    horiz = [k for k in range(3) if k != int(np.argmax(np.abs(Rt[2, :])))]
+    k = min(horiz, key=lambda j: ht[j])  # the closing axis: the narrower horizontal one
+    a = Rt[:, k].copy()
     a[2] = 0.0
     if np.linalg.norm(a) < 1e-6:
-        return False
+        return np.zeros(len(c), bool)
     a /= np.linalg.norm(a)
     side = np.cross([0.0, 0.0, 1.0], a)
-    w_side = float(np.abs(R.T @ side) @ half)
-    Ro = quat_to_matrix(o.quat)
-    ho = 0.5 * np.asarray(o.size, float)
-    rel = np.asarray(o.pos, float) - np.asarray(t.pos, float)
-    ro_a, ro_s = float(np.abs(Ro.T @ a) @ ho), float(np.abs(Ro.T @ side) @ ho)
-    gap = abs(float(rel @ a)) - float(np.abs(R.T @ a) @ half) - ro_a
-    t_top, t_bot = _top_bottom(t)
-    o_top, o_bot = _top_bottom(o)
-    level = o_bot < t_top - 0.01 and o_top > t_bot + 0.01
-    return bool(level and gap < PINCH_REACH and abs(float(rel @ side)) < w_side + ro_s)
+    rel = c - c[t]
+    ro_a = np.sum(h * np.abs(np.einsum("nij,i->nj", R, a)), axis=1)
+    ro_s = np.sum(h * np.abs(np.einsum("nij,i->nj", R, side)), axis=1)
+    gap = np.abs(rel @ a) - ro_a[t] - ro_a
+    level = (bot < top[t] - 0.01) & (top > bot[t] + 0.01)
+    out = level & (gap < PINCH_REACH) & (np.abs(rel @ side) < ro_s[t] + ro_s)
+    out[t] = False
+    return out
+
+
+def under_share(Rt: np.ndarray, ct: np.ndarray, ht: np.ndarray, Rj: np.ndarray, cj: np.ndarray, hj: np.ndarray,
+                n: int = 6) -> float:
+    """Share of box t's top face (an n × n grid of it) whose vertical line meets box j: the line
+    p + s·z lies in j's slab k for s in an interval, j is hit where the three intervals meet."""
+    up = int(np.argmax(np.abs(Rt[2, :])))
+    k = [i for i in range(3) if i != up]
+    g = np.linspace(-1 + 1 / n, 1 - 1 / n, n)
+    a, b = np.meshgrid(g * ht[k[0]], g * ht[k[1]])
+    pts = ct + a.reshape(-1, 1) * Rt[:, k[0]] + b.reshape(-1, 1) * Rt[:, k[1]]  # (n², 3)
+    local = (pts - cj) @ Rj  # coordinates in j's frame; the line's direction there: Rjᵀ z
+    d = Rj[2, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lo = np.where(np.abs(d) > 1e-12, np.minimum((-hj - local) / d, (hj - local) / d),
+                      np.where(np.abs(local) <= hj, -np.inf, np.inf))
+        hi = np.where(np.abs(d) > 1e-12, np.maximum((-hj - local) / d, (hj - local) / d),
+                      np.where(np.abs(local) <= hj, np.inf, -np.inf))
+    return float(np.mean(lo.max(axis=1) <= hi.min(axis=1)))
 
 
 def goal_features(boxes: Sequence[Box | None], target: int) -> np.ndarray:
     """(len(boxes), len(GOAL_NAMES)) float32; zero rows for empty slots (and for no target)."""
-    from twin.rl.support import _footprint_share
-    from twin.skill.grasp import covering
-
     n = len(boxes)
     out = np.zeros((n, len(GOAL_NAMES)), np.float32)
     if not 0 <= target < n or boxes[target] is None:
         return out
-    t = boxes[target]
-    assert t is not None
     present = [i for i, b in enumerate(boxes) if b is not None]
-    by_name = {boxes[i].name: i for i in present}  # type: ignore[union-attr]
-    others: list[Box] = [b for i in present if i != target and (b := boxes[i]) is not None]
-    direct = {by_name[nm] for nm in covering(t, others)}
-    closure, frontier = set(direct), list(direct)
-    while frontier:
+    bs: list[Box] = [b for b in boxes if b is not None]
+    c = np.array([np.asarray(b.pos, float) for b in bs])
+    h = 0.5 * np.array([np.asarray(b.size, float) for b in bs])
+    R = _matrices(np.array([np.asarray(b.quat, float) for b in bs]))
+    reach_z = np.sum(h * np.abs(R[:, 2, :]), axis=1)
+    top, bot = c[:, 2] + reach_z, c[:, 2] - reach_z
+    t = present.index(target)
+    cov = covers_matrix(c, R, h)
+    closure = cov[t].copy()
+    frontier = list(np.flatnonzero(closure))
+    while frontier:  # what rests on a cover covers too
         j = frontier.pop()
-        bj = boxes[j]
-        assert bj is not None
-        for nm in covering(bj, [o for o in others if o is not None and o.name != bj.name]):
-            if by_name[nm] not in closure:
-                closure.add(by_name[nm])
-                frontier.append(by_name[nm])
-    t_top, _ = _top_bottom(t)
-    Rt, ct, ht = quat_to_matrix(t.quat), np.asarray(t.pos, float), 0.5 * np.asarray(t.size, float)
-    out[target, 0] = 1.0
-    for i in present:
-        if i == target:
-            continue
-        b = boxes[i]
-        assert b is not None
-        _, bot = _top_bottom(b)
-        d = float(np.linalg.norm(np.asarray(b.pos[:2], float) - ct[:2]))
-        share = _footprint_share((Rt, ct, ht), (quat_to_matrix(b.quat), np.asarray(b.pos, float),
-                                                0.5 * np.asarray(b.size, float))) if i in closure or d < 0.15 else 0.0
-        out[i] = (0.0, float(i in direct), float(i in closure), float(_pinch_side(t, b)),
-                  float(np.clip((bot - t_top) / 0.1 + 0.5, 0.0, 1.0)), float(np.clip(1.0 - d / 0.3, 0.0, 1.0)),
-                  float(share) if bot > t_top - 0.01 else 0.0)
+        new = cov[j] & ~closure
+        new[t] = False
+        closure |= new
+        frontier += list(np.flatnonzero(new))
+    pinch = _pinch_side(t, c, R, h, top, bot)
+    d = np.linalg.norm(c[:, :2] - c[t, :2], axis=1)
+    rows = np.zeros((len(bs), len(GOAL_NAMES)), np.float32)
+    rows[:, 1], rows[:, 2], rows[:, 3] = cov[t], closure, pinch
+    rows[:, 4] = np.clip((bot - top[t]) / 0.1 + 0.5, 0.0, 1.0)
+    rows[:, 5] = np.clip(1.0 - d / 0.3, 0.0, 1.0)
+    for j in np.flatnonzero(closure & (bot > top[t] - 0.01)):
+        rows[j, 6] = under_share(R[t], c[t], h[t], R[j], c[j], h[j])
+    rows[t] = 0.0
+    rows[t, 0] = 1.0
+    out[present] = rows
     return out
