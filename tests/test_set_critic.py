@@ -168,3 +168,23 @@ def test_the_trained_set_critic_knows_the_box_on_the_target() -> None:
         feasible[t] = False  # covered: the skill cannot grasp it (a feasible target would be taken at once)
         e = plan_exposure(model, obs.obs, t, pos, feasible)
         assert e.influence[on] > e.influence[free] + 0.5 and e.choice == on
+
+
+def test_cli_trains_on_labels_and_judges_on_labels(tmp_path: Path, capsys) -> None:
+    import json
+
+    from twin.cli import main
+
+    out = tmp_path / "c.pt"
+    assert main(["train", "--from-labels", str(SMALL), "--arch", "set", "--features", "extended", "--epochs", "3",
+                 "--d-model", "16", "--heads", "2", "--layers", "1", "--out", str(out), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert res["arch"] == "set" and meta["arch"] == "set" and meta["arch_config"]["goal_dim"] == 7
+    assert len(meta["extra"]["labels_sha256"]) == 64 and meta["extra"]["label_states"] == res["states"]
+    assert out.with_suffix(".curve.csv").read_text().count("\n") == 4  # header + 3 epochs
+    assert main(["critic-eval", "--labels", str(SMALL), "--weights", str(out), "--json"]) == 0
+    judged = json.loads(capsys.readouterr().out)
+    hits = judged["target_term"]["all"]
+    assert judged["states"] == res["states"] and hits["states"] >= 5 and hits["geometric"] == 1.0
+    assert set(hits) >= {"paper", "influence", "exposure", "geometric", "chance"}

@@ -82,7 +82,11 @@ def run_from_labels(args: argparse.Namespace, out: Path, command: str) -> dict[s
     finally:
         bar.close()
     model.feature_set = args.features
-    val_rho = ranking(model, ls.subset(_val_mask(ls, facts)))
+    val = ls.subset(_val_mask(ls, facts))
+    val_rho = ranking(model, val)
+    from policies.target_term import hit_rates
+
+    val_hits = hit_rates(val, model)["all"] if len(val) else {}
     labels_sha = _digest(ls.files)
     meta = CriticMeta(n_max=model.n_max, n_features=model.n_features, feature_names=FEATURE_SETS[args.features],
                       command=command, seed=args.seed, removal_mode="physical", gamma=0.0, steps=cfg.epochs,
@@ -91,21 +95,25 @@ def run_from_labels(args: argparse.Namespace, out: Path, command: str) -> dict[s
                       extra={"trained_on": "dense labels", "label_folders": [str(r) for r in roots],
                              "labels_sha256": labels_sha, "label_states": len(ls),
                              "labels": int(ls.labelled.sum()), "code_commit": code_commit(),
-                             "val_spearman": val_rho, "parameters": sum(p.numel() for p in model.parameters()),
+                             "val_spearman": val_rho, "val_target_term": val_hits,
+                             "parameters": sum(p.numel() for p in model.parameters()),
                              **{k: v for k, v in facts.items() if k != "val_scenes"},
                              "loss": {k: getattr(cfg, k) for k in ("huber", "rank_weight", "rank_tau", "tie",
                                                                    "exposure_weight", "failure_penalty")}})
-    path = save_critic(out, model, meta)
-    _write_curve(curve_path, curve)
-    write_json(out.with_suffix(".val.json"), {"val_scenes": facts["val_scenes"], "val_spearman": val_rho})
-    result: dict[str, Any] = {"weights": str(path), "arch": cfg.arch, "states": len(ls),
-                              "labels": int(ls.labelled.sum()), "best_epoch": facts["best_epoch"],
-                              "best_val_loss": facts["best_val_loss"], "wall_time_s": facts["wall_time_s"],
-                              "val_spearman": val_rho, "curve": str(curve_path)}
+    _write_curve(curve_path, curve)  # the companions first, the weights last (the run's completion mark)
+    write_json(out.with_suffix(".val.json"), {"val_scenes": facts["val_scenes"], "val_spearman": val_rho,
+                                              "val_target_term": val_hits})
     if args.plot:
         from policies.plots import plot_label_training
 
-        result["plot"] = str(plot_label_training(curve, Path(args.plot), f"{cfg.arch} critic on dense labels"))
+        plot_label_training(curve, Path(args.plot), f"{cfg.arch} critic on dense labels")
+    path = save_critic(out, model, meta)
+    result: dict[str, Any] = {"weights": str(path), "arch": cfg.arch, "states": len(ls),
+                              "labels": int(ls.labelled.sum()), "best_epoch": facts["best_epoch"],
+                              "best_val_loss": facts["best_val_loss"], "wall_time_s": facts["wall_time_s"],
+                              "val_spearman": val_rho, "val_target_term": val_hits, "curve": str(curve_path)}
+    if args.plot:
+        result["plot"] = str(args.plot)
     if not args.json:
         print(f"{cfg.arch} critic written to {path}: {len(ls)} states, {int(ls.labelled.sum())} labels, best val "
               f"loss {facts['best_val_loss']:.4f} at epoch {facts['best_epoch']} ({facts['wall_time_s']:.0f} s)")
