@@ -192,7 +192,7 @@ def test_the_target_term_is_measured_against_the_labels() -> None:
     assert contested(ls).sum() >= 5  # the box on the target uncovers it, the free box does not
     model, _, _ = train(ls, TrainConfig(arch="set", epochs=15, batch=16, seed=0, val_share=0.2,
                                         set_config={"d_model": 16, "heads": 2, "layers": 1, "ff": 32,
-                                                    "goal_dim": 7}))
+                                                    "goal_dim": 9}))
     rates = hit_rates(ls, model)["all"]
     assert rates["geometric"] == 1.0 and 0.0 < rates["chance"] < 1.0  # the heuristic sees the cover
     assert rates["exposure"] == 1.0 > rates["chance"]

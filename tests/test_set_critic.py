@@ -180,7 +180,7 @@ def test_cli_trains_on_labels_and_judges_on_labels(tmp_path: Path, capsys) -> No
                  "--d-model", "16", "--heads", "2", "--layers", "1", "--out", str(out), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     meta = json.loads(out.with_suffix(".json").read_text())
-    assert res["arch"] == "set" and meta["arch"] == "set" and meta["arch_config"]["goal_dim"] == 7
+    assert res["arch"] == "set" and meta["arch"] == "set" and meta["arch_config"]["goal_dim"] == 9
     assert len(meta["extra"]["labels_sha256"]) == 64 and meta["extra"]["label_states"] == res["states"]
     assert out.with_suffix(".curve.csv").read_text().count("\n") == 4  # header + 3 epochs
     assert main(["critic-eval", "--labels", str(SMALL), "--weights", str(out), "--json"]) == 0

@@ -7,11 +7,13 @@ every valid object ``i`` (base frame, metres; each column in [0, 1]):
     is_target     1 for ``t`` itself
     covers        i lies above t and overlaps its footprint (`twin.skill.grasp.covering`)
     blocks        i is in the transitive closure of "covers t" (what rests on a cover covers too)
-    pinch_side    i stands beside t, at t's height, within `PINCH_REACH` of one of the faces a pinch
-                  of t would close on (its narrower horizontal axis): a finger needs that room
+    side_0, side_1  i stands beside t, at t's height, within `PINCH_REACH` of a face normal to
+                  t's narrower / wider horizontal axis (a pinch closing along that axis puts a
+                  finger there; a cuboid of this project fits the opening along both)
     above         clip((bottom_i − top_t) / 0.1 + 0.5, 0, 1): how high i sits over t's top
     near          clip(1 − d_xy(i, t) / 0.3, 0, 1): horizontal closeness of the centres
     overlap       share of t's top face under i seen from above (`under_share`), for the blockers
+    top_diff      clip((top_i − top_t) / 0.2 + 0.5, 0, 1): a taller neighbour meets the palm first
 
 Permutation-equivariant in the other objects, deterministic.
 """
@@ -24,7 +26,8 @@ import numpy as np
 
 from twin.geometry.box import Box
 
-GOAL_NAMES: tuple[str, ...] = ("is_target", "covers", "blocks", "pinch_side", "above", "near", "overlap")
+GOAL_NAMES: tuple[str, ...] = ("is_target", "covers", "blocks", "side_0", "side_1", "above", "near", "overlap",
+                                "top_diff")
 PINCH_REACH = 0.035  # m beyond a face: a finger's thickness and its opening margin
 
 
@@ -49,11 +52,17 @@ def covers_matrix(c: np.ndarray, R: np.ndarray, h: np.ndarray, margin: float = 0
     return out
 
 
-def _pinch_side(t: int, c: np.ndarray, R: np.ndarray, h: np.ndarray, top: np.ndarray, bot: np.ndarray) -> np.ndarray:
-    """(n,) bool: boxes beside box ``t`` where a pinch of it puts a finger (module docstring)."""
-    Rt, ht = R[t], h[t]
+def _horizontal_axes(Rt: np.ndarray, ht: np.ndarray) -> list[int]:
+    """t's two horizontal box axes, the narrower first (the closing axis a pinch prefers)."""
     horiz = [k for k in range(3) if k != int(np.argmax(np.abs(Rt[2, :])))]
-    k = min(horiz, key=lambda j: ht[j])  # the closing axis: the narrower horizontal one
+    return sorted(horiz, key=lambda j: (ht[j], j))
+
+
+def _pinch_side(t: int, c: np.ndarray, R: np.ndarray, h: np.ndarray, top: np.ndarray, bot: np.ndarray,
+                k: int) -> np.ndarray:
+    """(n,) bool: boxes beside box ``t`` where a pinch of it closing along its axis ``k`` puts a
+    finger (module docstring)."""
+    Rt = R[t]
     a = Rt[:, k].copy()
     a[2] = 0.0
     if np.linalg.norm(a) < 1e-6:
@@ -112,14 +121,18 @@ def goal_features(boxes: Sequence[Box | None], target: int) -> np.ndarray:
         new[t] = False
         closure |= new
         frontier += list(np.flatnonzero(new))
-    pinch = _pinch_side(t, c, R, h, top, bot)
+    axes = _horizontal_axes(R[t], h[t])
+    sides = [_pinch_side(t, c, R, h, top, bot, k) for k in axes]
     d = np.linalg.norm(c[:, :2] - c[t, :2], axis=1)
     rows = np.zeros((len(bs), len(GOAL_NAMES)), np.float32)
-    rows[:, 1], rows[:, 2], rows[:, 3] = cov[t], closure, pinch
-    rows[:, 4] = np.clip((bot - top[t]) / 0.1 + 0.5, 0.0, 1.0)
-    rows[:, 5] = np.clip(1.0 - d / 0.3, 0.0, 1.0)
+    col = {name: k for k, name in enumerate(GOAL_NAMES)}
+    rows[:, col["covers"]], rows[:, col["blocks"]] = cov[t], closure
+    rows[:, col["side_0"]], rows[:, col["side_1"]] = sides[0], sides[1]
+    rows[:, col["above"]] = np.clip((bot - top[t]) / 0.1 + 0.5, 0.0, 1.0)
+    rows[:, col["near"]] = np.clip(1.0 - d / 0.3, 0.0, 1.0)
+    rows[:, col["top_diff"]] = np.clip((top - top[t]) / 0.2 + 0.5, 0.0, 1.0)
     for j in np.flatnonzero(closure & (bot > top[t] - 0.01)):
-        rows[j, 6] = under_share(R[t], c[t], h[t], R[j], c[j], h[j])
+        rows[j, col["overlap"]] = under_share(R[t], c[t], h[t], R[j], c[j], h[j])
     rows[t] = 0.0
     rows[t, 0] = 1.0
     out[present] = rows
