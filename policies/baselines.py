@@ -173,6 +173,27 @@ class ExposurePolicy:
         self.last = plan_exposure(self.critic, obs, target, boxes.pos, feasible, self.weight, goal)
         return self.last.choice
 
+    def hidden_target(self, obs: NDArray[np.floating], boxes: SlotBoxes, feasible: NDArray[np.bool_] | None,
+                      rng: np.random.Generator) -> int:
+        """The target is not seen (under the pile): dig from the top, the removable first,
+        ``S_i = minmax(Q)_i + w · minmax(top_i)``."""
+        from policies.planner import minmax
+
+        self.last = None  # no planner decision to log for this step
+        obs = np.asarray(obs)
+        valid = obs[:, -1] >= 0.5
+        allowed = valid & (np.ones(len(valid), bool) if feasible is None else np.asarray(feasible, bool))
+        if not allowed.any():
+            raise UsageError("no valid object is feasible: nothing can be removed")
+        dtype = next(self.critic.parameters()).dtype
+        with torch.no_grad():
+            q = self.critic.q_all(torch.as_tensor(obs, dtype=dtype)).numpy().astype(float)
+        top = boxes.pos[:, 2] + boxes.size[:, 2] / 2
+        idx = np.flatnonzero(valid)
+        score = np.full(len(valid), -np.inf)
+        score[idx] = minmax(q[idx]) + self.weight * minmax(top[idx])
+        return int(np.argmax(np.where(allowed, score, -np.inf)))
+
 
 def footprint(pos: FloatArray, size: FloatArray, yaw: float, margin: float) -> FloatArray:
     """Corners (4, 2) of the box's xy footprint, half extents inflated by ``margin`` (m)."""

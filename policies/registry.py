@@ -45,14 +45,21 @@ class NamedPolicy:
 def as_episode_policy(base: SlotPolicy, n_max: int, feature_set: str | None = None
                       ) -> Policy:
     """``base`` on the slot view of an observation; ``feature_set``: the columns a critic reads —
-    rebuilt from the observed boxes when the observation carries another set."""
+    rebuilt from the observed boxes when the observation carries another set. When the target is
+    not seen (perception: hidden under the pile) a policy with a ``hidden_target`` method is asked
+    that instead; the others get the first valid slot as the target (the paper's code has no
+    such case: it reads the target from the simulator)."""
     from twin.rl.features import state_for
     from twin.sim.physics import TABLE_TOP_Z
 
     def call(obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
-        target = obs.target_slot if obs.target_slot is not None else int(np.flatnonzero(obs.valid)[0])
         state = state_for(obs.obs, obs.boxes, TABLE_TOP_Z, feature_set)
-        return int(base(state, target, SlotBoxes.from_boxes(obs.boxes, n_max), feasible, rng))
+        boxes = SlotBoxes.from_boxes(obs.boxes, n_max)
+        hidden = getattr(base, "hidden_target", None)
+        if obs.target_slot is None and hidden is not None:
+            return int(hidden(state, boxes, feasible, rng))
+        target = obs.target_slot if obs.target_slot is not None else int(np.flatnonzero(obs.valid)[0])
+        return int(base(state, target, boxes, feasible, rng))
 
     return call
 
