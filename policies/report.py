@@ -22,6 +22,8 @@ LABELS = {
     "sac_her": "SAC+HER",
     "geometric": "Geometric",
     "oracle": "Oracle (1-step)",
+    "clutternav_exposure": "ClutterNav-E (exposure)",
+    "lookahead": "Lookahead (twin search)",
 }
 CSV_FIELDS = (
     "scenario",
@@ -75,6 +77,10 @@ def _weights_line(cfg: EvalConfig) -> str:
         feats = f", {n} features" if n else ""
         mode, steps = meta.get("removal_mode", "?"), meta.get("steps", "?")
         arch = f", {meta['arch']} critic" if meta.get("arch", "mlp") != "mlp" else ""
+        extra = meta.get("extra") or {}
+        if extra.get("trained_on") == "dense labels":
+            return (f"`{path.name}` (trained on {extra.get('labels', '?')} dense {mode}-removal labels, "
+                    f"{steps} epochs{feats}{arch or ', mlp critic'}{digest})")
         return f"`{path.name}` (trained on {mode} removals, {steps} steps{feats}{arch}{digest})"
 
     from policies.registry import READS_CRITIC
