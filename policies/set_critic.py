@@ -41,13 +41,14 @@ MASK_FLOOR = 1e-12  # clamp under the log: a mask of exactly 0 is −∞ (paddin
 class Block(nn.Module):
     """One pre-norm transformer block with the soft key mask."""
 
-    def __init__(self, d: int, heads: int, ff: int) -> None:
+    def __init__(self, d: int, heads: int, ff: int, dropout: float = 0.0) -> None:
         super().__init__()
         self.heads, self.dh = heads, d // heads
         self.ln1, self.ln2 = nn.LayerNorm(d), nn.LayerNorm(d)
         self.qkv = nn.Linear(d, 3 * d)
         self.out = nn.Linear(d, d)
-        self.ff = nn.Sequential(nn.Linear(d, ff), nn.GELU(), nn.Linear(ff, d))
+        self.ff = nn.Sequential(nn.Linear(d, ff), nn.GELU(), nn.Dropout(dropout), nn.Linear(ff, d))
+        self.drop = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor, log_m: torch.Tensor) -> torch.Tensor:
         """x (B, n, d), log_m (B, n) -> (B, n, d)."""
@@ -55,8 +56,8 @@ class Block(nn.Module):
         q, k, v = self.qkv(self.ln1(x)).reshape(b, n, 3, self.heads, self.dh).permute(2, 0, 3, 1, 4)
         att = q @ k.transpose(-1, -2) / math.sqrt(self.dh) + log_m[:, None, None, :]
         y = (att.softmax(-1) @ v).transpose(1, 2).reshape(b, n, d)
-        x = x + self.out(y)
-        return x + self.ff(self.ln2(x))
+        x = x + self.drop(self.out(y))
+        return x + self.drop(self.ff(self.ln2(x)))
 
 
 class SetCritic(nn.Module):
@@ -71,24 +72,27 @@ class SetCritic(nn.Module):
         ff: hidden width of each block's feed-forward layer.
         exposure: with the goal-conditioned exposure head.
         goal_dim: goal features per object the exposure head reads (0: none).
+        dropout: dropout rate inside the blocks while training (0 at evaluation, `eval()`).
     """
 
     arch = "set"
 
     def __init__(self, n_max: int, n_features: int, d_model: int = 64, heads: int = 4, layers: int = 2,
-                 ff: int = 128, exposure: bool = True, goal_dim: int = 0) -> None:
+                 ff: int = 128, exposure: bool = True, goal_dim: int = 0, dropout: float = 0.0) -> None:
         super().__init__()
         if n_max < 1 or n_features < 1:
             raise UsageError(f"set critic needs n_max >= 1 and n_features >= 1, got {n_max}, {n_features}")
+        if not 0.0 <= dropout < 1.0:
+            raise UsageError(f"set critic dropout must be in [0, 1), got {dropout}")
         if d_model < 1 or heads < 1 or d_model % heads or layers < 1 or ff < 1:
             raise UsageError(f"set critic needs d_model divisible by heads, layers >= 1, ff >= 1; got d_model "
                              f"{d_model}, heads {heads}, layers {layers}, ff {ff}")
         self.n_max, self.n_features = int(n_max), int(n_features)
         self.d_model, self.heads, self.layers, self.ff = int(d_model), int(heads), int(layers), int(ff)
-        self.has_exposure, self.goal_dim = bool(exposure), int(goal_dim)
+        self.has_exposure, self.goal_dim, self.dropout = bool(exposure), int(goal_dim), float(dropout)
         self.feature_set: str | None = "extended"
         self.embed = nn.Sequential(nn.Linear(self.n_features + 1, d_model), nn.GELU(), nn.Linear(d_model, d_model))
-        self.blocks = nn.ModuleList(Block(d_model, heads, ff) for _ in range(layers))
+        self.blocks = nn.ModuleList(Block(d_model, heads, ff, dropout) for _ in range(layers))
         self.norm = nn.LayerNorm(d_model)
         self.q_head = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, 1))
         self.x_head = (nn.Sequential(nn.Linear(3 * d_model + self.goal_dim, d_model), nn.GELU(),
@@ -97,7 +101,7 @@ class SetCritic(nn.Module):
     def config(self) -> dict[str, Any]:
         """The constructor's arguments (stored with the weights)."""
         return {"d_model": self.d_model, "heads": self.heads, "layers": self.layers, "ff": self.ff,
-                "exposure": self.has_exposure, "goal_dim": self.goal_dim}
+                "exposure": self.has_exposure, "goal_dim": self.goal_dim, "dropout": self.dropout}
 
     def _check(self, state: torch.Tensor) -> torch.Tensor:
         batch = state.unsqueeze(0) if state.dim() == 2 else state

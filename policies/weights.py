@@ -115,7 +115,7 @@ def _build_set(meta: CriticMeta) -> SetCritic:
     cfg = meta.arch_config
     return SetCritic(meta.n_max, meta.n_features, int(cfg.get("d_model", 64)), int(cfg.get("heads", 4)),
                      int(cfg.get("layers", 2)), int(cfg.get("ff", 128)), bool(cfg.get("exposure", True)),
-                     int(cfg.get("goal_dim", 0)))
+                     int(cfg.get("goal_dim", 0)), float(cfg.get("dropout", 0.0)))
 
 
 # How a critic of each architecture is built from its metadata.

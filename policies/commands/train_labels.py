@@ -29,6 +29,9 @@ def add_label_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--layers", type=types.int_range(1, 16), default=2, help="set critic: attention blocks")
     g.add_argument("--heads", type=types.int_range(1, 64), default=4, help="set critic: attention heads")
     g.add_argument("--no-exposure", action="store_true", help="set critic: without the exposure head")
+    g.add_argument("--dropout", type=types.float_range(0.0, 1.0, hi_open=True), default=0.1,
+                   help="set critic: dropout inside the attention blocks while training")
+    g.add_argument("--weight-decay", type=types.float_range(0.0, 1.0), default=1e-3)
     g.add_argument("--no-goal", action="store_true",
                    help="set critic: an exposure head without the goal features (twin.rl.goal)")
     g.add_argument("--threads", type=types.int_range(1, 256), default=1, help="torch threads (default 1)")
@@ -66,9 +69,11 @@ def run_from_labels(args: argparse.Namespace, out: Path, command: str) -> dict[s
     torch.set_num_threads(args.threads)  # small networks: one thread beats contended ones
     cfg = TrainConfig(arch=args.arch, epochs=args.epochs, batch=args.batch, lr=args.lr, val_share=args.val_share,
                       rank_weight=args.rank_weight, exposure_weight=args.exposure_weight, seed=args.seed,
+                      weight_decay=args.weight_decay,
                       set_config={"d_model": args.d_model, "heads": args.heads, "layers": args.layers,
                                   "ff": 2 * args.d_model, "exposure": not args.no_exposure,
-                                  "goal_dim": 0 if args.no_goal or args.no_exposure else len(GOAL_NAMES)})
+                                  "goal_dim": 0 if args.no_goal or args.no_exposure else len(GOAL_NAMES),
+                                  "dropout": args.dropout})
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.epochs, desc=f"train {cfg.arch}", unit="epoch", disable=args.json)
