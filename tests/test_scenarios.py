@@ -11,7 +11,7 @@ from twin.sim import physics
 from twin.sim.scenarios import SCENARIOS, SIDE_RANGE, layout
 
 EXPECTED = {"clutter": 30, "pyramid": 30, "stack": 10, "wall": 30, "hw_surface": 12, "hw_occluded": 15,
-            "hw_perimeter": 12}
+            "hw_perimeter": 12, "covered": 3}
 WORKSPACE_X, WORKSPACE_Y = (0.0, 1.0), (-0.55, 0.55)  # on the table, inside the camera view
 
 

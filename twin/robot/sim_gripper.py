@@ -209,7 +209,9 @@ class SimGripper:
     def _detect(self, pos: float, rate: float, request: float, ramp: float) -> ObjectDetection:
         if abs(pos - request) <= AT_TOLERANCE and ramp == request:
             return ObjectDetection.AT_REQUEST
-        blocked = ramp == request or abs(ramp - pos) > STALL_LAG
+        # a finger is blocked when the ramp has run past it towards the request (not when a
+        # ramp left beyond a contact by an earlier close lies behind it)
+        blocked = ramp == request or ((ramp - pos) * (request - pos) > 0 and abs(ramp - pos) > STALL_LAG)
         if self._go_to and self._phase == 3 and blocked and rate < STALL_RATE:
             return (ObjectDetection.CONTACT_CLOSING if request > pos
                     else ObjectDetection.CONTACT_OPENING)
@@ -246,6 +248,11 @@ class SimGripper:
         check_timeout(timeout_s)
         check_wait(wait)
         self._check_ready()
+        pos = float(np.mean(self._finger_pos()))
+        if (cmd.position - pos) * (self._ramp - pos) < 0:
+            # a reversal (open after a close that stalled on an object) starts where the fingers
+            # are, as on the real gripper, not from a request ramp that ran on past the contact
+            self._ramp = pos
         self._cmd = GripperCommand(int(cmd.position), int(cmd.speed), int(cmd.force))
         self._go_to = True
         if not wait:
