@@ -14,7 +14,7 @@ has a deadline of our own and ``stop()`` from another thread can interrupt them:
 * `MotionFailure.STOPPED` after ``stop()``; `MotionFailure.UNREACHABLE` when the controller's
   program ended (runtime error, e.g. no IK solution) or the arm halted short of the target;
 * ``move_until_contact``: the same watch plus the TCP force (`Guard`); at the threshold
-  ``stopL``, then back to where the contact began (``MotionResult.contact``).
+  ``stopL``, then back to where the contact began; how it ended is a `Guarded` outcome.
 
 Planning (one IK, `hardware.drivers.planner.TwinPlanner`): every line (``move_l``, guarded line) is
 planned before anything is sent by the twin's own planner, the mink IK `SimArm` uses, on the
@@ -53,6 +53,7 @@ from twin.robot.interface import (
     DEFAULT_TOOL_ACCEL,
     DEFAULT_TOOL_SPEED,
     FloatArray,
+    Guarded,
     MotionFailure,
     MotionResult,
     check_contact_force,
@@ -61,7 +62,7 @@ from twin.robot.interface import (
     check_speed,
 )
 from twin.robot.profiles import trapezoid
-from twin.robot.ur_kinematics import HOME_Q, JOINT_LOWER, JOINT_UPPER, fk_dh
+from twin.robot.ur_kinematics import HOME_Q, fk_dh, joint_limit_failure
 
 log = logging.getLogger(__name__)
 
@@ -262,9 +263,8 @@ class URArm:
                accel: float = DEFAULT_JOINT_ACCEL) -> MotionResult:
         q1 = check_joints(q, "move_j")
         check_speed(speed, accel, joint_space=True)
-        if np.any(q1 < JOINT_LOWER) or np.any(q1 > JOINT_UPPER):  # the arm's own limits, as the twin's
-            msg = f"target {np.round(q1, 3).tolist()} beyond joint limits"
-            return MotionResult.failed(MotionFailure.JOINT_LIMIT, msg)
+        if (beyond := joint_limit_failure(q1)) is not None:  # the arm's own limits, as the twin's
+            return beyond
         q0 = self._q if self.dry_run else self.actual_q()
         self.envelope.check_move_j(q1, speed, accel, start_q=q0, T_flange_tcp=self.T_flange_tcp)
         duration = trapezoid(float(np.max(np.abs(q1 - q0))), speed, accel).duration
@@ -300,31 +300,40 @@ class URArm:
         """A guarded ``moveL`` (the same contract as `twin.robot.guarded`): the TCP force sensor is
         zeroed (``zeroFtSensor``), the line is sent asynchronously, and while it runs the part of
         ``getActualTCPForce()`` opposing the motion is watched; at ``force`` N the arm is halted
-        (``stopL``) and moved back to where that contact began. A dry run plans it as a
-        ``move_l`` (no contact)."""
+        (``stopL``) and moved back to where that contact began. How it ended (`Guarded`):
+        ``CONTACT``; ``ARRIVED``; ``HELD_UP`` when the arm stopped short without that force (a
+        protective stop — what a collision is on a real controller — or the arm halted short of
+        the target), the failure kept; ``BACKOFF_FAILED`` when the move back failed. A lost link or
+        ``stop()`` is returned as that failure. A dry run plans it as a ``move_l`` (``ARRIVED``)."""
         check_contact_force(force)
         p1, start, duration, refused = self._line("move_until_contact", pose, speed, accel)
         if refused is not None:
-            return refused
+            return refused if not refused.ok else MotionResult.guarded_end(Guarded.ARRIVED, refused.duration_s)
         d = p1[:3] - start[:3]
         if np.linalg.norm(d) < 1e-9:
-            return MotionResult.success(0.0)
+            return MotionResult.guarded_end(Guarded.ARRIVED, 0.0)
         self._control().zeroFtSensor()
         guard = Guard(d / np.linalg.norm(d), float(force))
         res = self._execute("move_l", p1, speed, accel, duration, guard)
         if guard.contact_pose is None:
-            if not res.ok and res.failure == MotionFailure.UNREACHABLE and res.duration_s > 0:
-                # held up short of the goal without the force on the tool: a contact, as in the twin
-                return MotionResult(True, None, res.duration_s, f"held short: {res.message}", contact=True)
-            return res
+            if res.ok:
+                return MotionResult.guarded_end(Guarded.ARRIVED, res.duration_s)
+            held = res.failure in (MotionFailure.PROTECTIVE_STOP, MotionFailure.COLLISION) or (
+                res.failure == MotionFailure.UNREACHABLE and res.duration_s > 0)
+            if held:  # stopped short of the goal without the force on the tool
+                return MotionResult.guarded_end(Guarded.HELD_UP, res.duration_s, f"held up: {res.message}",
+                                                res.failure)
+            return res  # a lost link, stop(): not an outcome of the guarded move
         back_speed = min(speed, 0.05)
         self.envelope.check_move_l(guard.contact_pose, back_speed, accel, start_pose=self.actual_tcp_pose())
         back = self._execute("move_l", guard.contact_pose, back_speed, accel,
                              trapezoid(float(np.linalg.norm(guard.contact_pose[:3] - self.actual_tcp_pose()[:3])),
                                        back_speed, accel).duration)
         msg = f"contact at {guard.peak_n:.1f} N"
-        return MotionResult(True, None, res.duration_s + back.duration_s,
-                            msg if back.ok else f"{msg}; {back.message}", contact=True)
+        if back.ok:
+            return MotionResult.guarded_end(Guarded.CONTACT, res.duration_s + back.duration_s, msg)
+        return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, res.duration_s + back.duration_s,
+                                        f"{msg}; back-off: {back.message}", back.failure)
 
     def stop(self) -> None:
         """Interrupt the running motion (it returns STOPPED); outside a motion, stopL now."""
@@ -408,7 +417,7 @@ class URArm:
                 if guard is not None and guard.update(np.array(r.getActualTCPForce()), r.getActualTCPPose()):
                     self._halt(kind)
                     self._wait_halted(c)
-                    return MotionResult(True, None, time.perf_counter() - t0, "contact", contact=True)
+                    return MotionResult(True, None, time.perf_counter() - t0, "contact")
                 status = c.getAsyncOperationProgressEx()
                 if not status.isAsyncOperationRunning() and status.operationId() != op_before:
                     break  # our operation (a new id) has finished

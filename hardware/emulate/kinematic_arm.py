@@ -43,6 +43,7 @@ from twin.robot.interface import (
     DEFAULT_TOOL_ACCEL,
     DEFAULT_TOOL_SPEED,
     FloatArray,
+    Guarded,
     MotionFailure,
     MotionResult,
     check_contact_force,
@@ -52,7 +53,7 @@ from twin.robot.interface import (
 )
 from twin.robot.profiles import trapezoid
 from twin.robot.servo import ServoParams as ServoParams  # re-exported: the emulator's injected truth
-from twin.robot.ur_kinematics import HOME_Q, JOINT_LOWER, JOINT_UPPER, fk_dh_frames, ik_dls
+from twin.robot.ur_kinematics import HOME_Q, fk_dh_frames, ik_dls, joint_limit_failure
 
 SETTLE_TOL, SETTLE_MAX_S = 1e-5, 2.0  # rad, s: the servo's convergence at the end of a motion
 
@@ -114,8 +115,8 @@ class KinematicArmEmulator:
     ) -> MotionResult:
         q1 = check_joints(q, "move_j")
         check_speed(speed, accel, joint_space=True)
-        if np.any(q1 < JOINT_LOWER) or np.any(q1 > JOINT_UPPER):
-            return MotionResult.failed(MotionFailure.JOINT_LIMIT, f"target {q1} beyond limits")
+        if (beyond := joint_limit_failure(q1)) is not None:
+            return beyond
         q0 = self._qt.copy()
         delta = q1 - q0
         span = float(np.max(np.abs(delta)))
@@ -155,9 +156,14 @@ class KinematicArmEmulator:
 
     def move_until_contact(self, pose: FloatArray | list[float], speed: float = DEFAULT_TOOL_SPEED,
                            accel: float = DEFAULT_TOOL_ACCEL, force: float = DEFAULT_CONTACT_FORCE) -> MotionResult:
-        """Nothing is ever touched by an arm without physics: a guarded move is a ``move_l``."""
+        """Nothing is ever touched by an arm without physics: a guarded move is a ``move_l`` that
+        ``ARRIVED`` (or was ``HELD_UP`` when the IK lost the path on the way)."""
         check_contact_force(force)
-        return self.move_l(pose, speed, accel)
+        res = self.move_l(pose, speed, accel)
+        if res.ok or (res.failure == MotionFailure.UNREACHABLE and res.duration_s > 0):
+            end = Guarded.ARRIVED if res.ok else Guarded.HELD_UP
+            return MotionResult.guarded_end(end, res.duration_s, res.message, res.failure)
+        return res
 
     def actual_tcp_force(self) -> FloatArray:
         return np.zeros(6)

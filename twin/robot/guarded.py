@@ -12,10 +12,13 @@ one physics step at a time while it watches the external force on the tool
   joints, then the arm moves back along the line to the point of first contact (as UR's
   ``moveUntilContact`` returns to where contact began), so pushing stops within a few mm of it.
 
-A line that ends held up short of its goal without that force on the tool (e.g. a wrist link
-resting on a box) also counts as a contact: the arm holds where it is. The result is a
-`MotionResult` with ``ok`` True whether the goal or a contact ended the motion; ``contact`` tells
-which.
+The result says how the move ended (`twin.robot.interface.Guarded`, the same four outcomes as the
+real driver's): ``CONTACT`` (the force reached, backed off to first contact), ``ARRIVED`` (the goal
+reached without it), ``HELD_UP`` (the servos could not bring the TCP to the goal and the force
+never reached the threshold — a link resting on something, or the arm unable to push harder;
+failure ``COLLISION``, the arm holds where it is) and ``BACKOFF_FAILED`` (the force reached, but the
+line back to first contact was refused or blocked; the back-off's failure). A line the planner
+refuses returns that refusal (nothing moved, no outcome).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 
 from twin.geometry.transforms import pose_to_T
 from twin.robot.contact import external_force, resisting
-from twin.robot.interface import MotionFailure, MotionResult, check_contact_force
+from twin.robot.interface import Guarded, MotionResult, check_contact_force
 from twin.sim.scene import Scene
 
 FLOOR_SHARE = 0.15  # of the threshold: below this resisting force a contact episode ends
@@ -64,7 +67,9 @@ def guarded_line(arm: GuardedArm, pose: np.ndarray, speed: float, accel: float, 
     start = arm.T_base_tcp()[:3, 3]
     d = T_goal[:3, 3] - start
     if np.linalg.norm(d) < 1e-9:
-        return arm.execute(plan, T_goal)
+        res = arm.execute(plan, T_goal)
+        return MotionResult.guarded_end(Guarded.ARRIVED if res.ok else Guarded.HELD_UP, res.duration_s,
+                                        res.message, res.failure)
     d_hat = d / np.linalg.norm(d)
     floor = max(FLOOR_SHARE * force, MIN_FLOOR_N)
     t_start = sc.time
@@ -87,13 +92,16 @@ def guarded_line(arm: GuardedArm, pose: np.ndarray, speed: float, accel: float, 
             res = arm.move_l(back, min(speed, 0.05), accel)
             travelled = float((arm.T_base_tcp()[:3, 3] - start) @ d_hat)
             msg = f"contact at {travelled * 1000:.1f} mm of {np.linalg.norm(d) * 1000:.1f} mm ({peak:.1f} N)"
-            return MotionResult(True, None, sc.time - t_start, msg if res.ok else f"{msg}; {res.message}",
-                                contact=True)
+            if res.ok:
+                return MotionResult.guarded_end(Guarded.CONTACT, sc.time - t_start, msg)
+            return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, sc.time - t_start,
+                                            f"{msg}; back-off: {res.message}", res.failure)
         if sc.time - t_start >= plan.duration and arm.converged(T_goal):
             break
     arm.end(plan)
     res = arm.finish(T_goal, t_start)
-    if not res.ok and res.failure == MotionFailure.COLLISION:  # held up short of the goal: that is a contact too
-        arm.hold()
-        return MotionResult(True, None, res.duration_s, f"{res.message} (resisting {peak:.1f} N)", contact=True)
-    return res
+    if res.ok:
+        return MotionResult.guarded_end(Guarded.ARRIVED, res.duration_s)
+    arm.hold()  # held up short of the goal below the threshold: the arm stays where it is
+    return MotionResult.guarded_end(Guarded.HELD_UP, res.duration_s, f"held up: {res.message} (resisting {peak:.1f} N)",
+                                    res.failure)

@@ -11,7 +11,7 @@ Arm conventions (Universal Robots'):
     * ``move_l``: straight TCP line with a trapezoidal speed profile, defaults 0.25 m/s, 1.2 m/s²;
     * ``move_j``: joint-space interpolation, defaults 1.05 rad/s, 1.4 rad/s²;
     * ``move_until_contact``: a ``move_l`` guarded by the external TCP force (UR's
-      ``moveUntilContact`` with a threshold in N).
+      ``moveUntilContact`` with a threshold in N); how it ended is a `Guarded` outcome.
 
 Gripper conventions (Robotiq 3-Finger, Modbus register semantics):
     * ``position``, ``speed``, ``force``: integers 0–255 (0 = open, 255 = closed; speed 0–255 ≈
@@ -27,6 +27,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
+
+from twin.errors import MotionRejected as MotionRejected  # re-exported: its home was here
 
 FloatArray = NDArray[np.float64]
 
@@ -63,20 +65,47 @@ class MotionFailure(StrEnum):
     STOPPED = "stopped"  # stop() was called during the motion
 
 
+class Guarded(StrEnum):
+    """How a guarded move (``move_until_contact``) that started moving ended. Values are stable
+    strings for JSON. The twin (`twin.robot.guarded`) and the real driver (`URArm`) return the
+    same one for the same situation (`tests/test_guarded_outcomes.py`).
+
+    * ``CONTACT``: the resisting force on the tool reached the requested threshold; the arm then
+      moved back to where that contact began. ``ok``.
+    * ``ARRIVED``: the goal was reached without that force. ``ok``.
+    * ``HELD_UP``: the arm stopped short of the goal without the force on the tool — a link or
+      the palm resting on something (a collision: a protective stop on a real controller), or a
+      path that could not be followed (unreachable). Not ``ok``; ``failure`` says which.
+    * ``BACKOFF_FAILED``: contact at the force, but the move back to the first contact failed:
+      the tool may still be pressing on what it met. Not ``ok``; ``failure`` is the back-off's.
+    """
+
+    CONTACT = "contact"
+    ARRIVED = "arrived"
+    HELD_UP = "held_up"
+    BACKOFF_FAILED = "backoff_failed"
+
+
 @dataclass(frozen=True)
 class MotionResult:
-    """Outcome of one `move_j` / `move_l`. ``ok`` is True iff the target was reached.
+    """Outcome of one `move_j` / `move_l` / `move_until_contact`. ``ok`` is True iff the motion
+    ended as asked: the target reached or, for a guarded move, contact at the requested force.
 
     ``duration_s`` is the motion's duration in robot time (simulated or real), ``message`` says
-    what happened in words when it failed. ``contact`` is True when a guarded move
-    (``move_until_contact``) was ended by contact rather than by reaching its goal.
+    what happened in words. ``guarded`` is how a guarded move that started moving ended (None
+    for the others, and for a guarded move refused before it moved).
     """
 
     ok: bool
     failure: MotionFailure | None = None
     duration_s: float = 0.0
     message: str = ""
-    contact: bool = False
+    guarded: Guarded | None = None
+
+    @property
+    def contact(self) -> bool:
+        """A guarded move met the requested force (and then backed off, or failed to)."""
+        return self.guarded in (Guarded.CONTACT, Guarded.BACKOFF_FAILED)
 
     @staticmethod
     def success(duration_s: float) -> MotionResult:
@@ -86,9 +115,12 @@ class MotionResult:
     def failed(failure: MotionFailure, message: str, duration_s: float = 0.0) -> MotionResult:
         return MotionResult(False, failure, duration_s, message)
 
-
-class MotionRejected(ValueError):
-    """A command was refused before anything moved (bad argument, outside the envelope)."""
+    @staticmethod
+    def guarded_end(end: Guarded, duration_s: float, message: str = "",
+                    failure: MotionFailure | None = None) -> MotionResult:
+        """A guarded move's result: ``ok`` for `Guarded.CONTACT` and `Guarded.ARRIVED`."""
+        ok = end in (Guarded.CONTACT, Guarded.ARRIVED)
+        return MotionResult(ok, None if ok else failure, duration_s, message, end)
 
 
 def check_joints(q: object, what: str = "move_j") -> FloatArray:
@@ -161,7 +193,8 @@ class Arm(Protocol):
     ) -> MotionResult:
         """A ``move_l`` toward ``pose`` that ends early when the external force on the tool
         opposing the motion reaches ``force`` (N, > 0); the arm then returns to the point where
-        that contact began (UR's ``moveUntilContact``). ``ok`` either way; ``contact`` says which."""
+        that contact began (UR's ``moveUntilContact``). ``guarded`` says how it ended
+        (`Guarded`: contact, arrived, held up, back-off failed); ``ok`` for the first two."""
         ...
 
     def stop(self) -> None: ...

@@ -32,7 +32,7 @@ from twin.robot.ik import ArmIK
 from twin.robot.interface import MotionFailure, MotionResult
 from twin.robot.profiles import joint_trajectory, trapezoid
 from twin.robot.servo import ServoFilter, ServoParams
-from twin.robot.ur_kinematics import JOINT_LOWER, JOINT_UPPER
+from twin.robot.ur_kinematics import joint_limit_failure
 from twin.sim.scene import Scene
 
 ROT_LEVER = 0.15  # m; a rotation of θ counts as θ·ROT_LEVER of path length for the profile
@@ -136,9 +136,8 @@ class SimArm:
                accel: float = itf.DEFAULT_JOINT_ACCEL) -> MotionResult:
         q = itf.check_joints(q, "move_j")
         itf.check_speed(speed, accel, joint_space=True)
-        if np.any(q < JOINT_LOWER) or np.any(q > JOINT_UPPER):
-            msg = f"target {np.round(q, 3).tolist()} beyond joint limits"
-            return MotionResult.failed(MotionFailure.JOINT_LIMIT, msg)
+        if (beyond := joint_limit_failure(q)) is not None:
+            return beyond
         duration, q_at = joint_trajectory(self.q_cmd, q, speed, accel)
         n = max(int(np.ceil(duration / self.control_dt)), 1)
         qs = np.array([q_at(k * duration / n) for k in range(n + 1)])
@@ -189,8 +188,8 @@ class SimArm:
     def move_until_contact(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_TOOL_SPEED,
                            accel: float = itf.DEFAULT_TOOL_ACCEL, force: float = itf.DEFAULT_CONTACT_FORCE
                            ) -> MotionResult:
-        """A straight line that stops on contact (`twin.robot.guarded`): ``ok`` when the goal or a
-        resisting force of ``force`` N ended it; ``contact`` says which."""
+        """A straight line that stops on contact (`twin.robot.guarded`): ``guarded`` says how it
+        ended (contact at ``force`` N, arrived, held up, back-off failed); ``ok`` for the first two."""
         from twin.robot.guarded import guarded_line
 
         pose = itf.check_pose(pose, "move_until_contact")
@@ -290,6 +289,6 @@ def plan_line(ik: ArmIK, q0: np.ndarray, poses: dict[str, tuple[np.ndarray, np.n
         msg = f"goal missed by {res.pos_err * 1000:.1f} mm / {np.degrees(res.rot_err):.2f}°"
         return MotionResult.failed(MotionFailure.UNREACHABLE, msg)
     qs[-1] = res.q
-    if np.any(res.q < JOINT_LOWER) or np.any(res.q > JOINT_UPPER):
-        return MotionResult.failed(MotionFailure.JOINT_LIMIT, "the line needs a joint beyond its limit")
+    if (beyond := joint_limit_failure(res.q)) is not None:
+        return MotionResult.failed(MotionFailure.JOINT_LIMIT, f"the line ends beyond the limits: {beyond.message}")
     return Plan(dt if dt > 0 else control_dt, np.array(qs), np.array(path))

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from twin.errors import UsageError
 from twin.geometry.transforms import matrix_to_rotvec
-from twin.robot.interface import JOINT_NAMES, MAX_JOINT_SPEED
+from twin.robot.interface import JOINT_NAMES, MAX_JOINT_SPEED, MotionFailure, MotionResult
 
 FloatArray = NDArray[np.float64]
 
@@ -73,6 +73,7 @@ __all__ = [
     "fk_dh_frames",
     "ik_dls",
     "jacobian",
+    "joint_limit_failure",
     "within_limits",
 ]
 
@@ -118,6 +119,18 @@ def fk_dh(q: ArrayLike, dh: DHParameters = UR5E_DH) -> FloatArray:
     """``T_base_flange`` (4×4, m) of joint angles ``q`` (rad) — what the controller reports as
     the TCP pose when the TCP offset is zero."""
     return fk_dh_frames(q, dh)[6]
+
+
+def joint_limit_failure(q: FloatArray) -> MotionResult | None:
+    """The typed failure of a joint target beyond UR's limits (`JOINT_LOWER` .. `JOINT_UPPER`,
+    rad), or None when every joint is inside: the one check every arm (`SimArm`, `URArm`, the
+    kinematic emulator) and the line planner make.
+
+    :param q: joint angles (6,), rad.
+    """
+    if np.any(q < JOINT_LOWER) or np.any(q > JOINT_UPPER):
+        return MotionResult.failed(MotionFailure.JOINT_LIMIT, f"target {np.round(q, 3).tolist()} beyond joint limits")
+    return None
 
 
 def within_limits(q: ArrayLike, margin: float = 0.0) -> bool:

@@ -9,9 +9,14 @@ carry to the bin. Written against the action interface (`Arm`, `Gripper`) only.
    the arm offers it and the line cannot be followed), then down to the pre-grasp ``approach``
    back along the candidate's approach axis;
 2. descend along the approach with ``move_until_contact`` (``contact_force``): fingers may touch
-   and shove neighbours that yield, but a finger landing on something stops the arm. Stopped
-   early, the pinch closes there if the pads are still ``min_depth`` deep on the object (a
-   shallow pinch), else the arm backs out to the pre-grasp: ``descent_blocked``;
+   and shove neighbours that yield, but a finger landing on something stops the arm. What the
+   skill does depends on how the guarded move ended (`twin.robot.interface.Guarded`):
+   ``ARRIVED`` — close; ``CONTACT`` — close there if the pads are still ``min_depth`` deep on the
+   object (a shallow pinch), else back out to the pre-grasp: ``descent_blocked``; ``HELD_UP``
+   (stopped short without the contact force: a link or the palm resting on something, or the
+   path lost) and ``BACKOFF_FAILED`` (the tool may still press on what it met) — never close
+   there: back out to the pre-grasp (``held_up`` / ``descent_blocked``, the next candidate is
+   tried), and when even that fails the removal ends as a ``collision``;
 3. close with ``close_force``; the gripper's own object detection must report contact (else
    ``grasp_missed``);
 4. lift ``lift`` straight up — more if the object's bottom would not yet clear the pile —
@@ -32,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from twin.geometry.transforms import T_to_pose
-from twin.robot.interface import Arm, Gripper, MotionFailure, MotionResult
+from twin.robot.interface import Arm, Gripper, Guarded, MotionFailure, MotionResult
 from twin.skill.grasp import Grasp
 
 MIN_LIFT = 0.05  # m; the shortest lift tried when the full one is out of reach
@@ -75,7 +80,8 @@ def _transit(arm: Arm, pose: np.ndarray, speed: float, accel: float) -> MotionRe
 def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], np.ndarray] | None,
              phase: Callable[[str], None], pile_top: float, bottom: float) -> Attempt:
     """Run steps 1–4 for candidate ``g`` with `twin.skill.skill.SkillParams` ``p``: status `PICKED`
-    (held and lifted), `BLOCKED` (backed out, the arm free to try another candidate), `SKIPPED`
+    (held and lifted), `BLOCKED` (backed out after a contact, a held-up or a failed back-off: the
+    arm free to try another candidate), `SKIPPED`
     (the pre-grasp is refused by the planner, nothing moved but a rise), or `FAILED` with the
     removal's failure reason.
 
@@ -105,12 +111,18 @@ def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], n
     gripper.move(pre_open, 255, p.close_force, wait=True)
     phase("descend")
     res = arm.move_until_contact(T_to_pose(T), p.approach_speed, p.accel, p.contact_force)
-    if not res.ok:
+    if res.guarded is None and not res.ok:  # refused before it moved, or the link failed
         if refused(res):  # planned, not met: the arm is still at the pre-grasp
             return Attempt(SKIPPED, fail_reason(res), f"descent: {res.message}")
         arm.move_l(T_to_pose(pre), p.approach_speed, p.accel)
         return Attempt(FAILED, fail_reason(res), f"descent: {res.message}")
-    if res.contact:
+    if res.guarded in (Guarded.HELD_UP, Guarded.BACKOFF_FAILED):  # never close where the arm is stuck
+        back = arm.move_l(T_to_pose(pre), p.approach_speed, p.accel)
+        if not back.ok:
+            return Attempt(FAILED, "collision", f"descent {res.guarded}: {res.message}; back out: {back.message}")
+        why = "held_up" if res.guarded == Guarded.HELD_UP else "descent_blocked"
+        return Attempt(BLOCKED, why, f"descent {res.guarded}: {res.message}")
+    if res.guarded == Guarded.CONTACT:
         reached = g.depth - float((T[:3, 3] - np.asarray(arm.actual_tcp_pose())[:3]) @ g.approach)
         if reached < p.grasp.min_depth:
             back = arm.move_l(T_to_pose(pre), p.approach_speed, p.accel)

@@ -200,6 +200,8 @@ def execute_push(arm: Arm, gripper: Gripper, push: Push, p: Any) -> tuple[Motion
         arm.move_l(T_to_pose(above), p.speed, p.accel)
         return MotionResult.failed(res.failure or MotionFailure.COLLISION, f"push start blocked: {res.message}"), 0.0
     res = arm.move_until_contact(T_to_pose(push.end), pp.speed, p.accel, pp.stall_force)
+    if res.guarded is not None:  # the shove ended (arrived, stalled on the box, held up): as far as it went
+        res = MotionResult(True, None, res.duration_s, res.message, res.guarded)
     end = np.asarray(arm.actual_tcp_pose(), float)
     shoved = max(float((end[:3] - push.start[:3, 3]) @ push.direction) - pp.standoff, 0.0)
     end_above = end.copy()
@@ -209,5 +211,5 @@ def execute_push(arm: Arm, gripper: Gripper, push: Push, p: Any) -> tuple[Motion
         return res, shoved
     if not back.ok:
         return back, shoved
-    return MotionResult(True, None, res.duration_s, res.message, contact=res.contact), shoved
+    return res, shoved
 

@@ -73,7 +73,7 @@ class SkillParams:
 @dataclass
 class SkillResult:
     success: bool
-    reason: str = ""  # "", infeasible, unreachable, descent_blocked, grasp_missed, dropped, collision
+    reason: str = ""  # "", infeasible, unreachable, descent_blocked, held_up, grasp_missed, dropped, collision
     message: str = ""
     grasp: Grasp | None = None  # the candidate that was executed last
     tcp_waypoints: list[np.ndarray] = field(default_factory=list)
