@@ -7,6 +7,10 @@ graspable it is taken at once. Otherwise every feasible candidate (in physical m
 ``max_candidates``, the nearest to the target) is removed on a snapshot in the env's own mode, its
 reward and the occlusion after it recorded, and the state restored. The choice: the best reward
 among candidates that lower the occlusion, else the best reward overall.
+
+The oracle is a reference, not a robot-side policy: it plays candidates on the simulator itself,
+so its reads of the truth are marked as such (`twin.truth.scoring`) and it runs in perception
+mode too (it then knows more than any robot could).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from twin import truth
 from twin.geometry.box import Box
 from twin.rl.env import RemovalEnv
 from twin.rl.observe import Observation
@@ -42,6 +47,10 @@ class OraclePolicy:
         return occlusion(t, scene.true_boxes([n for n in scene.present if n != sc.target]))
 
     def __call__(self, obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
+        with truth.scoring():  # the simulator itself (see the module docstring)
+            return self._choose(obs, feasible)
+
+    def _choose(self, obs: Observation, feasible: np.ndarray) -> int:
         env = self.env
         assert env.scenario is not None
         if obs.target_slot is not None and feasible[obs.target_slot]:

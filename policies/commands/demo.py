@@ -52,8 +52,8 @@ def _log_observation(stream: Any, env: Any) -> None:
     obs = env.last
     boxes = [b for b in obs.boxes if b is not None]
     log_boxes(stream, "perception/boxes", boxes, color=(255, 140, 0), labels=False)
-    truth = env.scenario.scene.true_boxes()
-    log_boxes(stream, "perception/truth", truth, color=(90, 200, 90), labels=False)
+    truth = env.world.truth() or {}  # drawn next to the detections: display, not the robot side
+    log_boxes(stream, "perception/truth", list(truth.values()), color=(90, 200, 90), labels=False)
     result, frame = env.observer.last_perception, env.observer.last_frame
     if result is not None and frame is not None:
         pts = result.points.reshape(-1, 3)

@@ -13,6 +13,13 @@
   ``scenario``, ``scenario_seed``, ``objects`` and ``target`` for evaluation.
 * ``mode``: ``delete`` (the paper's removal; the arm is left out of the model, which makes it
   faster) or ``physical`` (the UR5e + 3F removal skill).
+
+The env runs in a `twin.rl.world.World` (``world``): each reset builds a `SimWorld` of the drawn
+scenario. A physical removal is `twin.skill.removal.remove_on` on the world's arm and gripper —
+the one removal function of every world; `hardware.episode.cell_env.CellEnv` is this env on a
+(emulated or real) cell. With ``truth_forbidden`` set (`twin.rl.episode.run_episode` sets it for a
+perception-mode episode) every scene a reset builds forbids its truth outside scoring
+(`twin.truth`).
 """
 
 from __future__ import annotations
@@ -26,10 +33,11 @@ from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.rl.features import N_MAX, feature_names
 from twin.rl.observe import SOURCES, Observation, Observer, obstacle_points
+from twin.rl.world import SimWorld, World
 from twin.sim.scenarios import ALL_SCENARIOS, Scenario, make_scenario
 from twin.skill.predict import PredictParams
-from twin.skill.removal import MODES, RemovalOutcome, remove_delete
-from twin.skill.skill import SkillParams
+from twin.skill.removal import MODES, RemovalOutcome, remove_delete, remove_on
+from twin.skill.skill import SkillParams, SkillResult
 
 ENV_ID = "ClutterNav/Removal-v0"
 
@@ -77,8 +85,14 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         self.scenario: Scenario | None = None
         self.rig: Any = None
         self.observer: Observer | None = None
+        self.world: World | None = None
+        self.arm: Any = None  # physical mode: the arm and gripper removals run on (the rig's, on a twin)
+        self.gripper: Any = None
         self.last: Observation | None = None
         self.last_outcome: RemovalOutcome | None = None
+        self.last_skill: SkillResult | None = None
+        self.on_phase: Any = None  # the skill's phase hook (recordings)
+        self.truth_forbidden = False  # perception episodes: the scenes built forbid their truth (twin.truth)
         self.steps = 0
 
     # ---- episode --------------------------------------------------------------------------
@@ -98,14 +112,17 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         physical = self.mode == "physical"
         extra = {k: v for k, v in self.scenario_options.items() if k in info.options}
         self.scenario = make_scenario(name, sc_seed, n, opts.get("target"), with_robot=physical, **extra)
+        self.scenario.scene.truth_forbidden = self.truth_forbidden and self.source == "perception"
         if physical:
             from twin.skill.rig import Rig
 
             self.rig = Rig.from_scenario(self.scenario)
+            self.arm, self.gripper = self.rig.arm, self.rig.gripper
         self.observer = Observer(self.scenario.scene, self.source, self.n_max, self.noise, seed=sc_seed,
                                  feature_set=self.feature_set)
+        self.world = SimWorld(self.scenario, self.observer)
         self.steps = 0
-        self.last = self.observer.observe(self.scenario.target)
+        self.last = self.world.observe()
         return self.last.obs.copy(), self._info()
 
     def observe(self) -> Observation:
@@ -116,11 +133,11 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         return self.last
 
     def _info(self, **extra: Any) -> dict[str, Any]:
-        assert self.scenario is not None and self.last is not None
+        assert self.world is not None and self.last is not None
         return {
-            "scenario": self.scenario.name,
-            "scenario_seed": self.scenario.seed,
-            "target": self.scenario.target,
+            "scenario": self.world.scenario_name,
+            "scenario_seed": self.world.scenario_seed,
+            "target": self.world.target,
             "target_slot": self.last.target_slot,
             **extra,
         }
@@ -135,13 +152,12 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         return int(np.argmax(scores))
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        assert self.scenario is not None and self.last is not None and self.observer is not None
+        assert self.world is not None and self.last is not None
         slot = self.choose(action)
         outcome = self.remove_slot(slot)
         self.steps += 1
-        sc = self.scenario
-        target_removed = sc.target in sc.scene.removed
-        self.last = self.observer.observe(sc.target)
+        target_removed = self.world.target_removed()
+        self.last = self.world.observe()
         reward = outcome.reward - (0.0 if outcome.success else self.failure_penalty)
         terminated = target_removed or not self.last.valid.any()
         truncated = (not terminated) and self.steps >= self.max_steps
@@ -153,37 +169,54 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def remove_slot(self, slot: int) -> RemovalOutcome:
         """Remove the object behind ``slot`` in the env's mode (perception: plan from estimates)."""
-        assert self.scenario is not None and self.last is not None
-        scene = self.scenario.scene
-        perceived = self.source == "perception"
-        name = self.last.names[slot]  # the true object linked to the slot (scoring in perception mode)
+        assert self.world is not None and self.last is not None
+        name = self.last.names[slot]  # the world's name of the slot's object (on a twin: the linked true object)
         if self.mode == "delete":
+            assert self.scenario is not None
             if name is None:  # deletion is by true name: a detection that matches none deletes nothing
                 return RemovalOutcome(f"slot_{slot}", self.mode, False, "unmatched", 0.0, 0, [])
-            return remove_delete(scene, name, self.moved_threshold)
+            return remove_delete(self.scenario.scene, name, self.moved_threshold)
         box = self.last.boxes[slot]
         assert box is not None
         others: list[Box] = [b for i, b in enumerate(self.last.boxes) if b is not None and i != slot]
         cloud = self.last.extras.get("cloud")
         obstacles = obstacle_points(np.asarray(cloud), box) if cloud is not None else None
-        # perception: the arm avoids the perceived boxes, not the true poses (`SimArm.obstacle_boxes`),
-        # and the twin scores whatever lands in the bin (the robot side does not know the true name)
-        self.rig.arm.obstacle_boxes = [box, *others] if perceived else None
-        return self.rig.remove(name, "physical", box=box, others=others, params=self.skill, score_landed=perceived,
-                               moved_threshold=self.moved_threshold, predict=self.predict, cloud=obstacles,
-                               reobserve=self._reobserver(box), truth_track=not perceived)
+        outcome, self.last_skill = remove_on(self.world, self.arm, self.gripper, name, box, others, self.skill,
+                                             self.moved_threshold, cloud=obstacles,
+                                             predictor=self._predictor(name, box, others),
+                                             reobserve=self._reobserver(box), on_phase=self.on_phase,
+                                             after_skill=self._after_skill)
+        if self.rig is not None:
+            self.rig.last_skill = self.last_skill
+        return outcome
+
+    def _predictor(self, name: str | None, box: Box, others: list[Box]) -> Any:
+        """Predict-before-act (``predict``): on the twin's own state (snapshot, truth mode only)
+        or a shadow twin of the boxes the robot knows (`twin.skill.rig.predictor_for`)."""
+        if self.predict is None:
+            return None
+        from twin.skill.rig import predictor_for
+
+        snapshot = (self.rig, str(name)) if self.rig is not None and self.source == "truth" else None
+        return predictor_for(self.predict, box, others, self.skill, self.moved_threshold,
+                             np.asarray(self.arm.actual_q(), float), snapshot)
+
+    def _after_skill(self, skill: SkillResult) -> None:
+        """After the skill, before the world settles: nothing on a twin (a hardware cell checks
+        its links and syncs its prediction twin here)."""
 
     def _reobserver(self, box: Box) -> Any:
         """What the skill calls after a push: observe again (same source) and return the
-        detection nearest the pushed-at object, and the rest."""
+        detection nearest the pushed-at object, and the rest; the arm then plans around them
+        (but on a twin in truth mode, around the live poses)."""
         def again() -> tuple[Box, list[Box]]:
-            assert self.observer is not None and self.scenario is not None
-            boxes = [b for b in self.observer.observe(self.scenario.target).boxes if b is not None]
+            assert self.world is not None
+            boxes = [b for b in self.world.observe().boxes if b is not None]
             if not boxes:
                 return box, []
             k = int(np.argmin([np.linalg.norm(b.pos[:2] - box.pos[:2]) for b in boxes]))
-            if self.source == "perception":
-                self.rig.arm.obstacle_boxes = boxes
+            if not self.world.plans_on_truth:
+                self.arm.obstacle_boxes = boxes
             return boxes[k], boxes[:k] + boxes[k + 1:]
 
         return again

@@ -1,5 +1,12 @@
-"""Episode runner: observe → features → policy → removal, until the target is out, the pile is
-empty, the episode is stuck, or a cap.
+"""The one episode loop: observe → features → policy → removal, until the target is out, the pile
+is empty, the episode is stuck, or a cap — on every world.
+
+``env`` is a `twin.rl.env.RemovalEnv` (the in-process twin; ``clutternav remove``, ``eval``,
+``demo``) or `hardware.episode.cell_env.CellEnv` (the same env on the emulated or a real cell;
+``clutternav run``): its ``reset`` gives the first observation of its `twin.rl.world.World`, its
+``step`` runs one removal (`twin.skill.removal.remove_on`) and observes again, and each step is
+recorded here, in one place. In perception mode the whole episode runs with the world's truth
+forbidden outside scoring (`twin.truth`): a robot-side read of it raises.
 
 The policy is a plain callable ``policy(observation, feasible, rng) -> slot`` (`Observation`
 from `twin.rl.observe`; ``feasible`` the slots offered, `twin.rl.offer`: what the removal skill can
@@ -21,9 +28,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from twin import truth
 from twin.rl.env import RemovalEnv
 from twin.rl.observe import Observation
 from twin.rl.offer import FailureMemory, Feasibility, offer
+from twin.rl.world import World
 from twin.skill.grasp import GraspParams
 from twin.skill.push import PushParams
 
@@ -86,6 +95,25 @@ class EpisodeResult:
             out.pop("steps")
         return out
 
+    def record(self, rec: StepRecord, obs: Observation, memory: FailureMemory) -> None:
+        """Count one step (the one place a step's outcome enters the episode's totals); a failed
+        object is remembered so that it is not offered again in an unchanged neighbourhood."""
+        out = rec.outcome
+        self.steps.append(rec)
+        self.attempts += 1
+        if out["success"]:
+            self.removals += 1
+        else:
+            self.failures[out["outcome"]] = self.failures.get(out["outcome"], 0) + 1
+            memory.add(obs, rec.slot)
+        self.disturbance_m += float(out["disturbance_m"])
+        self.moved += int(out["moved"])
+        self.moved_far += int(out.get("moved_far", 0))
+        self.pushes += int(bool(out.get("pushed")))
+        if out.get("prediction"):
+            self.predictions += 1
+            self.prediction_matches += int(bool(out["prediction"].get("match")))
+
 
 def run_episode(
     env: RemovalEnv,
@@ -109,56 +137,66 @@ def run_episode(
     policy every valid object (the paper's deletion setting: any object can be deleted)."""
     t0 = time.perf_counter()
     env.max_steps = max_steps
-    env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects,
-                                  "target": target})
-    assert env.scenario is not None and env.last is not None
+    forbid, env.truth_forbidden = env.truth_forbidden, env.source == "perception"
+    try:
+        env.reset(seed=seed, options={"scenario": scenario, "scenario_seed": scenario_seed, "objects": objects,
+                                      "target": target})
+    finally:
+        env.truth_forbidden = forbid
+    world = env.world
+    assert world is not None and env.last is not None
+    with truth.forbidden(*(world.truth_holders if env.source == "perception" else ())):
+        return _loop(env, world, policy, policy_name, seed, t0, on_step, decision_info, on_start, before_step,
+                     feasibility)
+
+
+def _loop(env: RemovalEnv, world: World, policy: Policy, policy_name: str, seed: int, t0: float,
+          on_step: Callable[[RemovalEnv, StepRecord], None] | None,
+          decision_info: Callable[[], dict[str, Any]] | None, on_start: Callable[[RemovalEnv], None] | None,
+          before_step: Callable[[RemovalEnv, int, dict[str, Any]], None] | None, feasibility: bool) -> EpisodeResult:
     if on_start is not None:
         on_start(env)
-    rng = np.random.default_rng([seed, scenario_seed])
-    res = EpisodeResult(scenario, scenario_seed, policy_name, env.mode, env.source, env.scenario.target,
-                        success=False, removals=0, attempts=0, failures={}, disturbance_m=0.0, moved=0,
-                        sim_time_s=0.0, wall_time_s=0.0)
-    sim0 = env.scenario.scene.time
+    rng = np.random.default_rng([seed, world.scenario_seed])
+    res = EpisodeResult(world.scenario_name, world.scenario_seed, policy_name, env.mode, env.source,
+                        world.target or "", success=False, removals=0, attempts=0, failures={}, disturbance_m=0.0,
+                        moved=0, sim_time_s=0.0, wall_time_s=0.0)
+    sim0 = world.time()
     skill = env.skill
     judge = Feasibility(skill.grasp if skill else None, (skill.push if skill else PushParams())
                         if env.mode == "physical" else None)
     memory = FailureMemory()
-    done = False
-    while not done:
-        obs = env.last
-        feas, stuck = offer(obs, judge, memory, env.mode, feasibility)
-        if stuck:
-            res.end, res.stuck_reason = "stuck", stuck
-            break
-        slot = int(policy(obs, feas, rng))
-        decision = decision_info() if decision_info else {}
-        if before_step is not None:
-            before_step(env, slot, decision)
-        scores = np.full(env.n_max, -1.0, np.float32)
-        scores[slot] = 1.0
-        _, _, term, trunc, info = env.step(scores)
-        out = info["outcome"]
-        rec = StepRecord(slot, info["object"], obs.target_slot, out, int(feas.sum()), decision)
-        res.steps.append(rec)
-        res.attempts += 1
-        if out["success"]:
-            res.removals += 1
-        else:
-            res.failures[out["outcome"]] = res.failures.get(out["outcome"], 0) + 1
-            memory.add(obs, slot)
-        res.disturbance_m += float(out["disturbance_m"])
-        res.moved += int(out["moved"])
-        res.moved_far += int(out.get("moved_far", 0))
-        res.pushes += int(bool(out.get("pushed")))
-        if out.get("prediction"):
-            res.predictions += 1
-            res.prediction_matches += int(bool(out["prediction"].get("match")))
-        if on_step is not None:
-            on_step(env, rec)
-        done = term or trunc
-        res.success = bool(info["target_removed"])
-        if done:
-            res.end = "target" if res.success else ("empty" if term else "cap")
-    res.sim_time_s = env.scenario.scene.time - sim0
+    try:
+        done = False
+        while not done:
+            obs = env.last
+            assert obs is not None
+            if not obs.valid.any():
+                res.end = "empty"
+                break
+            feas, stuck = offer(obs, judge, memory, env.mode, feasibility)
+            if stuck:
+                res.end, res.stuck_reason = "stuck", stuck
+                break
+            slot = int(policy(obs, feas, rng))
+            decision = decision_info() if decision_info else {}
+            if before_step is not None:
+                before_step(env, slot, decision)
+            scores = np.full(env.n_max, -1.0, np.float32)
+            scores[slot] = 1.0
+            _, _, term, trunc, info = env.step(scores)
+            rec = StepRecord(slot, info["object"], obs.target_slot, info["outcome"], int(feas.sum()), decision)
+            res.record(rec, obs, memory)
+            if on_step is not None:
+                on_step(env, rec)
+            done = term or trunc
+            res.success = bool(info["target_removed"])
+            if done:
+                res.end = "target" if res.success else ("empty" if term else "cap")
+    except BaseException as exc:  # the partial result travels with the error (a hardware fault)
+        res.error = res.error or " ".join(str(exc).split())
+        res.wall_time_s = time.perf_counter() - t0
+        exc.result = res  # type: ignore[attr-defined]
+        raise
+    res.sim_time_s = world.time() - sim0
     res.wall_time_s = time.perf_counter() - t0
     return res

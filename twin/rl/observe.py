@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from twin import truth
 from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.perception.target import TargetColour
@@ -176,7 +177,8 @@ class Observer:
         assert frame.rgb is not None
         k, score = find_target(frame.rgb, result, self.target_colour)
         present = sc.present
-        names = link_to_truth(dets, present, sc.positions(present), self.match_gate)  # scoring only
+        with truth.scoring():  # the link is for scoring only: the robot side never reads it
+            names = link_to_truth(dets, present, sc.positions(present), self.match_gate)
         return perceived_observation(dets, names, k, result.points, self.n_max, self.feature_set,
                                      {"target_score": score})
 

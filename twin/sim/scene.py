@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from twin import truth
 from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.sim import physics
@@ -130,18 +131,26 @@ class Scene:
     def geom_ids(self, name: str) -> list[int]:
         return self._geoms[name]
 
+    # Object truth: each accessor raises while ``truth_forbidden`` is set outside a scoring
+    # block (`twin.truth`: perception mode never lets the robot side read it).
+    truth_forbidden = False
+
     def pos(self, name: str) -> np.ndarray:
+        truth.check(self, "Scene.pos")
         return self.data.xpos[self._body[name]].copy()
 
     def quat(self, name: str) -> np.ndarray:
+        truth.check(self, "Scene.quat")
         return self.data.xquat[self._body[name]].copy()
 
     def positions(self, names: Iterable[str] | None = None) -> np.ndarray:
+        truth.check(self, "Scene.positions")
         names = self.present if names is None else list(names)
         return np.array([self.data.xpos[self._body[n]] for n in names]).reshape(-1, 3)
 
     def true_boxes(self, names: Iterable[str] | None = None) -> list[Box]:
         """Ground-truth boxes of the given (default: present) objects."""
+        truth.check(self, "Scene.true_boxes")
         names = self.present if names is None else list(names)
         return [Box(n, self.pos(n), np.array(self.specs[n].size), self.quat(n)) for n in names]
 
@@ -254,6 +263,7 @@ class Scene:
 
     def in_bin(self, name: str) -> bool:
         """True when the object's centre lies inside the drop bin (walls, floor to rim)."""
+        truth.check(self, "Scene.in_bin")
         b = self.model.body("bin").id
         p = self.data.xpos[self._body[name]] - self.data.xpos[b]
         return bool(abs(p[0]) < BIN_INNER_HALF and abs(p[1]) < BIN_INNER_HALF and 0.0 < p[2] < BIN_HEIGHT + 0.05)

@@ -1,37 +1,43 @@
-"""Remove one object from a twin scene and measure what the rest of the pile did.
+"""Remove one object and measure what the rest of the pile did — one function for every world.
 
 Two modes share one outcome record:
 
-* ``physical`` — the UR5e and 3F run the removal skill (`twin.skill.skill.remove_object`); once the
-  object lies in the bin it is taken out of the cell (so the bin never overflows);
-* ``delete`` — the paper's mode: the object is deleted from the scene.
+* ``physical`` — the arm and gripper run the removal skill (`twin.skill.skill.remove_object`), and
+  the world it happens in (a `twin.skill.cell.Cell`: the twin's scene, the emulated cell, a real
+  cell seen by a camera) confirms and scores it: `remove_on`;
+* ``delete`` — the paper's mode, twin only: the object is deleted from the scene (`remove_delete`).
 
-Then the remaining objects settle again and the disturbance is measured on ground truth:
-``D_total = Σ_i ‖c_i^post − c_i^pre‖`` over the other objects (m) and ``O_d`` = the number of them
-displaced by more than ``moved_threshold`` (default 1 cm). The reward of the critic is
+Then the remaining objects settle again and the disturbance is measured on the cell's scoring
+positions ``c`` (the twin's truth; perceived centroids on a real cell):
+``D_total = Σ_i ‖c_i^post − c_i^pre‖`` over the other objects (m) — an object that vanished
+without being taken counts as moved by ``gone_m`` — and ``O_d`` = the number of them displaced by
+more than ``moved_threshold`` (default 1 cm). The reward of the critic is
 ``-O_d - 0.1·D_total`` (paper, Sec. II.D).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
+from twin import truth
 from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.sim.scene import Scene
+from twin.skill.cell import BIN_WAIT_S, KEEP_AWAKE_S, TRUTH_MEASURED, Cell, SceneCell, settle_until
 from twin.skill.grasp import Grasp
 from twin.skill.skill import Predictor, Reobserve, SkillParams, SkillResult, remove_object
+
+__all__ = ["BIN_WAIT_S", "FAR_THRESHOLD", "KEEP_AWAKE_S", "MODES", "RemovalOutcome", "check_unnamed", "measure",
+           "remove_delete", "remove_on", "remove_physical", "settle_until"]
 
 MODES = ("physical", "delete")
 REWARD_DISTURBANCE_WEIGHT = 0.1
 FAR_THRESHOLD = 0.05  # m; the paper's hardware table counts objects moved beyond 5 cm
-BIN_WAIT_S = 1.5  # s to wait for a released object to come to rest in the bin
-KEEP_AWAKE_S = 0.3  # s after a removal during which objects are kept from sleeping (see Scene.settle)
 
 
 @dataclass
@@ -47,11 +53,12 @@ class RemovalOutcome:
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     message: str = ""
-    measured: str = "ground-truth centroids of the other objects before the removal and after they settle again"
+    measured: str = TRUTH_MEASURED
     moved_far: int = 0  # objects displaced by more than FAR_THRESHOLD (5 cm)
     attempts: int = 0  # grasp candidates the skill tried (physical)
     pushed: bool = False  # the skill pushed something first
     prediction: dict[str, Any] | None = None  # what predict-before-act said, and whether it matched
+    extra: dict[str, Any] = field(default_factory=dict)  # what the cell adds (merged into the JSON record)
 
     @property
     def reward(self) -> float:
@@ -59,24 +66,37 @@ class RemovalOutcome:
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
+        out.update(out.pop("extra"))
         out["reward"] = self.reward
         return out
 
+    def record_skill(self, skill: SkillResult) -> None:
+        """What the skill did, in the outcome: candidates tried, a push, the prediction and
+        whether it matched what happened (the one place this is recorded)."""
+        self.attempts, self.pushed = len(skill.attempts), skill.push is not None
+        if skill.prediction is None:
+            return
+        pred = dict(skill.prediction)
+        pred.pop("wall_s", None)  # outcome records stay deterministic; the wall time is in the SkillResult
+        guess = pred.get("predicted") or {}
+        pred["match"] = bool(guess) and guess.get("success") == self.success
+        pred["disturbance_error_m"] = (abs(guess["disturbance_m"] - self.disturbance_m)
+                                       if guess and self.success and guess.get("success") else None)
+        self.prediction = pred
 
-def settle_until(scene: Scene, done: Callable[[], bool], max_s: float, chunk: int = 25) -> None:
-    t_end = scene.time + max_s
-    while scene.time < t_end and not done():
-        scene.step(chunk)
 
-
-def measure(scene: Scene, before: dict[str, np.ndarray], threshold: float) -> tuple[float, list[str], int]:
-    """Sum of centroid displacements of the objects in ``before`` (still present), the names of
-    those displaced by more than ``threshold``, and how many moved more than `FAR_THRESHOLD`."""
+def measure(before: dict[str, np.ndarray], after: dict[str, np.ndarray], threshold: float,
+            taken: Iterable[str] = (), gone_m: float = 0.05) -> tuple[float, list[str], int]:
+    """Sum of centroid displacements ‖after − before‖ (m) of the objects in ``before`` that were
+    not ``taken``, the names of those displaced by more than ``threshold``, and how many moved
+    more than `FAR_THRESHOLD`. An object missing from ``after`` (vanished, not taken) counts as
+    moved by ``gone_m``."""
     total, moved, far = 0.0, [], 0
+    out = set(taken)
     for name, p0 in before.items():
-        if name in scene.removed:
+        if name in out:
             continue
-        d = float(np.linalg.norm(scene.pos(name) - p0))
+        d = float(np.linalg.norm(after[name] - p0)) if name in after else gone_m
         total += d
         if d > threshold:
             moved.append(name)
@@ -85,12 +105,16 @@ def measure(scene: Scene, before: dict[str, np.ndarray], threshold: float) -> tu
 
 
 def remove_delete(scene: Scene, name: str, moved_threshold: float = 0.01, settle_s: float = 3.0) -> RemovalOutcome:
+    """The paper's removal: delete ``name``, let the pile settle, measure on ground truth (a
+    simulator-side operation: every read here is scoring)."""
     scene.check_object(name)
+    cell = SceneCell(scene)
     t_wall, t_sim = time.perf_counter(), scene.time
-    before = {n: scene.pos(n) for n in scene.present if n != name}
-    scene.delete(name)
-    settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
-    total, moved, far = measure(scene, before, moved_threshold)
+    before = cell.positions(gone=name)
+    with truth.scoring():
+        scene.delete(name)
+        settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
+    total, moved, far = measure(before, cell.positions(), moved_threshold)
     return RemovalOutcome(name, "delete", True, "success", total, len(moved), moved, settled,
                           scene.time - t_sim, time.perf_counter() - t_wall, moved_far=far)
 
@@ -102,55 +126,66 @@ def check_unnamed(name: str | None, box: Box | None, score_landed: bool) -> None
         raise UsageError("a removal without the true object's name needs the perceived box and score_landed")
 
 
+def remove_on(cell: Cell, arm: Any, gripper: Any, name: str | None, box: Box, others: list[Box],
+              params: SkillParams | None = None, moved_threshold: float = 0.01, settle_s: float = 3.0,
+              cloud: Any = None, predictor: Predictor | None = None, reobserve: Reobserve | None = None,
+              candidates: list[Grasp] | None = None, on_phase: Callable[[str], None] | None = None,
+              after_skill: Callable[[SkillResult], None] | None = None,
+              gone_m: float = 0.05) -> tuple[RemovalOutcome, SkillResult]:
+    """One physical removal of ``box`` on ``arm``/``gripper`` in ``cell``, scored by the cell.
+
+    :param name: the cell's name of the object (its scoring name; None: a detection the twin links
+        to no true object), left out of the disturbance.
+    :param box: the estimate the skill plans with; ``others``: the other boxes the policy saw.
+    :param cloud, predictor, reobserve, candidates, on_phase: to `twin.skill.skill.remove_object`.
+    :param after_skill: called with the skill's result before the cell settles (fault checks of
+        a real arm, the prediction twin's own bookkeeping).
+    :param gone_m: m; what an object that vanished without being taken counts as moved.
+
+    The arm ignores the object it picks and plans around ``[box, *others]`` (its
+    ``obstacle_boxes``), except on a twin in truth mode (``cell.plans_on_truth``: the live poses)."""
+    t_wall, t_sim = time.perf_counter(), cell.time()
+    before = cell.positions(gone=name)
+    ignored = set(arm.ignore)
+    arm.ignore = ignored | {box.name} | ({name} if name is not None else set())
+    arm.obstacle_boxes = None if cell.plans_on_truth else [box, *others]
+    try:
+        res = remove_object(arm, gripper, box, others, params, track=cell.lift_track(name), on_phase=on_phase,
+                            cloud=cloud, predictor=predictor, reobserve=reobserve, candidates=candidates)
+    finally:
+        arm.ignore = ignored  # as it was (a prediction runs inside the removal it predicts)
+    if after_skill is not None:
+        after_skill(res)
+    settled = cell.wait_settled(name, res.success, settle_s, before)
+    after = cell.positions(gone=name if res.success else None)
+    conf = cell.confirm_removal(name, box, res.success, before, after)
+    if res.success and not conf.success:
+        res.success, res.reason, res.message = False, conf.reason, conf.message
+    total, moved, far = measure(before, after, moved_threshold, conf.taken, gone_m)
+    label = conf.taken[0] if conf.taken else (name if name is not None else box.name)  # what was taken
+    outcome = RemovalOutcome(label, "physical", res.success, "success" if res.success else res.reason, total,
+                             len(moved), moved, settled, cell.time() - t_sim, time.perf_counter() - t_wall,
+                             res.message, cell.measured, moved_far=far, extra=dict(conf.extra))
+    outcome.record_skill(res)
+    return outcome, res
+
+
 def remove_physical(scene: Scene, arm: Any, gripper: Any, name: str | None, box: Box | None = None,
                     others: list[Box] | None = None, params: SkillParams | None = None,
                     moved_threshold: float = 0.01, settle_s: float = 3.0, cloud: Any = None,
                     predictor: Predictor | None = None, reobserve: Reobserve | None = None,
                     candidates: list[Grasp] | None = None, truth_track: bool = True,
                     score_landed: bool = False) -> tuple[RemovalOutcome, SkillResult]:
-    """Run the removal skill on the twin. ``box``/``others`` are the estimates the skill plans
-    with (ground truth when omitted); ``cloud``, ``predictor``, ``reobserve`` and ``candidates``
-    go to `twin.skill.skill.remove_object`. ``truth_track``: the skill may check a lift on the
-    object's true height (source "truth"); False (perception) leaves it the gripper status
-    only. ``name`` (the true object) otherwise only scores the removal.
-
-    ``score_landed`` (perception): the robot side took the detection ``box`` without knowing
-    which true object it is, and the twin scores what physically happened — the objects that
-    landed in the bin are the removed ones (none: ``dropped``). ``name`` is then the true object
-    the detection was linked to for scoring (left out of the disturbance, as always), or None
-    when it matched none (a ghost, two boxes seen as one): such a detection is attempted like any
-    other and every object counts towards the disturbance."""
+    """`remove_on` in the twin's scene (`twin.skill.cell.SceneCell`). ``box``/``others`` are the
+    estimates the skill plans with (ground truth when omitted). ``truth_track``: the skill may
+    check a lift on the object's true height (source "truth"); False (perception) leaves it the
+    gripper status only. ``score_landed`` (perception): the objects that landed in the bin are the
+    removed ones; ``name`` is then the true object the detection was linked to for scoring, or None
+    when it matched none (a ghost, two boxes seen as one)."""
     check_unnamed(name, box, score_landed)
     if name is not None:
         scene.check_object(name)
-    t_wall, t_sim = time.perf_counter(), scene.time
     box = box if box is not None else scene.true_boxes([name])[0]  # type: ignore[list-item]
     others = others if others is not None else scene.true_boxes([n for n in scene.present if n != name])
-    before = {n: scene.pos(n) for n in scene.present if n != name}
-    ignored = set(arm.ignore)
-    arm.ignore = ignored | {box.name} | ({name} if name is not None else set())
-    track = (lambda: scene.pos(name)) if truth_track and name is not None else None
-    try:
-        res = remove_object(arm, gripper, box, others, params, track=track, cloud=cloud,
-                            predictor=predictor, reobserve=reobserve, candidates=candidates)
-    finally:
-        arm.ignore = ignored  # as it was (a prediction runs inside the removal it predicts)
-    candidates_in_bin = [*before, *([name] if name else [])] if score_landed else [str(name)]
-
-    def landed() -> list[str]:
-        return [n for n in candidates_in_bin if scene.in_bin(n)]
-
-    if res.success:  # released over the bin: it must land in it
-        settle_until(scene, lambda: bool(landed()) and scene.at_rest(names=landed()), BIN_WAIT_S)
-        if not landed():
-            res.success, res.reason, res.message = False, "dropped", "the object did not land in the bin"
-    removed = landed() if res.success else []
-    for n in removed:
-        scene.delete(n)  # out of the cell (the bin never overflows); wakes the pile
-    settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
-    total, moved, far = measure(scene, before, moved_threshold)
-    label = removed[0] if removed else (name if name is not None else box.name)  # what was taken
-    outcome = RemovalOutcome(label, "physical", res.success, "success" if res.success else res.reason, total,
-                             len(moved), moved, settled, scene.time - t_sim, time.perf_counter() - t_wall,
-                             res.message, moved_far=far)
-    return outcome, res
+    return remove_on(SceneCell(scene, truth_track, score_landed), arm, gripper, name, box, others, params,
+                     moved_threshold, settle_s, cloud, predictor, reobserve, candidates)

@@ -94,28 +94,32 @@ class Rig:
             return remove_delete(self.scene, name, moved_threshold)
         box = box if box is not None else self.scene.true_boxes([name])[0]  # type: ignore[list-item]
         others = others if others is not None else self.scene.true_boxes([n for n in self.scene.present if n != name])
-        predictor = None
-        if predict is not None:
-            twin, target = (self, str(name)) if predict.mode == "snapshot" else (
-                shadow_rig([box, *others], self.arm.actual_q()), box.name)
-            predictor = TwinPredictor(twin, target, box, others, params or SkillParams(), predict, moved_threshold,
-                                      rebuild=shadow_rig)
+        predictor = predictor_for(predict, box, others, params, moved_threshold, self.arm.actual_q(),
+                                  (self, str(name)))
         outcome, self.last_skill = remove_physical(self.scene, self.arm, self.gripper, name, box, others, params,
                                                    moved_threshold, cloud=cloud, predictor=predictor,
                                                    reobserve=reobserve, truth_track=truth_track,
                                                    score_landed=score_landed)
-        skill = self.last_skill
-        outcome.attempts = len(skill.attempts)
-        outcome.pushed = skill.push is not None
-        if skill.prediction is not None:
-            pred = dict(skill.prediction)
-            pred.pop("wall_s", None)  # outcome records stay deterministic; the wall time is in last_skill
-            guess = pred.get("predicted") or {}
-            pred["match"] = bool(guess) and guess.get("success") == outcome.success
-            pred["disturbance_error_m"] = (abs(guess["disturbance_m"] - outcome.disturbance_m)
-                                           if guess and outcome.success and guess.get("success") else None)
-            outcome.prediction = pred
         return outcome
+
+
+def predictor_for(predict: PredictParams | None, box: Box, others: list[Box], params: SkillParams | None,
+                  moved_threshold: float, q: np.ndarray, snapshot: tuple[Rig, str] | None = None
+                  ) -> TwinPredictor | None:
+    """The removal skill's predictor (`twin.skill.predict`) for ``predict``: on ``snapshot`` (the
+    twin the removal runs in, and the true object's name) in ``snapshot`` mode, else on a shadow
+    twin built from the boxes the robot knows (``[box, *others]``, the arm at joints ``q``)."""
+    if predict is None:
+        return None
+    if predict.mode == "snapshot":
+        if snapshot is None:
+            raise UsageError("snapshot prediction replays the removal on the twin's true state; this world has "
+                             "none: use the shadow mode")
+        twin, target = snapshot
+    else:
+        twin, target = shadow_rig([box, *others], np.asarray(q, float)), box.name
+    return TwinPredictor(twin, target, box, others, params or SkillParams(), predict, moved_threshold,
+                         rebuild=shadow_rig)
 
 
 def shadow_rig(boxes: list[Box], q: np.ndarray, settle_s: float = 0.5) -> Rig:

@@ -17,6 +17,7 @@ from types import TracebackType
 
 import rerun as rr
 
+from twin import truth
 from twin.sim.scene import Scene
 from twin.viz import CELL, MujocoLogger, Recorder, log_boxes, recording_blueprint
 
@@ -71,7 +72,8 @@ def record_scene(scene: Scene, path: str | os.PathLike[str], target: str | None 
     """A recording of the scene as it is now (geometry, poses, true boxes, target marked)."""
     with SceneRecording(scene, path, kind="scene") as rec:
         rec.set_time()
-        boxes = scene.true_boxes()
+        with truth.scoring():  # drawn: display, not the robot side
+            boxes = scene.true_boxes()
         log_boxes(rec.stream, "twin/truth/boxes", [b for b in boxes if b.name != target], color=(90, 200, 90))
         if target is not None:
             log_boxes(rec.stream, "twin/truth/target", [b for b in boxes if b.name == target], color=(230, 40, 40))
