@@ -112,7 +112,7 @@ def test_a_real_cell_world_finds_the_target_by_colour_in_the_camera_frames(scena
     observation's target slot is the black cuboid — found in the colour frame, not from truth
     (the truth only checks it). Without a colour stream there is no target slot."""
     from hardware.drivers.realsense import SoftwareRealSense
-    from hardware.episode.world import CameraWorld, observe
+    from hardware.episode.world import CameraWorld
     from twin.perception.camera import CameraModel, render
 
     sc = scenario_factory("hw_surface", 0)
@@ -123,13 +123,15 @@ def test_a_real_cell_world_finds_the_target_by_colour_in_the_camera_frames(scena
     device = SoftwareRealSense(cam)
     try:
         device.inject(frame.depth, frame.rgb)
-        obs, cloud = observe(CameraWorld(device.read, colour=device.colour, settle_wait_s=0.0), "perception")
+        world = CameraWorld(depth=device.read, calibration=cam.T_base_cam, colour=device.colour, settle_wait_s=0.0)
+        obs = world.observe()
+        cloud = obs.extras["cloud"]
         assert obs.target_slot is not None
         box = obs.boxes[obs.target_slot]
         assert box is not None and np.linalg.norm(box.pos[:2] - scene.pos(sc.target)[:2]) < 0.02
         assert cloud is not None and len(cloud) > 0
         device.inject(frame.depth)  # depth only
-        obs, _ = observe(CameraWorld(device.read, settle_wait_s=0.0), "perception")
+        obs = CameraWorld(depth=device.read, calibration=cam.T_base_cam, settle_wait_s=0.0).observe()
         assert obs.target_slot is None
     finally:
         device.close()

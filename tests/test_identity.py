@@ -1,5 +1,5 @@
 """Object identity across observations (`hardware.episode.identity`) and the real-cell disturbance path
-(`hardware.episode.world.CameraWorld` + `hardware.episode.hw_episode.perceived_positions`) with the twin as the
+(`hardware.episode.world.CameraWorld`: its positions and its confirmation of a removal) with the twin as the
 camera: depth frames of the twin's overhead camera go through `twin.perception` exactly as a
 RealSense frame would; the twin's truth is used only to check the answer."""
 
@@ -13,15 +13,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from hardware.episode.hw_episode import confirm_on_camera, perceived_positions
 from hardware.episode.identity import Tracks, assign, disturbance, pile_region, removal_confirmed, update
-from hardware.episode.world import CameraWorld, observe
+from hardware.episode.world import CameraWorld
 from twin.perception.camera import CameraModel, render
 from twin.sim.compose import ObjectSpec
 from twin.sim.physics import TABLE_TOP_Z
 from twin.sim.scene import Scene
 
-GATE, THRESHOLD = 0.05, 0.01  # m: assignment gate, "moved" threshold (EpisodeConfig defaults)
+GATE, THRESHOLD = 0.05, 0.01  # m: assignment gate, "moved" threshold (the defaults)
 
 
 def _spec(i: int, size: tuple[float, float, float], x: float, y: float, yaw: float) -> ObjectSpec:
@@ -70,7 +69,7 @@ def cell() -> tuple[Scene, CameraWorld]:
     def camera() -> tuple[np.ndarray, CameraModel]:
         return render(renderer, scene.data, cam).depth, cam
 
-    yield scene, CameraWorld(camera, settle_wait_s=0.0)
+    yield scene, CameraWorld(depth=camera, calibration=cam.T_base_cam, match_gate=GATE, settle_wait_s=0.0)
     renderer.close()
 
 
@@ -86,17 +85,17 @@ def _nudge(scene: Scene, name: str, dx: float) -> None:
 
 def test_real_cell_path_reports_only_the_nudged_object_moved(cell: tuple[Scene, CameraWorld]) -> None:
     scene, world = cell
-    obs, _ = observe(world, "perception", match_gate=GATE)
+    obs = world.observe()
     dets = [(n, b) for n, b in zip(obs.names, obs.boxes, strict=True) if b is not None]
     assert len(dets) == len(PILE)
     pick = str(dets[0][0])  # the first detection: removing it shifts every later index by one
     truth_of = {str(n): _truth_name(scene, b.pos) for n, b in dets}
-    before = {n: p for n, p in perceived_positions(world, GATE).items() if n != pick}
+    before = {n: p for n, p in world.positions().items() if n != pick}
     index_before = [b.pos for _, b in dets]
     scene.delete(truth_of[pick])
     pushed = next(n for n in before if truth_of[n] != truth_of[pick])
     _nudge(scene, truth_of[pushed], 0.03)
-    after = perceived_positions(world, GATE, expect_gone=pick)
+    after = world.positions(gone=pick)
     total, moved, gone = disturbance(before, after, THRESHOLD, GATE)
     assert moved == [pushed] and gone == []
     assert total == pytest.approx(0.03, abs=0.01)
@@ -104,9 +103,9 @@ def test_real_cell_path_reports_only_the_nudged_object_moved(cell: tuple[Scene, 
     assert upd is not None and upd.appeared == [] and upd.unexpected == [] and upd.vanished == [int(pick[4:])]
     for n, p in after.items():  # every identity is still the same physical object
         assert _truth_name(scene, p) == truth_of[n]
-    assert confirm_on_camera(world, pick, before, dets[0][1].pos, after)
+    assert world.gone_from_pile(pick, before, dets[0][1].pos, after)
     # named by detection order (the old det_k: same k before and after) untouched ones "moved":
-    obs2, _ = observe(world, "perception", match_gate=GATE)
+    obs2 = world.observe()
     index_after = [b.pos for b in obs2.boxes if b is not None]
     shifted = [np.linalg.norm(a - b) for a, b in zip(index_before[1:], index_after[1:], strict=False)]
     assert sum(d > THRESHOLD for d in shifted) > 1
@@ -114,12 +113,14 @@ def test_real_cell_path_reports_only_the_nudged_object_moved(cell: tuple[Scene, 
 
 def test_a_pick_that_fell_back_on_the_pile_is_dropped(cell: tuple[Scene, CameraWorld]) -> None:
     scene, world = cell
-    obs, _ = observe(world, "perception", match_gate=GATE)
+    obs = world.observe()
     pick, box = next((str(n), b) for n, b in zip(obs.names, obs.boxes, strict=True) if b is not None)
-    before = {n: p for n, p in perceived_positions(world, GATE).items() if n != pick}
+    before = {n: p for n, p in world.positions().items() if n != pick}
     _nudge(scene, _truth_name(scene, box.pos), -0.02)  # it slipped out and lies by the pile
-    after = perceived_positions(world, GATE, expect_gone=pick)
-    assert not confirm_on_camera(world, pick, before, box.pos, after)
+    after = world.positions(gone=pick)
+    assert not world.gone_from_pile(pick, before, box.pos, after)
+    verdict = world.confirm_removal(pick, box, True, before, after)  # what a removal's record then says
+    assert not verdict.success and verdict.reason == "dropped"
 
 
 def _put(scene: Scene, name: str, xyz: tuple[float, float, float]) -> None:
@@ -133,11 +134,11 @@ def test_a_released_object_must_be_seen_arriving_in_the_bin(cell: tuple[Scene, C
     object put into the bin is seen arriving, also on top of another one; one that left the pile
     but went elsewhere is not; with the bin out of view there is nothing to check."""
     from hardware.episode.bin_check import BinRegion
-    from hardware.episode.hw_episode import seen_in_bin
 
     scene, world = cell
     region = BinRegion.from_model(scene.model)
-    observe(world, "perception")
+    world.bin = region
+    world.observe()
     assert world.last_frame is not None and region.in_view(world.last_frame.camera)
     cx, cy = region.centre_xy
     steps = [("box_04", (cx, cy, region.floor_z + 0.046), True),  # into the bin
@@ -146,9 +147,9 @@ def test_a_released_object_must_be_seen_arriving_in_the_bin(cell: tuple[Scene, C
     for name, xyz, arrived in steps:
         before = world.last_frame
         _put(scene, name, xyz)
-        observe(world, "perception")
-        assert seen_in_bin(world, region, before) is arrived, name
+        world.observe()
+        assert world.seen_in_bin(before) is arrived, name
     narrow = CameraModel(64, 48, 60.0, 60.0, 31.5, 23.5, world.last_frame.camera.T_base_cam)  # sees the pile only
     assert not region.in_view(narrow)
     world.last_frame = world.last_frame._replace(camera=narrow)
-    assert seen_in_bin(world, region, world.last_frame) is True
+    assert world.seen_in_bin(world.last_frame) is True

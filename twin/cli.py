@@ -6,10 +6,12 @@ under the entry-point group ``clutternav.commands`` (``name = "package.module"``
 on it. A command module has ``add_args(parser)`` (its docstring's first line is the help) and
 ``run(args)``, imported only when that command runs (so `clutternav scene` never imports
 torch). ``run`` takes the parsed `argparse.Namespace` and returns a JSON-able dict (printed with
-``--json``) or None. Bad values are refused by the argument types of `twin.args` while parsing;
-`UsageError` and `OSError` (a file, a folder or a peer that failed) become one line on stderr and
-exit code 2. SIGINT and SIGTERM end a command the same way (temporary files removed on the way
-out): one line, exit code 130.
+``--json``) or None. Bad values are refused by the argument types of `twin.args` while parsing.
+Exit codes are decided here and only here (`EXIT_CODES`): every kind of the library's error
+family (`twin.errors`: a bad argument, a rejected motion, a protocol or link failure, a data or
+format error, a hardware fault — all `ClutterNavError`) and `OSError` (a file, a folder or a peer
+that failed) become one line on stderr and exit code 2. SIGINT and SIGTERM end a command the same
+way (temporary files removed on the way out): one line, exit code 130.
 """
 
 from __future__ import annotations
@@ -24,9 +26,18 @@ from importlib.metadata import distributions
 from typing import Any
 
 from twin.args import OneLineParser
-from twin.errors import UsageError
+from twin.errors import ClutterNavError, DataError, LinkError, MotionRejected, UsageError
 
 GROUP = "clutternav.commands"  # the entry-point group sub-commands register under
+# Exit code of each error kind (the most specific class first); anything else is a bug (traceback).
+EXIT_CODES: tuple[tuple[type[BaseException], int], ...] = (
+    (UsageError, 2), (MotionRejected, 2), (LinkError, 2), (DataError, 2), (ClutterNavError, 2), (OSError, 2),
+    (KeyboardInterrupt, 130))
+
+
+def exit_code(exc: BaseException) -> int:
+    """The exit code `EXIT_CODES` gives ``exc`` (1 for an error outside the family)."""
+    return next((code for kind, code in EXIT_CODES if isinstance(exc, kind)), 1)
 
 
 def commands() -> dict[str, str]:
@@ -122,15 +133,13 @@ def _main(argv: list[str] | None) -> int:
         except SystemExit as exc:  # argparse exits 2 on bad usage already (one line: OneLineParser)
             return int(exc.code or 0)
         result = args._run(args)
-    except UsageError as exc:
-        print(f"clutternav {command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"clutternav {command}: error: {_os_error(exc)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
+    except (ClutterNavError, OSError) as exc:  # LinkError is both: the family's message, on one line
+        text = " ".join(str(exc).split()) if isinstance(exc, ClutterNavError) else _os_error(exc)
+        print(f"clutternav {command}: error: {text}", file=sys.stderr)
+        return exit_code(exc)
+    except KeyboardInterrupt as exc:
         print(f"clutternav {command}: interrupted", file=sys.stderr)
-        return 130
+        return exit_code(exc)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -111,6 +111,23 @@ def check_writable(path: str | os.PathLike[str], suffix: str | None = None, *, w
     return p
 
 
+def output_file(path: str | os.PathLike[str], suffix: str | None = None, *, what: str | None = None) -> Path:
+    """A file to write whose folder is created when missing (``runs/demo.rrd`` on a fresh
+    checkout): every check of `check_out_dir` on the folder and of `check_writable` on the file
+    runs first, so bad input still fails before anything is created.
+
+    :param path: the output file; ``suffix`` its required extension; ``what`` starts messages.
+    """
+    p = Path(path)
+    if suffix is not None and p.suffix != suffix:
+        raise UsageError(f"{_label(what)}output file {p} must end in {suffix}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        check_out_dir(parent, what=what)  # a file in the way, read-only, names too long: before mkdir
+        parent.mkdir(parents=True, exist_ok=True)
+    return check_writable(p, suffix, what=what)
+
+
 def check_out_dir(path: str | os.PathLike[str], *, what: str | None = "--out",
                   min_free: int = MIN_FREE_BYTES) -> Path:
     """Fail early (UsageError) when ``path`` cannot serve as an output folder: a file in its

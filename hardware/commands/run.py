@@ -2,9 +2,12 @@
 
 Wiring only: `hardware.drivers.ur_arm.URArm` + `hardware.drivers.robotiq3f.Robotiq3F`, wrapped by
 `hardware.episode.shadow` (the twin predicts every command), the world from `hardware.episode.world` (the
-emulator's twin state, or a RealSense camera), `hardware.episode.hw_episode.run_hardware_episode`, and a
-Rerun recording (`hardware.episode.episode_log`). Faults and bad input: one line, exit code 2, the
-recording closed with everything logged up to the fault.
+emulated cell's world state, or a calibrated RealSense; with ``--dry-run`` the twin itself,
+`twin.rl.world.SimWorld`), `hardware.episode.cell_env.CellEnv` run by the one episode loop
+`twin.rl.episode.run_episode`, and a Rerun recording (`hardware.episode.episode_log`; its folder is
+created, as ``demo`` does). The arm's planner (`hardware.drivers.planner.TwinPlanner.for_cell`)
+plans around the boxes the policy sees, never around the twin's simulated poses. Faults and bad
+input: one line, exit code 2, the recording closed with everything logged up to the fault.
 """
 
 from __future__ import annotations
@@ -117,16 +120,16 @@ def _policy(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from hardware.drivers.envelope import EnvelopeViolation, SafetyEnvelope
+    from hardware.drivers.envelope import SafetyEnvelope
     from hardware.drivers.planner import TwinPlanner
     from hardware.drivers.robotiq3f import GripperError, Robotiq3F, Robotiq3FConfig
     from hardware.drivers.ur_arm import URArm, URArmConfig
-    from hardware.episode.hw_episode import EpisodeConfig, HardwareFault, run_hardware_episode
+    from hardware.episode.cell_env import CellConfig, CellEnv, HardwareFault
     from hardware.episode.shadow import PredictedArm, PredictedGripper, Tracking
-    from hardware.episode.world import CameraWorld, LocalWorld, TwinWorld
     from twin.errors import UsageError
     from twin.geometry.transforms import pose_to_T
-    from twin.io import check_writable
+    from twin.io import check_writable, output_file
+    from twin.rl.episode import run_episode
 
     logging.basicConfig(level=logging.WARNING)
     source = args.source or ("truth" if args.camera == "twin" else "perception")
@@ -138,72 +141,43 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
     if not 0.1 <= args.timeout <= 60:
         raise UsageError(f"--timeout must be in [0.1, 60] s, got {args.timeout}")
+    if not args.max_tcp_speed > 0:
+        raise UsageError(f"--max-tcp-speed must be > 0 m/s, got {args.max_tcp_speed}")
     from twin.commands.skill_args import skill_from_args
 
     skill_params, predict = skill_from_args(args)
     if predict is not None and predict.mode != "shadow":
         raise UsageError("--predict on hardware runs on a shadow twin of the observed boxes: use --predict-mode shadow")
-    rrd = check_writable(args.rrd, ".rrd") if args.rrd else None
-    policy = _policy(args)
-    cleanup: list[Any] = []
-
-    world: Any
-    if args.camera == "realsense":
-        from hardware.drivers.calibration import load_calibration
-        from hardware.drivers.realsense import RealSenseSource
-
-        T_base_cam = load_calibration(args.calibration)
-        twin = _build_twin(args.scenario, args.seed, args.objects)
-        if not args.dry_run:
-            cam = RealSenseSource(T_base_cam).start()
-            cleanup.append(cam)
-            world = CameraWorld(cam.read, colour=cam.colour)
-    elif not args.dry_run:
-        from hardware.emulate.twin_state import TwinStateClient
-
-        try:
-            client = TwinStateClient(args.robot, args.state_port, args.timeout)
-        except ConnectionError as exc:
-            raise UsageError(str(exc)) from None
-        try:
-            world = TwinWorld(client)  # its first request: bounded by --timeout like the connect
-        except (ConnectionError, KeyError, TypeError, ValueError) as exc:
-            client.close()
-            if isinstance(exc, ConnectionError):
-                raise UsageError(" ".join(str(exc).split())) from None
-            raise UsageError(f"twin state service {args.robot}:{args.state_port}: unexpected answer "
-                             f"({type(exc).__name__}: {exc})") from None
-        cleanup.append(client)
-        twin = _build_twin(args.scenario or world.scenario, args.seed if args.scenario else world.seed,
-                           args.objects if args.scenario else len(world.names))
-    else:
-        twin = _build_twin(args.scenario or "pyramid", args.seed, args.objects)
-    if args.dry_run:
-        world = LocalWorld(twin)
-    if args.robot_params is not None:
-        from hardware.episode.identify import load_params
-        from twin.robot.servo import residual
-
-        twin.arm.set_servo(residual(load_params(args.robot_params)))  # on top of the twin's own servos
-        from hardware.episode.gripper_speed import load_gripper_speed
-
-        fingers = load_gripper_speed(args.robot_params)
-        if fingers is not None:  # the identified finger rate replaces the nominal one in the twin
-            twin.gripper.rate_per_s = (fingers.rate_0, fingers.rate_255)
     if args.rtde_log is not None:
         check_writable(args.rtde_log, ".csv", what="--rtde-log")
+    policy = _policy(args)
+    rrd = output_file(args.rrd, ".rrd", what="--rrd") if args.rrd else None  # its folder created, as demo does
+    cleanup: list[Any] = []
+    calibration = None
+    client = None
+    if args.camera == "realsense":
+        from hardware.drivers.calibration import load_calibration
+
+        calibration = load_calibration(args.calibration)
+        twin = _build_twin(args.scenario, args.seed, args.objects)
+    elif not args.dry_run:
+        client, info = _state_client(args)
+        cleanup.append(client)
+        twin = _build_twin(args.scenario or str(info["scenario"]), args.seed if args.scenario else int(info["seed"]),
+                           args.objects if args.scenario else len(info["objects"]))
+    else:
+        twin = _build_twin(args.scenario or "pyramid", args.seed, args.objects)
+    _load_robot_params(args, twin)
     # The controller's own stream (ur_rtde file recording: timestamp, target_q, actual_q): to
     # --rtde-log, and into the .rrd (`clutternav replay RUN.rrd` identifies the servo from it).
     stream_csv: Path | None = None
     stream_tmp: Path | None = None
     tcp_offset = _twin_tcp_offset(twin)
     tracking = Tracking(pose_to_T(np.array(tcp_offset)))
-    envelope = SafetyEnvelope(max_tcp_speed=args.max_tcp_speed) if args.max_tcp_speed > 0 else None
-    if envelope is None:
-        raise UsageError(f"--max-tcp-speed must be > 0 m/s, got {args.max_tcp_speed}")
     ur = URArm(URArmConfig(host=args.robot, tcp_offset=tcp_offset, connect_timeout_s=args.timeout,
-                           position_tol=0.005, joint_tol=0.01), envelope=envelope, dry_run=args.dry_run,
-               dry_run_q0=twin.arm.actual_q(), planner=TwinPlanner.from_rig(twin))
+                           position_tol=0.005, joint_tol=0.01),
+               envelope=SafetyEnvelope(max_tcp_speed=args.max_tcp_speed), dry_run=args.dry_run,
+               dry_run_q0=twin.arm.actual_q(), planner=TwinPlanner.for_cell(twin.arm.ik.home_q))
     recorder = None
     log = None
     grip: Any = None
@@ -235,6 +209,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 grip.set_mode("pinch", timeout_s=5.0)
             except GripperError as exc:
                 raise UsageError(f"gripper {args.gripper}:{args.gripper_port}: {exc}") from None
+        world = _world(args, source, twin, client, calibration, ur, cleanup)
         if rrd is not None:
             from hardware.episode.episode_log import EpisodeLog
             from twin.viz import Recorder, recording_blueprint
@@ -243,23 +218,21 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             recorder.open()
             log = EpisodeLog(recorder.stream, twin, tracking.T_flange_tcp)
             log.event("episode start", robot=args.robot, camera=args.camera, dry_run=args.dry_run)
-        arm = PredictedArm(ur, twin, tracking, time_scale=world.time_scale, on_motion=log.motion if log else None)
+        time_scale = getattr(world, "time_scale", 1.0)
+        arm = PredictedArm(ur, twin, tracking, time_scale=time_scale, on_motion=log.motion if log else None)
         gripper = PredictedGripper(grip, twin, tracking, on_status=log.gripper if log else None)
-        from hardware.episode.bin_check import BinRegion
-
-        bin_region = BinRegion.from_model(twin.scene.model) if isinstance(world, CameraWorld) else None
-        cfg = EpisodeConfig(source=source, max_steps=args.max_steps, recover=args.recover, predict=predict,
-                            bin=bin_region)
+        env = CellEnv(world, arm, gripper, CellConfig(max_steps=args.max_steps, recover=args.recover, predict=predict,
+                                                      sync_twin=not args.dry_run), skill_params,
+                      on_observe=log.observation if log else None,
+                      on_phase=(lambda ph: log.event(f"phase {ph}")) if log else None)  # type: ignore[union-attr]
         try:
-            result = run_hardware_episode(
-                arm, gripper, world, policy, args.policy, cfg, skill_params,
-                on_observe=log.observation if log else None,
-                on_step=(lambda r: log.event(f"step: {r.object} {r.outcome['outcome']}")) if log else None,  # type: ignore[union-attr]
-                on_phase=(lambda ph: log.event(f"phase {ph}")) if log else None)  # type: ignore[union-attr]
-        except (HardwareFault, EnvelopeViolation) as exc:
+            result = run_episode(
+                env, policy, args.policy, world.scenario_name, world.scenario_seed, max_steps=args.max_steps,
+                on_step=(lambda e, r: log.event(f"step: {r.object} {r.outcome['outcome']}")) if log else None)  # type: ignore[union-attr]
+        except HardwareFault as exc:
             if log is not None:
                 log.event(f"fault: {exc}", "ERROR")
-            raise UsageError(f"episode stopped: {exc}") from None
+            raise HardwareFault(f"episode stopped: {exc}") from None
         report = tracking.report()
         if log is not None:
             log.event("episode end", success=result.success, removals=result.removals)
@@ -304,6 +277,65 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if rrd is not None:
             print(f"recording: {rrd}")
     return out
+
+
+def _state_client(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """The emulated cell's world-state service and its first answer (both bounded by --timeout)."""
+    from hardware.emulate.twin_state import TwinStateClient
+    from twin.errors import UsageError
+
+    try:
+        client = TwinStateClient(args.robot, args.state_port, args.timeout)
+    except ConnectionError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        info = client.info()
+        _ = (str(info["scenario"]), int(info["seed"]), list(info["objects"]), str(info["target"]),
+             float(info["realtime_factor"]))
+    except (ConnectionError, KeyError, TypeError, ValueError) as exc:
+        client.close()
+        if isinstance(exc, ConnectionError):
+            raise UsageError(" ".join(str(exc).split())) from None
+        raise UsageError(f"twin state service {args.robot}:{args.state_port}: unexpected answer "
+                         f"({type(exc).__name__}: {exc})") from None
+    return client, info
+
+
+def _world(args: argparse.Namespace, source: str, twin: Any, client: Any, calibration: Any, ur: Any,
+           cleanup: list[Any]) -> Any:
+    """What the episode observes and scores: the twin itself (--dry-run), the emulated cell's
+    world state (--camera twin) or a calibrated RealSense (--camera realsense)."""
+    if args.dry_run:
+        from twin.rl.observe import Observer
+        from twin.rl.world import SimWorld
+
+        return SimWorld(twin.scenario, Observer(twin.scene, source))
+    if client is not None:
+        from hardware.episode.world import EmulatedWorld
+
+        return EmulatedWorld(source=source, robot_q=ur.actual_q, client=client)
+    from hardware.drivers.realsense import RealSenseSource
+    from hardware.episode.bin_check import BinRegion
+    from hardware.episode.world import CameraWorld
+
+    cam = RealSenseSource(calibration).start()
+    cleanup.append(cam)
+    return CameraWorld(source="perception", robot_q=ur.actual_q, depth=cam.read, calibration=calibration,
+                       colour=cam.colour, bin=BinRegion.from_model(twin.scene.model))
+
+
+def _load_robot_params(args: argparse.Namespace, twin: Any) -> None:
+    """``--robot-params``: the identified servo (and finger rate) in the twin's prediction."""
+    if args.robot_params is None:
+        return
+    from hardware.episode.gripper_speed import load_gripper_speed
+    from hardware.episode.identify import load_params
+    from twin.robot.servo import residual
+
+    twin.arm.set_servo(residual(load_params(args.robot_params)))  # on top of the twin's own servos
+    fingers = load_gripper_speed(args.robot_params)
+    if fingers is not None:  # the identified finger rate replaces the nominal one in the twin
+        twin.gripper.rate_per_s = (fingers.rate_0, fingers.rate_255)
 
 
 def _log_controller_stream(ur: Any, csv_path: Path, log: Any) -> None:

@@ -18,8 +18,10 @@ has a deadline of our own and ``stop()`` from another thread can interrupt them:
 
 Planning (one IK, `hardware.drivers.planner.TwinPlanner`): every line (``move_l``, guarded line) is
 planned before anything is sent by the twin's own planner, the mink IK `SimArm` uses, on the
-twin's model with the twin's obstacles (``planner``; an empty cell when none is given); a line
-it refuses is returned as that failure and never sent. Each motion is appended to ``planned``
+twin's model of the cell, around ``obstacle_boxes`` — the boxes the policy saw, set by the
+episode for each removal, less ``ignore`` (the object being picked); an empty cell (the fixed
+geometry only) when none are set. A line it refuses is returned as that failure and never sent;
+an obstacle set it cannot take raises `MotionRejected` when it is set. Each motion is appended to ``planned``
 (duration from the UR trapezoid, planned end joints). In a real run the controller's
 ``getInverseKinematics`` (seeded with the planned joints) is a cross-check only: the largest
 joint difference is kept in ``PlannedMotion.controller_ik_diff`` (rad).
@@ -45,6 +47,7 @@ import numpy as np
 
 from hardware.drivers.envelope import SafetyEnvelope, tcp_transform
 from hardware.drivers.planner import TwinPlanner
+from twin.geometry.box import Box
 from twin.geometry.transforms import T_to_pose
 from twin.robot.interface import (
     DEFAULT_CONTACT_FORCE,
@@ -134,7 +137,7 @@ class URArm:
         self.T_flange_tcp = tcp_transform(self.config.tcp_offset)
         self.planned: list[PlannedMotion] = []
         self._q = np.array(HOME_Q if dry_run_q0 is None else dry_run_q0, dtype=np.float64)
-        self.planner = planner  # None: an empty cell (robot only), homed where the first plan starts
+        self.planner = planner  # None: the cell's planner (`TwinPlanner.for_cell`), homed where it is first needed
         self._stop = threading.Event()
         self.link_lost = False  # set by a CONNECTION failure; the clients are not used again
         self._c: Any = None
@@ -343,14 +346,35 @@ class URArm:
 
     _moving = False
 
+    def _planner(self) -> TwinPlanner:
+        if self.planner is None:
+            self.planner = TwinPlanner.for_cell(self._q if self.dry_run else self.actual_q())
+        return self.planner
+
+    @property
+    def obstacle_boxes(self) -> list[Box] | None:
+        """The boxes the planner plans around (the policy's view of the pile); None: none."""
+        return self._planner().obstacle_boxes
+
+    @obstacle_boxes.setter
+    def obstacle_boxes(self, boxes: list[Box] | None) -> None:
+        self._planner().set_boxes(boxes, self._q if self.dry_run else self.actual_q())
+
+    @property
+    def ignore(self) -> set[str]:
+        """Names among the obstacle boxes that are not obstacles (the object being picked)."""
+        return self._planner().ignored
+
+    @ignore.setter
+    def ignore(self, names: set[str]) -> None:
+        self._planner().ignored = set(names)
+
     def _plan_line(self, kind: str, p1: FloatArray, speed: float, accel: float,
                    duration: float) -> PlannedMotion | MotionResult:
         """Plan a line with the twin's planner from the present joints; a refusal is returned
         (nothing is sent). In a real run the controller's IK cross-checks the end joints."""
         q0 = self._q if self.dry_run else self.actual_q()
-        if self.planner is None:
-            self.planner = TwinPlanner([], q0)
-        plan = self.planner.plan_l(q0, p1, speed, accel, self.T_flange_tcp)
+        plan = self._planner().plan_l(q0, p1, speed, accel, self.T_flange_tcp)
         if isinstance(plan, MotionResult):
             log.warning("URArm: %s to %s refused by the planner: %s", kind, np.round(p1, 4).tolist(), plan.message)
             return plan

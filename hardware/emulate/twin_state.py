@@ -15,7 +15,9 @@ NaN = no return).
                                   optical frame), bytes; then the depth image
 
 Reads happen under the twin's lock, between physics steps. Errors reply ``{"error": text}``.
-`TwinStateClient` is the matching client (every call bounded by ``timeout_s``).
+`TwinStateClient` is the matching client (every call bounded by ``timeout_s``; a failure is a
+`twin.errors.LinkError`). ``boxes`` and ``pos`` are the emulated cell's ground truth: while the
+client's ``truth_forbidden`` is set they raise outside a `twin.truth.scoring` block.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from hardware.emulate.tcp_service import TcpService
-from twin.errors import UsageError
+from twin import truth
+from twin.errors import LinkError
 from twin.geometry.box import Box
 from twin.perception.camera import CameraModel
 
@@ -74,14 +77,17 @@ def box_from_json(d: dict[str, Any]) -> Box:
 
 
 class TwinStateClient:
-    """Client of `TwinStateServer`. Raises `ConnectionError` when the service is unreachable."""
+    """Client of `TwinStateServer`. Raises `LinkError` (a `ConnectionError`) when the service is
+    unreachable, silent or speaks another protocol."""
+
+    truth_forbidden = False  # `twin.truth`: boxes and pos are the emulated cell's ground truth
 
     def __init__(self, host: str, port: int = STATE_PORT, timeout_s: float = 5.0) -> None:
         self.host, self.port, self.timeout_s = host, port, timeout_s
         try:
             self._sock = socket.create_connection((host, port), timeout=timeout_s)
         except OSError as exc:
-            raise ConnectionError(f"twin state service {host}:{port} unreachable: {exc}") from exc
+            raise LinkError(f"twin state service {host}:{port} unreachable: {exc}") from exc
         self._sock.settimeout(timeout_s)
         self._file = self._sock.makefile("rb")
         self._io = threading.Lock()
@@ -92,19 +98,19 @@ class TwinStateClient:
                 self._sock.sendall((json.dumps({"op": op, **args}) + "\n").encode())
                 line = self._file.readline()
                 if not line:
-                    raise ConnectionError(f"twin state service {self.host}:{self.port} closed the link")
+                    raise LinkError(f"twin state service {self.host}:{self.port} closed the link")
                 reply: dict[str, Any] = json.loads(line)
                 payload = self._file.read(int(reply["bytes"])) if "bytes" in reply else None
             except TimeoutError:
-                raise ConnectionError(f"twin state service {self.host}:{self.port}: no answer to {op!r} "
+                raise LinkError(f"twin state service {self.host}:{self.port}: no answer to {op!r} "
                                       f"within {self.timeout_s:g} s") from None
             except OSError as exc:
-                raise ConnectionError(f"twin state service {self.host}:{self.port}: {exc}") from exc
+                raise LinkError(f"twin state service {self.host}:{self.port}: {exc}") from exc
             except (ValueError, TypeError, AttributeError):
-                raise ConnectionError(f"twin state service {self.host}:{self.port}: the answer to {op!r} is "
+                raise LinkError(f"twin state service {self.host}:{self.port}: the answer to {op!r} is "
                                       "not the twin state protocol (JSON line)") from None
         if "error" in reply:
-            raise UsageError(f"twin state service refused {op!r}: {reply['error']}")
+            raise LinkError(f"twin state service refused {op!r}: {reply['error']}")
         return reply, payload
 
     def info(self) -> dict[str, Any]:
@@ -112,10 +118,12 @@ class TwinStateClient:
 
     def boxes(self) -> tuple[list[Box], set[str], bool]:
         """Present objects' true boxes, the removed names, and whether the pile is at rest."""
+        truth.check(self, "TwinStateClient.boxes")
         reply, _ = self.request("boxes")
         return [box_from_json(b) for b in reply["boxes"]], set(reply["removed"]), bool(reply["at_rest"])
 
     def pos(self, name: str) -> np.ndarray:
+        truth.check(self, "TwinStateClient.pos")
         return np.array(self.request("pos", name=name)[0]["pos"], float)
 
     def depth(self) -> tuple[np.ndarray, CameraModel]:

@@ -10,7 +10,7 @@ there is none), so objects landing on others count too; a released object is *se
 when at least ``min_cells`` cells rose by more than ``rise`` since the observation before the pick. The
 check is made only when the bin is in the camera's view (`in_view`: its four interior corners at
 floor height project inside the image, in front of the camera); otherwise there is nothing to
-say and the pile-region check alone decides (`hardware.episode.hw_episode`). Pure numpy.
+say and the pile-region check alone decides (`hardware.episode.world.CameraWorld.confirm_removal`). Pure numpy.
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.geometry.box import Box
 from twin.robot.interface import FloatArray, GripperMode, GripperStatus, MotionResult, check_contact_force
 from twin.robot.ur_kinematics import fk_dh
 from twin.skill.rig import Rig
@@ -119,12 +120,26 @@ class PredictedArm:
 
     @property
     def ignore(self) -> set[str]:
-        """Objects the twin's planner does not avoid (the one being picked), as `SimArm.ignore`."""
+        """Objects the planners do not avoid (the one being picked), as `SimArm.ignore`: the
+        hardware arm's and the twin's alike."""
         return self.twin.arm.ignore
 
     @ignore.setter
     def ignore(self, names: set[str]) -> None:
         self.twin.arm.ignore = set(names)
+        self.real.ignore = set(names)
+
+    @property
+    def obstacle_boxes(self) -> list[Box] | None:
+        """The boxes both planners plan around — the hardware arm's and the twin's, so that the
+        twin predicts the motion the arm makes (the policy's view of the pile, never the twin's
+        own simulated poses)."""
+        return self.twin.arm.obstacle_boxes  # type: ignore[no-any-return]
+
+    @obstacle_boxes.setter
+    def obstacle_boxes(self, boxes: list[Box] | None) -> None:
+        self.real.obstacle_boxes = boxes  # first: the real planner refuses a set it cannot take
+        self.twin.arm.obstacle_boxes = None if boxes is None else list(boxes)
 
     def after_removal(self, name: str, success: bool, settle_s: float) -> None:
         """The twin's side of a finished pick, as `twin.skill.removal.remove_physical`: a picked object

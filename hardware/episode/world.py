@@ -1,15 +1,21 @@
-"""What the run process knows about the cell: a camera, and (emulated cell only) the twin's truth.
+"""The two hardware worlds of `twin.rl.world.World`: the emulated cell and the camera cell.
 
-* `TwinWorld`: the emulator's world-state service (`hardware.emulate.twin_state`) — true boxes, object
-  names, the target, whether the pile is at rest, and depth frames of the twin's camera.
-* `CameraWorld`: a depth camera only (`hardware.drivers.realsense.RealSenseSource`): no truth; its
-  detections keep identities across observations (`hardware.episode.identity`, names ``obj_<id>``), so
-  disturbance is measured per physical object on perceived centroids.
+* `EmulatedWorld`: the twin served as hardware, seen through its world-state service
+  (`hardware.emulate.twin_state`) — true boxes, object names, the target, whether the pile is at
+  rest, and depth frames of the twin's overhead camera. Its truth scores (positions, the removal
+  confirmed by the object leaving the cell into the bin) and, in truth mode only, is what the
+  robot observes and tracks a lift on.
+* `CameraWorld`: a real cell, a depth camera only (`hardware.drivers.realsense.RealSenseSource`)
+  and its calibration: no truth. Detections keep identities across observations
+  (`hardware.episode.identity`, names ``obj_<id>``), so disturbance is measured per physical
+  object on perceived centroids, and a removal is confirmed by the camera: the object gone from
+  the pile region (and, with the bin in view, seen arriving there: `hardware.episode.bin_check`).
 
-`observe` turns either into the `twin.rl.observe.Observation` the policy reads with the builders
-`twin.rl.observe.Observer` uses in-process: ``truth`` slots are the scenario's objects in scene
-order; ``perception`` slots are the detections of `twin.perception.perceive` on the depth frame
-(linked to the nearest true object within ``match_gate`` when the truth is known).
+Both observe with the twin's own builders (`twin.rl.observe`): ``truth`` slots are the scenario's
+objects in scene order; ``perception`` slots are the detections of `twin.perception.perceive` on
+the depth frame, the robot's own points dropped first by the twin's self-filter posed at the
+measured joints (``robot_q``), the target found by colour when the world gives a colour frame.
+The in-process twin (`twin.rl.world.SimWorld`) is the third world (``clutternav run --dry-run``).
 """
 
 from __future__ import annotations
@@ -23,14 +29,17 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hardware.emulate.twin_state import TwinStateClient
-from hardware.episode.identity import Tracks, Update
+from hardware.episode.bin_check import BinRegion
+from hardware.episode.identity import Tracks, Update, pile_region, removal_confirmed
 from hardware.episode.identity import update as identity_update
+from twin import truth
 from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.perception.camera import CameraModel
 from twin.perception.self_filter import KinematicSelfFilter
 from twin.rl.features import N_MAX
-from twin.rl.observe import Observation, link_to_truth, perceived_observation, truth_observation
+from twin.rl.observe import SOURCES, Observation, link_to_truth, perceived_observation, truth_observation
+from twin.skill.cell import Confirmed
 
 DepthSource = Callable[[], tuple[np.ndarray, CameraModel]]
 
@@ -44,113 +53,6 @@ class Frame(NamedTuple):
     exclude: Callable[[np.ndarray], np.ndarray] | None
 
 
-@dataclass
-class TwinWorld:
-    client: TwinStateClient
-    names: list[str] = field(default_factory=list)
-    target: str | None = None
-    time_scale: float = 1.0
-
-    def __post_init__(self) -> None:
-        info = self.client.info()
-        self.names, self.target = list(info["objects"]), str(info["target"])
-        self.time_scale = float(info["realtime_factor"])
-        self.scenario, self.seed = str(info["scenario"]), int(info["seed"])
-
-    def truth(self) -> tuple[dict[str, Box], set[str], bool]:
-        boxes, removed, at_rest = self.client.boxes()
-        return {b.name: b for b in boxes}, removed, at_rest
-
-    def depth(self) -> tuple[np.ndarray, CameraModel]:
-        return self.client.depth()
-
-    def pos(self, name: str) -> np.ndarray:
-        return self.client.pos(name)
-
-    def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
-        """Poll until the pile is at rest (and a picked object has left the cell), at most
-        ``settle_s`` of sim time (after a minimum of 0.3 s)."""
-        scale = max(self.time_scale, 1e-3)
-        t_end = time.perf_counter() + settle_s / scale
-        time.sleep(0.3 / scale)
-        while True:
-            _, removed, at_rest = self.truth()
-            if at_rest and (not success or name in removed):
-                return True
-            if time.perf_counter() >= t_end:
-                return False
-            time.sleep(0.05)
-
-
-@dataclass
-class CameraWorld:
-    source: DepthSource
-    colour: Callable[[], np.ndarray] | None = None  # RGB aligned to the last depth (target by colour)
-    names: list[str] = field(default_factory=list)
-    target: str | None = None
-    time_scale: float = 1.0
-    settle_wait_s: float = 1.0  # s of wall time to give the pile after a removal (nothing to poll)
-    last_frame: Frame | None = None  # the last observation's frame (the bin check reads it after a release)
-    tracks: Tracks = field(default_factory=Tracks.empty)
-    last_update: Update | None = None
-    expected_gone: set[int] = field(default_factory=set)
-
-    def truth(self) -> tuple[dict[str, Box], set[str], bool]:
-        raise UsageError("no ground truth on a real cell; use --source perception")
-
-    def depth(self) -> tuple[np.ndarray, CameraModel]:
-        return self.source()
-
-    def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
-        time.sleep(min(settle_s, self.settle_wait_s))
-        return False
-
-    def identify(self, dets: list[Box], gate: float) -> list[str | None]:
-        """Stable names ``obj_<id>`` for this observation's detections (`hardware.episode.identity`);
-        the ids in ``expected_gone`` (the object just removed) are expected to vanish."""
-        pos = np.array([d.pos for d in dets]).reshape(-1, 3)
-        size = np.array([d.size for d in dets]).reshape(-1, 3)
-        upd = identity_update(self.tracks, pos, size, self.expected_gone, gate=gate)
-        self.tracks, self.last_update, self.expected_gone = upd.tracks, upd, set()
-        return [f"obj_{int(i)}" for i in upd.ids]
-
-
-def observe(world: World, source: str, n_max: int = N_MAX, match_gate: float = 0.05,
-            stride: int = 2, robot_q: np.ndarray | None = None) -> tuple[Observation, np.ndarray | None]:
-    """The observation and, for ``perception``, the segmented cloud (above the table, base frame,
-    m), built by the twin's own builders (`twin.rl.observe`). ``robot_q``: the arm's measured
-    joints (rad); with them the arm's and gripper's own points are dropped first (the twin's
-    self-filter on a kinematic copy, `twin.perception.self_filter.KinematicSelfFilter`)."""
-    if source == "truth":
-        boxes_by_name, removed, _ = world.truth()
-        return truth_observation(world.names, boxes_by_name, removed, world.target, n_max), None
-    from twin.perception import PerceptionParams, perceive
-
-    depth, cam = world.depth()
-    exclude = _self_filter().exclude(robot_q) if robot_q is not None else None
-    result = perceive(depth, cam, PerceptionParams(stride=stride), exclude=exclude)
-    dets: list[Box] = list(result.boxes)[:n_max]
-    if isinstance(world, CameraWorld):  # a real cell: identities tracked across observations
-        det_names: list[str | None] = world.identify(dets, match_gate)
-        dets = [replace(d, name=str(n)) for d, n in zip(dets, det_names, strict=True)]
-    else:  # the emulated cell: linked to the twin's truth, for scoring only
-        truth, removed, _ = world.truth()
-        present = [n for n in world.names if n not in removed and n in truth]
-        det_names = link_to_truth(dets, present, np.array([truth[n].pos for n in present]), match_gate)
-    # The target by colour (twin.perception.target), never from the truth: a world that gives
-    # a colour frame aligned to its depth (``colour()``) finds it; one that does not has none.
-    t_slot: int | None = None
-    colour = getattr(world, "colour", None)
-    if colour is not None:
-        from twin.perception.target import find_target
-
-        t_slot, _ = find_target(colour(), result)
-    obs = perceived_observation(dets, det_names, t_slot, result.points, n_max)
-    if isinstance(world, CameraWorld):  # kept as it is: only a check after a release deprojects it
-        world.last_frame = Frame(depth, cam, exclude)
-    return obs, obs.extras["cloud"]  # type: ignore[return-value]
-
-
 @functools.cache
 def _self_filter() -> KinematicSelfFilter:
     """One kinematic copy of the arm per process (built on first use: ~0.2 s)."""
@@ -158,62 +60,243 @@ def _self_filter() -> KinematicSelfFilter:
 
 
 @dataclass
-class LocalWorld:
-    """A twin scene in this process as the world (``--dry-run``: the twin's own prediction)."""
+class HardwareWorld:
+    """What both hardware worlds share: the source, the perception settings, the arm's joints
+    (``robot_q``, for the self-filter), the object names, target, time scale and scenario."""
 
-    rig: object
+    source: str = "perception"
+    robot_q: Callable[[], np.ndarray] | None = None
+    n_max: int = N_MAX
+    match_gate: float = 0.05  # m
+    stride: int = 2
     names: list[str] = field(default_factory=list)
     target: str | None = None
-    time_scale: float = 1.0
+    time_scale: float = 1.0  # robot seconds per wall second
+    scenario_name: str = "real"
+    scenario_seed: int = 0
+    last_frame: Frame | None = None  # the last perception frame
+    plans_on_truth = False  # the arm always plans around the boxes the policy saw
 
     def __post_init__(self) -> None:
-        sc = self.rig.scenario  # type: ignore[attr-defined]
-        self.names, self.target = list(sc.scene.object_names), sc.target
-        self.scenario, self.seed = sc.name, sc.seed
-        self._renderer: object | None = None
+        if self.source not in SOURCES:
+            raise UsageError(f"unknown source {self.source!r}; allowed: {', '.join(SOURCES)}")
 
-    def truth(self) -> tuple[dict[str, Box], set[str], bool]:
-        scene = self.rig.scene  # type: ignore[attr-defined]
-        return {b.name: b for b in scene.true_boxes()}, set(scene.removed), scene.at_rest()
+    def time(self) -> float:
+        """Robot time (s): wall time scaled by the cell's real-time factor."""
+        return time.perf_counter() * self.time_scale
 
-    def depth(self) -> tuple[np.ndarray, CameraModel]:
-        from twin.perception.camera import render
+    def _perceive(self) -> tuple[list[Box], Any, Frame]:
+        from twin.perception import PerceptionParams, perceive
 
-        scene = self.rig.scene  # type: ignore[attr-defined]
-        cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
-        frame = render(self._renderer_for(cam), scene.data, cam)
-        return frame.depth, cam
+        depth, cam = self._depth()
+        exclude = _self_filter().exclude(self.robot_q()) if self.robot_q is not None else None
+        result = perceive(depth, cam, PerceptionParams(stride=self.stride), exclude=exclude)
+        self.last_frame = Frame(depth, cam, exclude)
+        return list(result.boxes)[: self.n_max], result, self.last_frame
 
-    def _renderer_for(self, cam: CameraModel) -> Any:
-        import mujoco
+    def _depth(self) -> tuple[np.ndarray, CameraModel]:
+        raise NotImplementedError
 
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.rig.scene.model, cam.height, cam.width)  # type: ignore[attr-defined]
-        return self._renderer
+    def _target_slot(self, result: Any) -> int | None:
+        """The target by colour (`twin.perception.target`), never from the truth: a world with a
+        colour frame aligned to its depth finds it; one without has none."""
+        colour = getattr(self, "colour", None)
+        if colour is None:
+            return None
+        from twin.perception.target import find_target
 
-    def colour(self) -> np.ndarray:
-        """RGB (H, W, 3) uint8 of the same camera, aligned to `depth` (same pinhole): the
-        target is found in it by colour."""
-        from twin.perception.camera import render
-
-        scene = self.rig.scene  # type: ignore[attr-defined]
-        cam = CameraModel.from_mujoco(scene.model, scene.data, "overhead")
-        frame = render(self._renderer_for(cam), scene.data, cam, rgb=True)
-        assert frame.rgb is not None
-        return frame.rgb
-
-    def pos(self, name: str) -> np.ndarray:
-        return self.rig.scene.pos(name)  # type: ignore[attr-defined, no-any-return]
-
-    def wait_settled(self, name: str, success: bool, settle_s: float) -> bool:
-        """As `twin.skill.removal.remove_physical`: a picked object leaves the cell, the pile settles."""
-        from twin.skill.removal import KEEP_AWAKE_S
-
-        scene = self.rig.scene  # type: ignore[attr-defined]
-        if success and name in scene.present:
-            scene.delete(name)
-        settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
-        return bool(settled)
+        return find_target(colour(), result)[0]
 
 
-World = TwinWorld | CameraWorld | LocalWorld
+@dataclass
+class EmulatedWorld(HardwareWorld):
+    """The emulated cell (see the module docstring)."""
+
+    client: TwinStateClient | None = None
+    measured = "true centroids from the twin"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.client is None:
+            raise UsageError("the emulated cell needs its world-state client")
+        info = self.client.info()
+        self.names, self.target = list(info["objects"]), str(info["target"])
+        self.time_scale = float(info["realtime_factor"])
+        self.scenario_name, self.scenario_seed = str(info["scenario"]), int(info["seed"])
+        self.truth_holders: tuple[object, ...] = (self.client,)
+
+    @property
+    def _client(self) -> TwinStateClient:
+        assert self.client is not None
+        return self.client
+
+    def _depth(self) -> tuple[np.ndarray, CameraModel]:
+        return self._client.depth()
+
+    def truth(self) -> dict[str, Box] | None:
+        with truth.scoring():
+            boxes, removed, _ = self._client.boxes()
+        return {b.name: b for b in boxes if b.name not in removed}
+
+    def observe(self) -> Observation:
+        if self.source == "truth":
+            boxes, removed, _ = self._client.boxes()
+            return truth_observation(self.names, {b.name: b for b in boxes}, removed, self.target, self.n_max)
+        dets, result, _ = self._perceive()
+        with truth.scoring():  # the link to the true objects is for scoring only
+            now = self.truth() or {}
+            present = [n for n in self.names if n in now]
+            names = link_to_truth(dets, present, np.array([now[n].pos for n in present]), self.match_gate)
+        return perceived_observation(dets, names, self._target_slot(result), result.points, self.n_max)
+
+    def positions(self, gone: str | None = None) -> dict[str, np.ndarray]:
+        return {n: b.pos for n, b in (self.truth() or {}).items()}
+
+    def lift_track(self, name: str | None) -> Callable[[], np.ndarray] | None:
+        if self.source != "truth" or name is None:
+            return None
+        return lambda: self._client.pos(name)
+
+    def _removed_of(self, name: str | None, before: dict[str, np.ndarray]) -> list[str]:
+        candidates = [name] if self.source == "truth" else [*([name] if name else []), *before]
+        with truth.scoring():
+            _, removed, _ = self._client.boxes()
+        return [n for n in candidates if n in removed]
+
+    def wait_settled(self, name: str | None, success: bool, settle_s: float, before: dict[str, np.ndarray]) -> bool:
+        """Poll until the pile is at rest (and a picked object has left the cell into the bin),
+        at most ``settle_s`` of robot time (after a minimum of 0.3 s)."""
+        scale = max(self.time_scale, 1e-3)
+        t_end = time.perf_counter() + settle_s / scale
+        time.sleep(0.3 / scale)
+        while True:
+            with truth.scoring():
+                _, _, at_rest = self._client.boxes()
+            if at_rest and (not success or self._removed_of(name, before)):
+                return True
+            if time.perf_counter() >= t_end:
+                return False
+            time.sleep(0.05)
+
+    def confirm_removal(self, name: str | None, box: Box, success: bool, before: dict[str, np.ndarray],
+                        after: dict[str, np.ndarray]) -> Confirmed:
+        taken = tuple(self._removed_of(name, before)) if success else ()
+        if success and not taken:
+            return Confirmed(False, "dropped", "the object did not leave the cell into the bin")
+        return Confirmed(success, taken=taken)
+
+    def target_removed(self) -> bool:
+        with truth.scoring():
+            return self.target in self._client.boxes()[1]
+
+
+@dataclass
+class CameraWorld(HardwareWorld):
+    """A real cell seen by a calibrated depth camera (see the module docstring).
+
+    ``depth`` returns a frame and its camera model; ``calibration`` is ``T_base_cam`` (4×4, m),
+    which replaces the frame's extrinsics; ``colour`` an RGB frame aligned to the last depth;
+    ``bin`` the bin's region for the arrival check (None: not checked)."""
+
+    depth: DepthSource | None = None
+    calibration: np.ndarray | None = None
+    colour: Callable[[], np.ndarray] | None = None
+    bin: BinRegion | None = None
+    settle_wait_s: float = 1.0  # s of wall time to give the pile after a removal (nothing to poll)
+    tracks: Tracks = field(default_factory=Tracks.empty)
+    last_update: Update | None = None
+    expected_gone: set[int] = field(default_factory=set)
+    frame_before: Frame | None = None  # the frame of the observation before the pick (the bin check)
+    measured = "perceived centroids"
+    truth_holders: tuple[object, ...] = ()
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.source != "perception":
+            raise UsageError("a real cell has no ground truth; allowed source: perception")
+        if self.depth is None:
+            raise UsageError("source perception needs a depth camera, and this cell has none")
+        if self.calibration is None:
+            raise UsageError("a real cell needs its camera calibration (camera-to-base transform: --calibration FILE)")
+        from hardware.drivers.calibration import validate_transform
+
+        self.calibration = validate_transform(self.calibration)
+
+    def _depth(self) -> tuple[np.ndarray, CameraModel]:
+        assert self.depth is not None and self.calibration is not None
+        depth, cam = self.depth()
+        return depth, replace(cam, T_base_cam=self.calibration)
+
+    def truth(self) -> dict[str, Box] | None:
+        return None
+
+    def observe(self, expect_gone: str | None = None) -> Observation:
+        """Detections named by their tracked identity; ``expect_gone`` names the object just
+        removed (its track is expected to vanish)."""
+        if expect_gone is not None and expect_gone.startswith("obj_"):
+            self.expected_gone = {int(expect_gone[4:])}
+        dets, result, _ = self._perceive()
+        names: list[str | None] = list(self.identify(dets))
+        dets = [replace(d, name=str(n)) for d, n in zip(dets, names, strict=True)]
+        return perceived_observation(dets, names, self._target_slot(result), result.points, self.n_max)
+
+    def identify(self, dets: list[Box]) -> list[str]:
+        """Stable names ``obj_<id>`` for this observation's detections (`hardware.episode.identity`);
+        the ids in ``expected_gone`` (the object just removed) are expected to vanish."""
+        pos = np.array([d.pos for d in dets]).reshape(-1, 3)
+        size = np.array([d.size for d in dets]).reshape(-1, 3)
+        upd = identity_update(self.tracks, pos, size, self.expected_gone, gate=self.match_gate)
+        self.tracks, self.last_update, self.expected_gone = upd.tracks, upd, set()
+        return [f"obj_{int(i)}" for i in upd.ids]
+
+    def positions(self, gone: str | None = None) -> dict[str, np.ndarray]:
+        """One observation: tracked name -> perceived centroid (base frame, m); ``gone``: the
+        object just removed. Without ``gone`` this is the observation before a pick, whose
+        frame the bin check compares with (`frame_before`)."""
+        obs = self.observe(expect_gone=gone)
+        if gone is None:
+            self.frame_before = self.last_frame
+        return {n: b.pos for n, b in zip(obs.names, obs.boxes, strict=True) if n is not None and b is not None}
+
+    def lift_track(self, name: str | None) -> Callable[[], np.ndarray] | None:
+        return None
+
+    def wait_settled(self, name: str | None, success: bool, settle_s: float, before: dict[str, np.ndarray]) -> bool:
+        time.sleep(min(settle_s, self.settle_wait_s))
+        return False
+
+    def confirm_removal(self, name: str | None, box: Box, success: bool, before: dict[str, np.ndarray],
+                        after: dict[str, np.ndarray]) -> Confirmed:
+        """A success counts once the picked object is no longer seen in the pile region (the xy
+        bounds of the pile before the pick, 5 cm margin: neither tracked there nor reappeared
+        there) and, with the bin in view, something was seen arriving in the bin."""
+        upd = self.last_update
+        ident = {} if upd is None else {"identity": {"appeared": [f"obj_{i}" for i in upd.appeared],
+                                                     "vanished_unexpectedly": [f"obj_{i}" for i in upd.unexpected]}}
+        if not success:
+            return Confirmed(False, extra=ident)
+        if not self.gone_from_pile(str(name), before, box.pos, after):
+            return Confirmed(False, "dropped", "the camera still sees it on the pile", extra=ident)
+        if not self.seen_in_bin(self.frame_before):
+            return Confirmed(False, "dropped", "the camera did not see it arrive in the bin", extra=ident)
+        return Confirmed(True, taken=(str(name),), extra=ident)
+
+    def gone_from_pile(self, name: str, before: dict[str, np.ndarray], picked: np.ndarray,
+                       after: dict[str, np.ndarray]) -> bool:
+        upd = self.last_update
+        if upd is None or not name.startswith("obj_"):
+            return True
+        region = pile_region(np.array([*before.values(), picked]).reshape(-1, 3))
+        pos = np.array([after[f"obj_{int(i)}"] for i in upd.ids]).reshape(-1, 3)
+        return removal_confirmed(int(name[4:]), upd, pos, region)
+
+    def seen_in_bin(self, before: Frame | None) -> bool:
+        """The last observation shows something arriving in the bin since the frame ``before``;
+        True when there is nothing to check (no bin given, no earlier frame, or the bin out of view)."""
+        after, region = self.last_frame, self.bin
+        if region is None or before is None or after is None or not region.in_view(after.camera):
+            return True
+        return region.seen_arriving(region.points(*before), region.points(*after))
+
+    def target_removed(self) -> bool:
+        return False  # the target is unknown on a real cell

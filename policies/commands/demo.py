@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 from typing import Any
 
 
@@ -68,7 +67,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from policies.registry import make_policy
     from policies.weights import load_critic, shipped_weights
     from twin.errors import UsageError
-    from twin.io import check_out_dir, check_writable
+    from twin.io import output_file
     from twin.rl.env import RemovalEnv
     from twin.rl.episode import run_episode
     from twin.sim.scenarios import SCENARIOS
@@ -79,13 +78,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")
     if args.max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
-    rrd = Path(args.rrd)
-    if rrd.suffix != ".rrd":
-        raise UsageError(f"--rrd output file {rrd} must end in .rrd")
-    if not rrd.parent.is_dir():
-        check_out_dir(rrd.parent, what="--rrd")  # a file in the way, read-only, too long: before mkdir
-    rrd.parent.mkdir(parents=True, exist_ok=True)
-    check_writable(rrd, ".rrd", what="--rrd")
+    rrd = output_file(args.rrd, ".rrd", what="--rrd")  # its folder created (runs/ on a fresh checkout)
     critic, meta = load_critic(args.weights or shipped_weights("physical"))
     env = RemovalEnv(mode="physical", source=args.source)
     policy = make_policy("clutternav", critic, env)

@@ -122,15 +122,18 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
                                  feature_set=self.feature_set)
         self.world = SimWorld(self.scenario, self.observer)
         self.steps = 0
-        self.last = self.world.observe()
+        self.last = self._observe()
         return self.last.obs.copy(), self._info()
 
     def observe(self) -> Observation:
         """Observe the scene again (after `restore` or any change made from outside): refreshes
         and returns `last`."""
-        assert self.scenario is not None and self.observer is not None
-        self.last = self.observer.observe(self.scenario.target)
+        self.last = self._observe()
         return self.last
+
+    def _observe(self) -> Observation:
+        assert self.world is not None
+        return self.world.observe()
 
     def _info(self, **extra: Any) -> dict[str, Any]:
         assert self.world is not None and self.last is not None
@@ -157,7 +160,7 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         outcome = self.remove_slot(slot)
         self.steps += 1
         target_removed = self.world.target_removed()
-        self.last = self.world.observe()
+        self.last = self._observe()
         reward = outcome.reward - (0.0 if outcome.success else self.failure_penalty)
         terminated = target_removed or not self.last.valid.any()
         truncated = (not terminated) and self.steps >= self.max_steps
@@ -211,7 +214,7 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         (but on a twin in truth mode, around the live poses)."""
         def again() -> tuple[Box, list[Box]]:
             assert self.world is not None
-            boxes = [b for b in self.world.observe().boxes if b is not None]
+            boxes = [b for b in self._observe().boxes if b is not None]
             if not boxes:
                 return box, []
             k = int(np.argmin([np.linalg.norm(b.pos[:2] - box.pos[:2]) for b in boxes]))

@@ -24,6 +24,7 @@ import mink
 import mujoco
 import numpy as np
 
+from twin.errors import MotionRejected
 from twin.geometry.box import Box
 from twin.geometry.transforms import orientation_error
 from twin.robot.interface import JOINT_NAMES
@@ -34,6 +35,8 @@ STATIC_OBSTACLES = ("table_top", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin
 MOVING_LINKS = ("upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 SELF_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link")  # the gripper must keep clear of these
 FINGER_GEOM_KEYS = ("finger_", "pad_")
+OBSTACLE_SLOTS = 40  # box slots for estimated obstacles (as many as the policy's N_max detections)
+PARKED = (10.0, 0.0, -5.0)  # m: where an unused obstacle slot waits, out of everything
 
 
 def cell_limits(home_q: np.ndarray) -> dict[str, tuple[float, float]]:
@@ -57,7 +60,10 @@ class ArmIK:
     """mink IK for the UR5e + rigid 3F; obstacles are the scene's objects as mocap boxes."""
 
     def __init__(self, objects: list[ObjectSpec], home_q: np.ndarray, min_distance: float = 0.004,
-                 detection_distance: float = 0.04, posture_cost: float = 1e-3) -> None:
+                 detection_distance: float = 0.04, posture_cost: float = 1e-3, box_slots: int = 0) -> None:
+        # ``box_slots`` spare box slots (after the objects') take estimated boxes beyond the objects' count
+        spare = [ObjectSpec(f"_slot_{k:02d}", (0.08, 0.08, 0.08), PARKED) for k in range(max(box_slots, 0))]
+        objects = [*objects, *spare]
         self.model = compile_model(compose(objects, with_robot=True, obstacles_only=True))
         self.home_q = np.asarray(home_q, float)
         for joint, (lo, hi) in cell_limits(self.home_q).items():  # the planner's envelope, tighter than UR's
@@ -124,7 +130,7 @@ class ArmIK:
         """Move the mocap obstacles to ``poses`` (name -> (pos, quat)); objects not in ``poses``
         or in ``ignore`` are not obstacles."""
         for name, mid in self._mocap.items():
-            pos, quat = poses.get(name, (np.array([10.0, 0.0, -5.0]), np.array([1.0, 0, 0, 0])))
+            pos, quat = poses.get(name, (np.array(PARKED), np.array([1.0, 0, 0, 0])))
             self.cfg.data.mocap_pos[mid] = pos
             self.cfg.data.mocap_quat[mid] = quat
         self._present = [n for n in poses if n in self._mocap]
@@ -135,9 +141,18 @@ class ArmIK:
         """Obstacles from *estimated* boxes (perception: no true poses or sizes): box k takes the
         k-th mocap slot, whose box geom is resized to ``box.size`` (base frame, m); unused
         slots go out of the way; boxes named in ``ignore`` (the grasped one) are left out.
-        Boxes beyond the number of slots are dropped (there is one slot per scene object)."""
+        A set the planner cannot take — more boxes than slots, a box with a non-finite pose or a
+        size outside (0, 2] m — is refused (`MotionRejected`) rather than planned around in part."""
         m = self.model
-        use = [b for b in boxes if b.name not in ignore][: len(self._mocap)]
+        use = [b for b in boxes if b.name not in ignore]
+        if len(use) > len(self._mocap):
+            raise MotionRejected(f"planner obstacles: {len(use)} boxes, the planner has {len(self._mocap)} slots")
+        for b in use:
+            size = np.asarray(b.size, float)
+            pose_ok = np.all(np.isfinite(b.pos)) and np.all(np.isfinite(b.quat)) and np.linalg.norm(b.quat) > 0.5
+            if not (pose_ok and np.all(np.isfinite(size)) and np.all(size > 0) and np.all(size <= 2.0)):
+                raise MotionRejected(f"planner obstacles: box {b.name!r} has pose {np.round(b.pos, 3).tolist()} and "
+                                     f"size {np.round(size, 3).tolist()} m; a finite pose and sizes in (0, 2] m needed")
         poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for slot, box in zip(self._mocap, use, strict=False):
             for g in self._object_geoms[slot]:
@@ -165,6 +180,14 @@ class ArmIK:
             return np.asarray(q, float).copy()  # no motion: the caller's path check refuses the plan
         self.cfg.integrate_inplace(v, dt)
         return self.cfg.q.copy()
+
+    def check_start(self, q: np.ndarray) -> None:
+        """Refuse (`MotionRejected`) an obstacle set the arm at joints ``q`` is already inside
+        (its links or palm penetrate a box): no line could leave it."""
+        gap = self.clearance(q)
+        if gap < 0.0:
+            raise MotionRejected(f"planner obstacles: the arm at its present joints is {-gap * 1000:.0f} mm inside "
+                                 "an obstacle box; nothing can be planned around this set")
 
     def clearance(self, q: np.ndarray) -> float:
         """Smallest distance (m) between the tool/arm geoms and the current obstacles at ``q``

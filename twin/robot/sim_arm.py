@@ -28,7 +28,7 @@ from twin.geometry.transforms import (
 )
 from twin.robot import interface as itf
 from twin.robot.contact import tool_geoms
-from twin.robot.ik import ArmIK
+from twin.robot.ik import OBSTACLE_SLOTS, ArmIK
 from twin.robot.interface import MotionFailure, MotionResult
 from twin.robot.profiles import joint_trajectory, trapezoid
 from twin.robot.servo import ServoFilter, ServoParams
@@ -67,7 +67,8 @@ class SimArm:
         if not scene.with_robot:
             raise ValueError("SimArm needs a scene with the robot")
         self.scene = scene
-        self.ik = ArmIK(list(scene.specs.values()), scene.data.qpos[scene.arm_qadr].copy())
+        objects = list(scene.specs.values())
+        self.ik = ArmIK(objects, scene.data.qpos[scene.arm_qadr].copy(), box_slots=OBSTACLE_SLOTS - len(objects))
         self.control_dt, self.line_tol, self.goal_tol = control_dt, line_tol, goal_tol
         self.settle_tol, self.settle_max_s = settle_tol, settle_max_s
         self._site = scene.model.site(scene.gripper_prefix + "tcp").id
