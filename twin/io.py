@@ -123,7 +123,10 @@ def output_file(path: str | os.PathLike[str], suffix: str | None = None, *, what
         raise UsageError(f"{_label(what)}output file {p} must end in {suffix}")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        check_out_dir(parent, what=what)  # a file in the way, read-only, names too long: before mkdir
+        existing = _first_existing(parent)
+        if _exists(existing) and not existing.is_dir():
+            raise UsageError(f"{_label(what)}cannot write {p}: {existing} is a file, not a folder")
+        check_out_dir(parent, what=what)  # read-only, full, names too long: before mkdir
         parent.mkdir(parents=True, exist_ok=True)
     return check_writable(p, suffix, what=what)
 

@@ -26,18 +26,38 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from twin.geometry.box import Box
 from twin.geometry.transforms import pose_to_T
-from twin.robot.interface import FloatArray, MotionFailure, MotionResult
-from twin.robot.sim_arm import SimArm
+from twin.robot.interface import (
+    FloatArray,
+    MotionFailure,
+    MotionResult,
+    check_contact_force,
+    check_pose,
+    check_speed,
+)
+from twin.robot.sim_arm import Plan, SimArm, plan_line
 from twin.robot.sim_gripper import SimGripper
 from twin.sim.scene import Scene
 
 GRASP_MARGIN = 0.015  # m around an object's box that counts as "inside"
 LIFT_MIN = 0.05  # m of upward TCP travel that makes a move_l a lift
+PUBLISH_S = 0.001  # s of wall time between two published state samples (the sampler reads at 2 ms)
+
+
+class StateSample(NamedTuple):
+    """The arm's state at one physics step: joints, joint velocities, commanded joints (rad,
+    rad/s), TCP pose (UR pose, base frame) and TCP wrench (N, base frame)."""
+
+    q: FloatArray
+    qd: FloatArray
+    target_q: FloatArray
+    tcp_pose: FloatArray
+    tcp_force: FloatArray
 
 
 class Yield(Exception):
@@ -100,8 +120,27 @@ class TwinArm:
         # fault injection tied to progress, not to wall time: (motions still to start, call) pairs; the call
         # runs as the motion it counts down to starts (before it takes the physics)
         self.at_motion: list[tuple[int, Callable[[], None]]] = []
+        self._published_at = -1.0
+        self.published = self._sample()
+        self.scene.controllers.append(self.publish)
 
-    # state (callers hold the lock) ---------------------------------------------------------
+    # state (callers hold the lock, except `state_sample`) -------------------------------------
+    def _sample(self) -> StateSample:
+        return StateSample(self.sim.actual_q(), self.actual_qd(), self.sim.q_cmd.copy(), self.sim.actual_tcp_pose(),
+                           self.sim.actual_tcp_force())
+
+    def publish(self, t: float = 0.0) -> None:
+        """Scene controller (the stepping thread, lock held): publish the state now, at most
+        every `PUBLISH_S` of wall time."""
+        now = time.perf_counter()
+        if now - self._published_at >= PUBLISH_S:
+            self._published_at = now
+            self.published = self._sample()
+
+    def state_sample(self) -> StateSample:
+        """The last published state: read by the controller's sampler without the lock."""
+        return self.published
+
     def actual_q(self) -> FloatArray:
         return self.sim.actual_q()
 
@@ -124,27 +163,59 @@ class TwinArm:
 
     # motions --------------------------------------------------------------------------------
     def move_j(self, q: FloatArray | list[float], speed: float = 1.05, accel: float = 1.4) -> MotionResult:
-        return self._run(lambda: self.sim.move_j(q, speed, accel), None)
+        return self._run(lambda _: self.sim.move_j(q, speed, accel), None)
 
     def move_l(self, pose: FloatArray | list[float], speed: float = 0.25, accel: float = 1.2) -> MotionResult:
-        goal = pose_to_T(np.asarray(pose, float))[:3, 3]
-        return self._run(lambda: self.sim.move_l(pose, speed, accel), goal)
+        T_goal = pose_to_T(check_pose(pose, "move_l"))
+        check_speed(speed, accel, joint_space=False)
+        return self._run(lambda plan: self.sim.execute(plan, T_goal), T_goal[:3, 3], (T_goal, speed, accel))
 
     def move_until_contact(self, pose: FloatArray | list[float], speed: float = 0.25, accel: float = 1.2,
                            force: float = 15.0) -> MotionResult:
-        goal = pose_to_T(np.asarray(pose, float))[:3, 3]
-        return self._run(lambda: self.sim.move_until_contact(pose, speed, accel, force), goal)
+        from twin.robot.guarded import guarded_line
+
+        p = check_pose(pose, "move_until_contact")
+        check_speed(speed, accel, joint_space=False)
+        check_contact_force(force)
+        T_goal = pose_to_T(p)
+        return self._run(lambda plan: guarded_line(self.sim, p, speed, accel, force, plan=plan), T_goal[:3, 3],
+                         (T_goal, speed, accel))
 
     def _grasped(self, goal: FloatArray | None) -> set[str]:
         tcp = self.sim.T_base_tcp()[:3, 3]
         points = [tcp] if goal is None else [tcp, goal]
         return {b.name for b in self.scene.true_boxes() if any(contains(b, p, GRASP_MARGIN) for p in points)}
 
-    def _run(self, motion: Callable[[], MotionResult], goal: FloatArray | None) -> MotionResult:
+    def _plan_unlocked(self, T_goal: FloatArray, speed: float, accel: float) -> Plan | MotionResult:
+        """A line's plan made outside the physics lock: the start joints and the obstacles (the
+        cell's objects but the one in or ahead of the gripper) are read under it, then the IK runs
+        without it while the idle physics keeps the cell running and the arm holds still."""
+        with self.lock:
+            held = self._grasped(T_goal[:3, 3])
+            poses = {n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present if n not in held}
+            q0 = self.sim.q_cmd.copy()
+        sim = self.sim
+        return plan_line(sim.ik, q0, poses, held, T_goal, speed, accel, sim.control_dt, sim.line_tol, sim.goal_tol)
+
+    def _run(self, motion: Callable[[Any], MotionResult], goal: FloatArray | None,
+             line: tuple[FloatArray, float, float] | None = None) -> MotionResult:
+        """Run ``motion`` (given the line's plan, made first without the lock, when ``line`` is
+        ``(T_goal, speed, accel)``) owning the physics; a planned or met collision raises the
+        controller's protective stop (``on_collision``)."""
         self._stop.clear()
         self._count_down_motion()
-        self.active.set()
         t0 = time.perf_counter()
+        plan: Any = self._plan_unlocked(*line) if line is not None else None
+        if isinstance(plan, MotionResult):  # refused by the planner: nothing moves
+            result = plan
+        else:
+            result = self._own_physics(lambda: motion(plan), goal, t0)
+        if result.failure == MotionFailure.COLLISION and self.on_collision is not None:
+            self.on_collision(result.message)
+        return result
+
+    def _own_physics(self, motion: Callable[[], MotionResult], goal: FloatArray | None, t0: float) -> MotionResult:
+        self.active.set()
         me = threading.get_ident()
         try:
             with self.lock:
@@ -154,18 +225,15 @@ class TwinArm:
                     held = self._grasped(goal)
                     self.sim.ignore = held
                     self._maybe_lose(held, goal)
-                    result = motion()
+                    return motion()
                 except Interrupted:
                     self.sim.stop()
-                    result = MotionResult.failed(MotionFailure.STOPPED, "stopped", time.perf_counter() - t0)
+                    return MotionResult.failed(MotionFailure.STOPPED, "stopped", time.perf_counter() - t0)
                 finally:
                     self.sim.ignore = set()
                     self.pacer.checks.pop(me, None)
         finally:
             self.active.clear()
-        if result.failure == MotionFailure.COLLISION and self.on_collision is not None:
-            self.on_collision(result.message)
-        return result
 
     def _count_down_motion(self) -> None:
         due = [call for n, call in self.at_motion if n <= 1]

@@ -10,9 +10,12 @@ It serves
 * the script port ``script_port`` (30003): `hardware.emulate.script_server`, which runs
   ur_rtde's uploaded control script as `ControlScript`.
 
-A sampler thread reads the backend at ``state_rate_hz`` (the controller's 500 Hz cycle)
-under ``lock`` and publishes one consistent snapshot; RTDE streams read that snapshot, so they
-never wait for the backend. ``actual_TCP_force`` is the backend's ``actual_tcp_force()`` (the
+A sampler thread reads the backend at ``state_rate_hz`` (the controller's 500 Hz cycle) and
+publishes one consistent snapshot; RTDE streams read that snapshot, so they never wait for the
+backend. A backend that publishes its own state (``state_sample()``: the twin's arm, whose
+physics lock a motion holds) is read without ``lock`` — the sampler never waits on the physics,
+as a real controller streams at 500 Hz whatever it is doing; others are read under ``lock``.
+``actual_TCP_force`` is the backend's ``actual_tcp_force()`` (the
 twin's contact wrench on the tool; zero for an arm without physics) less the offset taken by
 ``zero_ftsensor()``. Velocities: the backend's ``actual_qd()`` when it has one, else
 the finite difference of ``q`` over the sampler period; the TCP speed is the finite
@@ -153,15 +156,20 @@ class URControllerEmulator:
     def _sample(self) -> None:
         outputs = dict(self._outputs)  # copied before the arm is read: see `write_outputs`
         now = time.perf_counter() - self._t0
-        with self.lock:
-            q = np.asarray(self.arm.actual_q(), dtype=np.float64)
-            pose = np.asarray(self.arm.actual_tcp_pose(), dtype=np.float64)
-            qd_fn = getattr(self.arm, "actual_qd", None)
-            qd = np.asarray(qd_fn(), dtype=np.float64) if qd_fn else None
-            tq_fn = getattr(self.arm, "target_q", None)  # the trajectory target, when the arm has a servo
-            qt = np.asarray(tq_fn(), dtype=np.float64) if tq_fn else q
-            f_fn = getattr(self.arm, "actual_tcp_force", None)
-            wrench = np.asarray(f_fn(), dtype=np.float64) if f_fn else np.zeros(6)
+        published = getattr(self.arm, "state_sample", None)
+        qd: np.ndarray | None
+        if published is not None:  # published by the physics thread: never wait on its lock
+            q, qd, qt, pose, wrench = (np.asarray(v, dtype=np.float64) for v in published())
+        else:
+            with self.lock:
+                q = np.asarray(self.arm.actual_q(), dtype=np.float64)
+                pose = np.asarray(self.arm.actual_tcp_pose(), dtype=np.float64)
+                qd_fn = getattr(self.arm, "actual_qd", None)
+                qd = np.asarray(qd_fn(), dtype=np.float64) if qd_fn else None
+                tq_fn = getattr(self.arm, "target_q", None)  # the trajectory target, when the arm has a servo
+                qt = np.asarray(tq_fn(), dtype=np.float64) if tq_fn else q
+                f_fn = getattr(self.arm, "actual_tcp_force", None)
+                wrench = np.asarray(f_fn(), dtype=np.float64) if f_fn else np.zeros(6)
         prev = self._snapshot
         dt = now - prev["timestamp"] if prev else 0.0
         if qd is None:

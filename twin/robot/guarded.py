@@ -56,11 +56,15 @@ class GuardedArm(Protocol):
     def move_l(self, pose: Any, speed: float = ..., accel: float = ...) -> MotionResult: ...
 
 
-def guarded_line(arm: GuardedArm, pose: np.ndarray, speed: float, accel: float, force: float) -> MotionResult:
-    """See the module docstring; ``pose`` is UR's ``[x, y, z, rx, ry, rz]`` in the base frame."""
+def guarded_line(arm: GuardedArm, pose: np.ndarray, speed: float, accel: float, force: float,
+                 plan: Any = None) -> MotionResult:
+    """See the module docstring; ``pose`` is UR's ``[x, y, z, rx, ry, rz]`` in the base frame;
+    ``plan``: the line's plan when the caller made it already (the emulator plans outside its
+    physics lock), else the arm plans it."""
     check_contact_force(force)
     T_goal = pose_to_T(pose)
-    plan = arm.plan_line(T_goal, speed, accel)
+    if plan is None:
+        plan = arm.plan_line(T_goal, speed, accel)
     if isinstance(plan, MotionResult):
         return plan
     sc = arm.scene
