@@ -24,7 +24,7 @@ import torch
 
 from policies.critic import Critic, QCritic
 from policies.set_critic import SetCritic
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 
 FORMAT = "clutternav-critic/1"
 SHIPPED_DIR = Path(__file__).resolve().parent / "weights"
@@ -73,7 +73,7 @@ class CriticMeta:
                 arch_config=dict(data.get("arch_config", {})),
             )
         except (KeyError, IndexError, TypeError, ValueError) as exc:
-            raise UsageError(f"critic weights {source}: metadata is incomplete ({exc!r})") from None
+            raise DataError(f"critic weights {source}: metadata is incomplete ({exc!r})") from None
 
 
 def file_sha256(path: str | Path) -> str:
@@ -163,9 +163,9 @@ def load_critic(
         blob = torch.load(path, map_location=device, weights_only=True)
     except Exception as exc:  # truncated / not a torch file
         why = type(exc).__name__
-        raise UsageError(f"critic weights {path}: unreadable or truncated ({why})") from None
+        raise DataError(f"critic weights {path}: unreadable or truncated ({why})") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise UsageError(f"critic weights {path}: not a {FORMAT} file")
+        raise DataError(f"critic weights {path}: not a {FORMAT} file")
     meta = CriticMeta.from_json(blob.get("metadata", {}), str(path))
     if n_max is not None and meta.n_max != n_max:
         raise UsageError(

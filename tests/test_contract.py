@@ -2,7 +2,7 @@
 
 Arms: the twin's `SimArm`, the kinematic emulator (`KinematicArmEmulator`, the UR controller
 emulator's stand-in arm) and the real driver `URArm` over ur_rtde against the controller
-emulator on 127.0.39.1. Grippers: the twin's `SimGripper`, the kinematic emulator
+emulator on a random free loopback address. Grippers: the twin's `SimGripper`, the kinematic emulator
 (`KinematicGripperEmulator`) and the real driver `Robotiq3F` over Modbus TCP against the
 emulator's server. The same bad argument must raise the same error (`MotionRejected`, before
 anything moves), a motion the arm cannot make must come back as the same typed failure, and a
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from loopback import free_port
+from loopback import free_port, fresh_host
 from polling import until
 from requires import require
 
@@ -34,7 +34,7 @@ from twin.robot.interface import (
     MotionResult,
 )
 
-HOST = "127.0.39.1"  # this module's loopback host (tests/loopback.py)
+HOST = fresh_host()  # this module's loopback host (tests/loopback.py)
 
 
 @pytest.fixture(scope="module", params=["sim", "kinematic_emulator", "urarm_on_emulator"])

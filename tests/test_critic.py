@@ -10,7 +10,7 @@ import torch
 
 from policies.critic import Critic
 from policies.weights import CriticMeta, load_critic, save_critic
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 
 N_MAX, F = 40, 9
 
@@ -129,11 +129,11 @@ def test_weights_errors_name_file_and_mismatch(tmp_path: Path, critic: Critic) -
         load_critic(path, n_features=10)
     cut = tmp_path / "cut.pt"
     cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    with pytest.raises(UsageError, match=r"cut\.pt: unreadable or truncated"):
+    with pytest.raises(DataError, match=r"cut\.pt: unreadable or truncated"):
         load_critic(cut)
     other = tmp_path / "other.pt"
     torch.save({"weights": 1}, other)
-    with pytest.raises(UsageError, match="not a clutternav-critic/1 file"):
+    with pytest.raises(DataError, match="not a clutternav-critic/1 file"):
         load_critic(other)
     blob = torch.load(path, weights_only=True)
     blob["metadata"]["hidden"] = [16, 16]

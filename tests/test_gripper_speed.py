@@ -1,17 +1,17 @@
 """The 3F's finger speed identified from its status polls (`hardware.episode.gripper_speed`):
 exact on a synthetic log, within 10 % of the truth injected into the emulator behind Modbus
-(served on 127.0.42.1), and loaded by the twin's gripper."""
+(served on a random free loopback address), and loaded by the twin's gripper."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from loopback import free_port
+from loopback import free_port, fresh_host
 
 from hardware.episode.gripper_speed import GripperSpeed, fit_speed, segment_rates
-from twin.errors import UsageError
+from twin.errors import DataError
 
-HOST = "127.0.42.1"
+HOST = fresh_host()
 
 
 def synthetic_log(speed: GripperSpeed, moves: list[tuple[int, int]], hz: float = 100.0) -> list[tuple]:
@@ -36,7 +36,7 @@ def test_synthetic_moves_give_back_the_affine_rate() -> None:
     got = fit_speed(log)
     assert got.rate_0 == pytest.approx(truth.rate_0, rel=0.02)
     assert got.rate_255 == pytest.approx(truth.rate_255, rel=0.02)
-    with pytest.raises(UsageError, match="no free finger motion"):
+    with pytest.raises(DataError, match="no free finger motion"):
         fit_speed(log[:3])
 
 
@@ -97,5 +97,5 @@ def test_robot_params_carry_the_gripper_rate_and_refuse_nonsense(tmp_path) -> No
     data = json.loads(path.read_text())
     data["gripper"] = {"rate_0_counts_s": 300.0, "rate_255_counts_s": 70.0}
     path.write_text(json.dumps(data))
-    with pytest.raises(UsageError, match="rate_0 <= rate_255"):
+    with pytest.raises(DataError, match="rate_0 <= rate_255"):
         load_gripper_speed(path)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from loopback import free_port
+from loopback import free_port, fresh_host
 from requires import require
 
 from twin.robot.contact import external_force
@@ -68,7 +68,7 @@ def test_guarded_move_without_contact_reaches_its_goal():
 
 # --- the same motion through the emulated controller and the unmodified ur_rtde client -----
 require("rtde_control")
-HOST = "127.0.35.1"
+HOST = fresh_host()
 
 
 def test_ur_rtde_guarded_move_on_the_emulated_twin_stops_on_the_table():
@@ -76,7 +76,7 @@ def test_ur_rtde_guarded_move_on_the_emulated_twin_stops_on_the_table():
     from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
     from twin.sim.physics import TABLE_TOP_Z
 
-    cfg = TwinServerConfig("stack", 0, objects=1, host=HOST, modbus_port=free_port(), state_port=free_port(),
+    cfg = TwinServerConfig("stack", 0, objects=1, host=HOST, modbus_port=free_port(HOST), state_port=free_port(HOST),
                            realtime_factor=2.5)
     with TwinServerProcess(cfg) as server, \
             URArm(URArmConfig(host=HOST, tcp_offset=(0, 0, 0.2185, 0, 0, 0), position_tol=0.003)) as arm:

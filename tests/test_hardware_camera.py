@@ -11,7 +11,7 @@ import pytest
 from requires import require
 
 from hardware.drivers.calibration import FORMAT, load_calibration, save_calibration, validate_transform
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 
 rs = require("pyrealsense2")
 
@@ -42,7 +42,7 @@ def test_bad_transforms_are_refused_with_the_reason(tmp_path, change, message):
     T = change(_rigid())
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"format": FORMAT, "T_base_cam": np.asarray(T).tolist()}))
-    with pytest.raises(UsageError, match=message):
+    with pytest.raises(DataError, match=message):  # the file's contents: a data error, not a bad argument
         load_calibration(path)
 
 
@@ -50,12 +50,12 @@ def test_bad_files_are_refused(tmp_path):
     with pytest.raises(UsageError, match="not found"):
         load_calibration(tmp_path / "missing.json")
     (tmp_path / "a.json").write_text("{not json")
-    with pytest.raises(UsageError, match="not readable JSON"):
+    with pytest.raises(DataError, match="not readable JSON"):
         load_calibration(tmp_path / "a.json")
     (tmp_path / "b.json").write_text(json.dumps({"T_base_cam": _rigid().tolist()}))
-    with pytest.raises(UsageError, match="format"):
+    with pytest.raises(DataError, match="format"):
         load_calibration(tmp_path / "b.json")
-    with pytest.raises(UsageError, match="4x4 array of numbers"):
+    with pytest.raises(DataError, match="4x4 array of numbers"):
         validate_transform([["a"] * 4] * 4)
 
 

@@ -1,7 +1,8 @@
 """Bad input and injected faults on the hardware path: each ends `clutternav run` with exit code 2
 and a one-line message within a bounded time, nothing commanded after it, the recording closed.
 
-The emulated cell is the twin (`TwinServerProcess`) on 127.0.34.x; clients are the real ur_rtde
+The emulated cell is the twin (`TwinServerProcess`) on a random free loopback address
+(`loopback.fresh_host`); clients are the real ur_rtde
 and pymodbus ones.
 """
 
@@ -10,7 +11,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from loopback import free_port
+from loopback import free_port, fresh_host, silent_host
 from requires import require
 
 from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
@@ -18,12 +19,13 @@ from twin.cli import main
 
 require("rtde_control")
 
-HOST = "127.0.34.1"
+HOST = fresh_host()
+SILENT = silent_host()  # nothing listens there: an unreachable robot
 FACTOR = 3.0
 MOVES = {1, 2, 3, 4}  # ur_rtde command ids of moveJ / moveL
 
 
-MODBUS, STATE = free_port(), free_port()
+MODBUS, STATE = free_port(HOST), free_port(HOST)
 
 
 @pytest.fixture(scope="module")
@@ -44,21 +46,21 @@ def run(capsys, *args: str, host: str = HOST, modbus: int | None = None, state: 
 
 
 def test_unreachable_robot_fails_fast(capsys):
-    run(capsys, host="127.0.34.99")  # the first call pays the imports; the bound is on the network wait
-    code, err, dt = run(capsys, host="127.0.34.99")
+    run(capsys, host=SILENT)  # the first call pays the imports; the bound is on the network wait
+    code, err, dt = run(capsys, host=SILENT)
     assert code == 2 and "unreachable" in err and len(err.splitlines()) == 1
     assert dt < 5.0
 
 
 def test_wrong_gripper_port_fails_fast(server, capsys):
-    code, err, dt = run(capsys, modbus=free_port())
+    code, err, dt = run(capsys, modbus=free_port(HOST))
     assert code == 2 and "gripper" in err and "cannot connect" in err
     assert dt < 8.0
 
 
 def test_protocol_version_mismatch_is_reported():
-    host = "127.0.34.2"
-    cfg = TwinServerConfig("stack", 0, 2, host=host, modbus_port=free_port(), state_port=free_port(),
+    host = fresh_host()
+    cfg = TwinServerConfig("stack", 0, 2, host=host, modbus_port=free_port(host), state_port=free_port(host),
                            rtde_versions=(1,))
     with TwinServerProcess(cfg) as proc:
         code = main(["run", "--robot", host, "--gripper", host, "--gripper-port", str(cfg.modbus_port),
@@ -72,7 +74,7 @@ def test_bad_calibration_file_is_refused_before_connecting(tmp_path, capsys):
     bad.write_text('{"format": "clutternav-camera-calibration/1", "T_base_cam": '
                    '[[2,0,0,0],[0,1,0,0],[0,0,1,1],[0,0,0,1]]}')
     t0 = time.perf_counter()
-    code = main(["run", "--robot", "127.0.34.98", "--gripper", "127.0.34.98", "--camera", "realsense",
+    code = main(["run", "--robot", SILENT, "--gripper", SILENT, "--camera", "realsense",
                  "--calibration", str(bad), "--policy", "random"])
     err = capsys.readouterr().err
     assert code == 2 and "not orthonormal" in err and time.perf_counter() - t0 < 10

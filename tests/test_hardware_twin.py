@@ -15,7 +15,7 @@ import json
 
 import numpy as np
 import pytest
-from loopback import free_port
+from loopback import free_port, fresh_host
 from pymodbus.client import ModbusTcpClient
 from requires import require
 
@@ -27,13 +27,13 @@ from twin.cli import main
 
 require("rtde_control")
 
-HOST = "127.0.33.1"
+HOST = fresh_host()
 SCENARIO, SEED = "pyramid", 0
 FACTOR = 2.5  # sim seconds per wall second in the emulator
 
 
-MODBUS = free_port()
-STATE = free_port()
+MODBUS = free_port(HOST)
+STATE = free_port(HOST)
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@
 and per-joint servo bandwidth (`hardware.emulate.kinematic_arm.ServoParams`) is driven through
 the real ur_rtde clients while ur_rtde's own file recording logs it; the fit recovers the
 injected parameters within 10 % and the replay error after the fit is below the one before.
-Served on 127.0.38.3."""
+Served on a random free loopback address."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import json
 
 import numpy as np
 import pytest
+from loopback import fresh_host
 from requires import require
 
 from hardware.drivers.ur_arm import URArm, URArmConfig
@@ -25,7 +26,7 @@ from twin.robot.ur_kinematics import HOME_Q
 
 require("rtde_control")
 
-HOST = "127.0.38.3"
+HOST = fresh_host()
 TRUE = ServoParams(0.05, (2.0, 2.5, 3.0, 4.0, 5.0, 6.0))
 SWING = np.array([0.3, -0.2, 0.25, 0.3, -0.35, 0.4])  # rad, every joint moves
 

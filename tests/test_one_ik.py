@@ -3,7 +3,7 @@ plan the same motions with the twin's planner — the URArm plans every line wit
 `SimArm` on the twin's model before sending it, and the emulated controller's own
 ``getInverseKinematics`` (DH) only cross-checks the planned end joints.
 
-The emulated cell (twin over RTDE/dashboard/script/Modbus) is served on 127.0.38.2."""
+The emulated cell (twin over RTDE/dashboard/script/Modbus) is served on a random free loopback address."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from loopback import free_port
+from loopback import free_port, fresh_host
 from requires import require
 
 from hardware.drivers.planner import TwinPlanner
@@ -25,7 +25,7 @@ from twin.skill.rig import Rig
 
 require("rtde_control")
 
-HOST = "127.0.38.2"
+HOST = fresh_host()
 SCENARIO, SEED = "pyramid", 0
 FIRST = 4  # motions compared: the approach and descent of the first pick, before the gripper closes
 
@@ -55,7 +55,7 @@ def test_planner_is_the_sim_arms_planner() -> None:
 
 @pytest.mark.slow
 def test_dry_run_and_emulated_run_plan_the_same_first_motions() -> None:
-    modbus, state = free_port(), free_port()
+    modbus, state = free_port(HOST), free_port(HOST)
     dry = _run("--dry-run", "--scenario", SCENARIO, "--seed", str(SEED))
     assert dry["steps"][0]["outcome"]["outcome"] == "success"  # was "unreachable" with the old DH IK
     cfg = TwinServerConfig(SCENARIO, SEED, host=HOST, modbus_port=modbus, state_port=state, realtime_factor=2.5)

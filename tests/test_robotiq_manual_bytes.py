@@ -1,6 +1,6 @@
 """The emulated 3F driven with nothing but the byte sequences of Robotiq's 3-Finger manual
 ("Modbus TCP example": activate, poll, close at full speed and force, poll), over a raw TCP
-socket on 127.0.38.1 — no pymodbus client, no project codec on the client side.
+socket on a random free loopback address — no pymodbus client, no project codec on the client side.
 
 Manual values checked: the activation request ``... 10 00 00 00 03 06 01 00 00 00 00 00`` is
 answered ``... 10 00 00 00 03``; the status register reads 0x1100 while activating and 0x3100
@@ -15,7 +15,7 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from loopback import free_port
+from loopback import free_port, fresh_host
 
 from hardware.drivers.robotiq3f import Robotiq3F, Robotiq3FConfig
 from hardware.drivers.robotiq_registers import encode_status
@@ -23,7 +23,7 @@ from hardware.emulate.kinematic_gripper import KinematicGripperConfig, Kinematic
 from hardware.emulate.modbus_gripper import ModbusGripperServer, manual_status
 from twin.robot.interface import GripperMode, GripperStatus, MotionStatus
 
-HOST = "127.0.38.1"
+HOST = fresh_host()
 ACTIVATE = bytes.fromhex("339A 0000 000D 02 10 0000 0003 06 0100 0000 0000")
 ACTIVATE_ACK = bytes.fromhex("339A 0000 0006 02 10 0000 0003")
 READ_ONE = bytes.fromhex("4533 0000 0006 02 04 0000 0001")
@@ -63,7 +63,7 @@ def _poll(sock: socket.socket, frame: bytes, done: bytes) -> list[bytes]:
 @pytest.fixture(params=[None, 0.06], ids=["empty", "object"])
 def manual_socket(request: pytest.FixtureRequest) -> Iterator[tuple[socket.socket, float | None]]:
     emu = KinematicGripperEmulator(KinematicGripperConfig(activation_s=0.3, object_width_m=request.param))
-    server = ModbusGripperServer(emu, host=HOST, port=free_port()).start()
+    server = ModbusGripperServer(emu, host=HOST, port=free_port(HOST)).start()
     sock = socket.create_connection((HOST, server.port), timeout=2.0)
     yield sock, request.param
     sock.close()

@@ -2,7 +2,7 @@
 
 The emulator runs in a child process (`EmulatorProcess`): ur_rtde's bindings keep the GIL
 while they block, so client and Python emulator cannot share a process. ur_rtde has fixed
-ports, so each test module uses its own loopback address.
+ports, so each test module draws its own free loopback address (`tests/loopback.py`).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from loopback import fresh_host
 from polling import until
 from requires import require
 
@@ -28,7 +29,7 @@ rtde_control = require("rtde_control")
 rtde_receive = require("rtde_receive")
 dashboard_client = require("dashboard_client")
 
-HOST = "127.0.31.1"
+HOST = fresh_host()
 
 
 @pytest.fixture(scope="module")
@@ -168,8 +169,8 @@ def test_control_script_recognition_and_register_offsets():
 
 def test_dashboard_replies_in_process():
     emu = URControllerEmulator(KinematicArmEmulator(), threading.RLock(),
-                               ControllerConfig(host="127.0.31.2"))
-    dash = DashboardServer(emu, "127.0.31.2", 0)
+                               ControllerConfig(host=HOST))
+    dash = DashboardServer(emu, HOST, 0)
     assert dash.reply("robotmode") == "Robotmode: RUNNING"
     assert dash.reply("running") == "Program running: false"
     emu.protective_stop()

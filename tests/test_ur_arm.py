@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from loopback import fresh_host, silent_host
 from requires import require
 
 from hardware.drivers.envelope import EnvelopeViolation, SafetyEnvelope
@@ -19,7 +20,8 @@ from twin.sim.physics import TABLE_TOP_Z
 
 require("rtde_control")
 
-HOST = "127.0.32.1"
+HOST = fresh_host()
+SILENT = silent_host()  # nothing listens there
 TCP_OFFSET = (0.0, 0.0, 0.15, 0.0, 0.0, 0.0)  # a 15 cm tool along flange z
 
 
@@ -133,7 +135,7 @@ def test_protective_stop_is_reported_within_bounded_time_and_recovered(emu, arm)
 
 
 def test_dry_run_plans_and_logs_without_a_controller(caplog):
-    arm = URArm(URArmConfig(host="127.0.32.99"), dry_run=True).connect()
+    arm = URArm(URArmConfig(host=SILENT), dry_run=True).connect()
     caplog.set_level("INFO", logger="hardware.drivers.ur_arm")
     goal = arm.actual_tcp_pose()
     goal[2] -= 0.1
@@ -151,12 +153,12 @@ def test_dry_run_plans_and_logs_without_a_controller(caplog):
 def test_unreachable_controller_fails_fast():
     t0 = time.perf_counter()
     with pytest.raises(ConnectionError, match="unreachable"):
-        URArm(URArmConfig(host="127.0.32.98", connect_timeout_s=0.5)).connect()
+        URArm(URArmConfig(host=SILENT, connect_timeout_s=0.5)).connect()
     assert time.perf_counter() - t0 < 2.0
 
 
 def test_dropped_connection_ends_the_motion_with_connection_failure():
-    host = "127.0.32.2"
+    host = fresh_host()
     with EmulatorProcess(ControllerConfig(host=host)) as emu:
         arm = URArm(URArmConfig(host=host)).connect()
         goal = arm.actual_q()

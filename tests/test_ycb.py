@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from requires import require
 
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 from twin.geometry.box import Box
 from twin.robot.sim_gripper import PINCH_GAP_OPEN_M
 from twin.sim import physics, ycb
@@ -140,7 +140,7 @@ def test_bad_inputs(tmp_path, monkeypatch):
     flat = tmp_path / "flat" / "YcbSheet"
     flat.mkdir(parents=True)
     (flat / "collision_vhacd.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n")
-    with pytest.raises(UsageError, match="has no volume"):
+    with pytest.raises(DataError, match="has no volume"):
         ycb.load(tmp_path / "flat", "sheet")
     with pytest.raises(UsageError, match="density must be > 0"):
         ycb.load(tmp_path / "lib", "tee_shape", density=-1.0)

@@ -53,13 +53,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     fingers = None
     if contents is not None:  # a run's recording also holds the 3F's status polls
         from hardware.episode.gripper_speed import fit_speed, read_rrd_gripper
-        from twin.errors import UsageError
+        from twin.errors import DataError
 
         polls = read_rrd_gripper(contents)
         try:
             fingers = fit_speed(polls) if polls else None
             out["gripper"] = fingers.to_json() if fingers else None
-        except UsageError as exc:
+        except DataError as exc:
             out["gripper"] = {"error": str(exc)}
     if args.robot_params is not None:
         summary = {"before_rms_rad": before["rms_rad"], "after_rms_rad": after["rms_rad"]}

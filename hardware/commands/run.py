@@ -342,10 +342,10 @@ def _log_controller_stream(ur: Any, csv_path: Path, log: Any) -> None:
     """The finished ur_rtde recording into the run's .rrd (`hardware.episode.identify`); a stream
     too short to use is said in the recording's events, never a failure of the run."""
     from hardware.episode.identify import log_controller_stream, log_rows, read_rtde_csv
-    from twin.errors import UsageError
+    from twin.errors import DataError
 
     ur.stop_recording()
     try:
         log_controller_stream(log.stream, log_rows(read_rtde_csv(csv_path)))
-    except UsageError as exc:
+    except DataError as exc:
         log.event(f"controller stream not recorded: {exc}", "WARN")

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 
 FORMAT = "clutternav-camera-calibration/1"
 ORTHO_TOL = 1e-6
@@ -40,24 +40,24 @@ def validate_transform(T: Any, where: str = "T_base_cam") -> np.ndarray:
     try:
         M = np.array(T, dtype=np.float64)
     except (TypeError, ValueError):
-        raise UsageError(f"{where}: must be a 4x4 array of numbers") from None
+        raise DataError(f"{where}: must be a 4x4 array of numbers") from None
     if M.shape != (4, 4):
-        raise UsageError(f"{where}: must be 4x4 (rows of [R | t] and 0 0 0 1), got shape {M.shape}")
+        raise DataError(f"{where}: must be 4x4 (rows of [R | t] and 0 0 0 1), got shape {M.shape}")
     if not np.all(np.isfinite(M)):
-        raise UsageError(f"{where}: holds NaN or infinite values")
+        raise DataError(f"{where}: holds NaN or infinite values")
     if np.max(np.abs(M[3] - [0.0, 0.0, 0.0, 1.0])) > 1e-9:
-        raise UsageError(f"{where}: last row must be 0 0 0 1, got {M[3].tolist()}")
+        raise DataError(f"{where}: last row must be 0 0 0 1, got {M[3].tolist()}")
     R = M[:3, :3]
     ortho = float(np.max(np.abs(R.T @ R - np.eye(3))))
     if ortho > ORTHO_TOL:
-        raise UsageError(f"{where}: rotation is not orthonormal (max |RᵀR − I| = {ortho:.2e} > {ORTHO_TOL:g}); "
+        raise DataError(f"{where}: rotation is not orthonormal (max |RᵀR − I| = {ortho:.2e} > {ORTHO_TOL:g}); "
                          "a rigid transform is needed (no scale or shear)")
     det = float(np.linalg.det(R))
     if abs(det - 1.0) > ORTHO_TOL:
-        raise UsageError(f"{where}: rotation has det {det:+.6f}; a proper rotation (det +1) is needed, "
+        raise DataError(f"{where}: rotation has det {det:+.6f}; a proper rotation (det +1) is needed, "
                          "not a reflection")
     if np.linalg.norm(M[:3, 3]) > MAX_TRANSLATION_M:
-        raise UsageError(f"{where}: camera {np.linalg.norm(M[:3, 3]):.2f} m from the base; "
+        raise DataError(f"{where}: camera {np.linalg.norm(M[:3, 3]):.2f} m from the base; "
                          f"more than {MAX_TRANSLATION_M} m is not a work cell (units must be metres)")
     return M
 
@@ -70,11 +70,11 @@ def load_calibration(path: str | os.PathLike[str]) -> np.ndarray:
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"calibration file {p}: not readable JSON ({exc})") from None
+        raise DataError(f"calibration file {p}: not readable JSON ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise UsageError(f"calibration file {p}: \"format\" must be {FORMAT!r}")
+        raise DataError(f"calibration file {p}: \"format\" must be {FORMAT!r}")
     if "T_base_cam" not in data:
-        raise UsageError(f"calibration file {p}: no \"T_base_cam\" (4x4 camera-to-base transform)")
+        raise DataError(f"calibration file {p}: no \"T_base_cam\" (4x4 camera-to-base transform)")
     return validate_transform(data["T_base_cam"], f"calibration file {p}: T_base_cam")
 
 

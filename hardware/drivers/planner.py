@@ -79,6 +79,21 @@ class TwinPlanner:
             self.ik.set_obstacle_boxes(self.obstacle_boxes or [], self.ignored)
             self.ik.check_start(np.asarray(q, float))
 
+    def _apply(self) -> dict[str, tuple[FloatArray, FloatArray]] | None:
+        """Put the current obstacles into the IK model (boxes), or return the poses to plan around."""
+        if self.obstacle_boxes is not None:
+            self.ik.set_obstacle_boxes(self.obstacle_boxes, self.ignored)
+            return None
+        return self.obstacles()
+
+    def inside(self, q: FloatArray) -> bool:
+        """Whether the arm at joints ``q`` is inside one of the current obstacles
+        (`twin.robot.ik.ArmIK.inside`)."""
+        poses = self._apply()
+        if poses is not None:
+            self.ik.set_obstacles(poses, self.ignored | self._ignore())
+        return self.ik.inside(np.asarray(q, float))
+
     def to_model(self, pose: FloatArray, T_flange_tcp: FloatArray) -> FloatArray:
         """The model's TCP-site target for a URArm TCP ``pose``."""
         return pose_to_T(np.asarray(pose, float)) @ np.linalg.inv(T_flange_tcp) @ self.T_flange_site
@@ -86,11 +101,7 @@ class TwinPlanner:
     def plan_l(self, q0: FloatArray, pose: FloatArray, speed: float, accel: float,
                T_flange_tcp: FloatArray) -> Plan | MotionResult:
         """A straight TCP line from joints ``q0`` to ``pose`` (see `twin.robot.sim_arm.plan_line`)."""
-        poses = None
-        if self.obstacle_boxes is not None:
-            self.ik.set_obstacle_boxes(self.obstacle_boxes, self.ignored)
-        else:
-            poses = self.obstacles()
+        poses = self._apply()
         return plan_line(self.ik, np.asarray(q0, float), poses, self.ignored | self._ignore(),
                          self.to_model(pose, T_flange_tcp), speed, accel, self.control_dt, self.line_tol,
                          self.goal_tol)

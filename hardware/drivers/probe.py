@@ -18,11 +18,13 @@ import time
 from collections.abc import Callable
 from typing import TypeVar
 
+from twin.errors import LinkError
+
 T = TypeVar("T")
 RTDE_VERSION = 2  # the protocol version ur_rtde 1.6 asks for
 
 
-class ProtocolRefused(RuntimeError):
+class ProtocolRefused(LinkError):
     """The peer answered, but refused (e.g. the RTDE protocol version)."""
 
 
@@ -31,14 +33,14 @@ def _recv_exact(sock: socket.socket, n: int, deadline: float, what: str) -> byte
     while len(buf) < n:
         left = deadline - time.monotonic()
         if left <= 0:
-            raise ConnectionError(f"{what}: no answer within the timeout")
+            raise LinkError(f"{what}: no answer within the timeout")
         sock.settimeout(left)
         try:
             chunk = sock.recv(n - len(buf))
         except TimeoutError:
-            raise ConnectionError(f"{what}: no answer within the timeout") from None
+            raise LinkError(f"{what}: no answer within the timeout") from None
         if not chunk:
-            raise ConnectionError(f"{what}: the peer closed the connection")
+            raise LinkError(f"{what}: the peer closed the connection")
         buf += chunk
     return buf
 
@@ -47,7 +49,7 @@ def _connect(host: str, port: int, timeout_s: float, what: str) -> socket.socket
     try:
         return socket.create_connection((host, port), timeout=timeout_s)
     except OSError as exc:
-        raise ConnectionError(f"{what} unreachable: {exc}") from exc
+        raise LinkError(f"{what} unreachable: {exc}") from exc
 
 
 def probe_rtde(host: str, port: int, timeout_s: float) -> None:
@@ -58,7 +60,7 @@ def probe_rtde(host: str, port: int, timeout_s: float) -> None:
         sock.sendall(struct.pack(">HBH", 5, ord("V"), RTDE_VERSION))
         size, ptype = struct.unpack(">HB", _recv_exact(sock, 3, deadline, what))
         if ptype != ord("V") or size < 4:
-            raise ConnectionError(f"{what}: not an RTDE server (answered package type {ptype}, size {size})")
+            raise LinkError(f"{what}: not an RTDE server (answered package type {ptype}, size {size})")
         (accepted,) = struct.unpack(">B", _recv_exact(sock, size - 3, deadline, what)[:1])
     if not accepted:
         raise ProtocolRefused(f"RTDE protocol version {RTDE_VERSION} refused by {host}:{port}")
@@ -73,7 +75,7 @@ def probe_dashboard(host: str, port: int, timeout_s: float) -> None:
         while not line.endswith(b"\n") and len(line) < 4096:
             line += _recv_exact(sock, 1, deadline, what)
     if b"dashboard" not in line.lower():
-        raise ConnectionError(f"{what}: unexpected greeting {line[:60]!r}")
+        raise LinkError(f"{what}: unexpected greeting {line[:60]!r}")
 
 
 def bounded(fn: Callable[[], T], timeout_s: float, what: str) -> T:
@@ -91,7 +93,7 @@ def bounded(fn: Callable[[], T], timeout_s: float, what: str) -> T:
     t.start()
     t.join(timeout_s)
     if t.is_alive():
-        raise ConnectionError(f"{what}: no answer within {timeout_s:g} s")
+        raise LinkError(f"{what}: no answer within {timeout_s:g} s")
     if "error" in box:
         raise box["error"]  # type: ignore[misc]
     return box["value"]  # type: ignore[return-value]

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pyrealsense2 as rs
 
-from twin.errors import UsageError
+from twin.errors import LinkError, UsageError
 from twin.perception.camera import CameraModel
 
 DEPTH_UNITS_M = 0.001  # D400 default: 1 mm per z16 count
@@ -95,7 +95,7 @@ class RealSenseSource:
         try:
             frames = self._pipe.wait_for_frames(self.timeout_ms)
         except RuntimeError as exc:
-            raise ConnectionError(f"RealSense: no frames within {self.timeout_ms} ms ({exc})") from None
+            raise LinkError(f"RealSense: no frames within {self.timeout_ms} ms ({exc})") from None
         aligned = self._align.process(frames)
         colour = aligned.get_color_frame()
         self.last_rgb = frame_to_rgb(colour) if colour else None

@@ -32,7 +32,7 @@ from hardware.drivers.robotiq_registers import (
     describe_fault,
     encode_request,
 )
-from twin.errors import UsageError
+from twin.errors import ClutterNavError, LinkError, UsageError
 from twin.robot.interface import (
     GripperCommand,
     GripperMode,
@@ -44,11 +44,11 @@ from twin.robot.interface import (
 )
 
 
-class GripperError(RuntimeError):
+class GripperError(ClutterNavError, RuntimeError):
     """Base class of the gripper driver's runtime errors."""
 
 
-class GripperConnectionError(GripperError, ConnectionError):
+class GripperConnectionError(GripperError, LinkError):
     """The Modbus link is down, refused, or did not answer within the timeout."""
 
 

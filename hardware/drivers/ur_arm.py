@@ -47,6 +47,7 @@ import numpy as np
 
 from hardware.drivers.envelope import SafetyEnvelope, tcp_transform
 from hardware.drivers.planner import TwinPlanner
+from twin.errors import LinkError
 from twin.geometry.box import Box
 from twin.geometry.transforms import T_to_pose
 from twin.robot.interface import (
@@ -158,7 +159,7 @@ class URArm:
         try:
             socket.create_connection((host, SCRIPT_PORT), timeout=timeout).close()
         except OSError as exc:
-            raise ConnectionError(f"UR controller {host}:{SCRIPT_PORT} unreachable: {exc}") from exc
+            raise LinkError(f"UR controller {host}:{SCRIPT_PORT} unreachable: {exc}") from exc
         import rtde_control
         import rtde_receive
 
@@ -198,7 +199,7 @@ class URArm:
         """ur_rtde's own file recording of ``timestamp, target_q, actual_q`` (CSV) until `close`
         — the log `clutternav replay` identifies the servo from."""
         if not self._receive().startFileRecording(str(path), ["timestamp", "target_q", "actual_q"]):
-            raise ConnectionError(f"RTDE file recording to {path} could not start")
+            raise LinkError(f"RTDE file recording to {path} could not start")
         self._recording = True
 
     _recording = False
@@ -253,12 +254,12 @@ class URArm:
 
     def _receive(self) -> Any:
         if self._r is None:
-            raise ConnectionError("URArm is not connected; call connect() first")
+            raise LinkError("URArm is not connected; call connect() first")
         return self._r
 
     def _control(self) -> Any:
         if self._c is None:
-            raise ConnectionError("URArm is not connected; call connect() first")
+            raise LinkError("URArm is not connected; call connect() first")
         return self._c
 
     # motions ----------------------------------------------------------------------------
@@ -327,12 +328,16 @@ class URArm:
                 return MotionResult.guarded_end(Guarded.HELD_UP, res.duration_s, f"held up: {res.message}",
                                                 res.failure)
             return res  # a lost link, stop(): not an outcome of the guarded move
+        msg = f"contact at {guard.peak_n:.1f} N"
+        if self._planner().inside(self._q if self.dry_run else self.actual_q()):  # as the twin's guarded move
+            return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, res.duration_s,
+                                            f"{msg}; back-off refused: the arm is inside an obstacle",
+                                            MotionFailure.COLLISION)
         back_speed = min(speed, 0.05)
         self.envelope.check_move_l(guard.contact_pose, back_speed, accel, start_pose=self.actual_tcp_pose())
         back = self._execute("move_l", guard.contact_pose, back_speed, accel,
                              trapezoid(float(np.linalg.norm(guard.contact_pose[:3] - self.actual_tcp_pose()[:3])),
                                        back_speed, accel).duration)
-        msg = f"contact at {guard.peak_n:.1f} N"
         if back.ok:
             return MotionResult.guarded_end(Guarded.CONTACT, res.duration_s + back.duration_s, msg)
         return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, res.duration_s + back.duration_s,

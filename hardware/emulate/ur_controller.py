@@ -28,6 +28,7 @@ a child process, which is required when the ur_rtde client runs in the same Pyth
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -45,6 +46,7 @@ from twin.geometry.transforms import T_to_pose, pose_to_T
 from twin.robot.interface import Arm, FloatArray, MotionFailure, MotionResult
 
 log = logging.getLogger(__name__)
+GIL_SWITCH_S = 0.0005  # s: the interpreter's thread switch interval in a process serving the controller
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,9 @@ class URControllerEmulator:
         self._sampler = threading.Thread(target=self._sample_loop, name="ur-state", daemon=True)
 
     def start(self) -> URControllerEmulator:
+        # The 500 Hz cycle needs the GIL every 2 ms: Python hands it between threads every 5 ms by
+        # default, so a busy physics or planning thread would hold the sampler back by up to that.
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
         self._sample()
         self._sampler.start()
         for server in (self.rtde, self.dashboard, self.script):

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from twin.errors import UsageError
+from twin.errors import DataError
 from twin.viz.charts import log_scalar_table
 from twin.viz.readback import RecordingContents
 
@@ -86,7 +86,7 @@ def fit_speed(samples: Sequence[tuple[float, int, int, int]]) -> GripperSpeed:
     """The affine rate model from the moves in ``samples`` (see the module docstring)."""
     rates = segment_rates(samples)
     if not rates:
-        raise UsageError("the gripper log holds no free finger motion to fit a speed to "
+        raise DataError("the gripper log holds no free finger motion to fit a speed to "
                          f"(segments need {MIN_SAMPLES + 2}+ polls and 10+ counts of travel)")
     s = np.array([r[0] for r in rates], dtype=float) / 255.0
     v = np.array([r[1] for r in rates], dtype=float)
@@ -107,9 +107,9 @@ def load_gripper_speed(path: str | Path) -> GripperSpeed | None:
             return None
         speed = GripperSpeed(float(g["rate_0_counts_s"]), float(g["rate_255_counts_s"]))
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-        raise UsageError(f"robot params {path}: gripper: {exc}") from None
+        raise DataError(f"robot params {path}: gripper: {exc}") from None
     if not 0 < speed.rate_0 <= speed.rate_255 < 10_000:
-        raise UsageError(f"robot params {path}: gripper rates must satisfy 0 < rate_0 <= rate_255, got {speed}")
+        raise DataError(f"robot params {path}: gripper rates must satisfy 0 < rate_0 <= rate_255, got {speed}")
     return speed
 
 

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.episode.gripper_speed import GripperSpeed
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 from twin.robot.interface import FloatArray
 from twin.robot.servo import ServoParams
 from twin.viz.charts import log_scalar_table
@@ -58,16 +58,16 @@ def read_rtde_csv(path: str | Path) -> JointLog:
     with p.open(newline="") as f:
         rows = list(csv.reader(f))
     if not rows:
-        raise UsageError(f"log {p} is empty")
+        raise DataError(f"log {p} is empty")
     head = [h.strip() for h in rows[0]]
     need = ["timestamp"] + [f"{k}_{j}" for k in ("target_q", "actual_q") for j in range(6)]
     missing = [n for n in need if n not in head]
     if missing:
-        raise UsageError(f"log {p} lacks column(s) {', '.join(missing)} (record timestamp, target_q, actual_q)")
+        raise DataError(f"log {p} lacks column(s) {', '.join(missing)} (record timestamp, target_q, actual_q)")
     try:
         data = np.array([[float(r[head.index(n)]) for n in need] for r in rows[1:] if r], dtype=np.float64)
     except (ValueError, IndexError) as exc:
-        raise UsageError(f"log {p}: not a numeric ur_rtde recording ({exc})") from None
+        raise DataError(f"log {p}: not a numeric ur_rtde recording ({exc})") from None
     return joint_log(data, str(p))
 
 
@@ -76,7 +76,7 @@ def joint_log(data: NDArray[np.float64], source: str) -> JointLog:
     finite samples; duplicate timestamps dropped; time from the first sample."""
     data = np.asarray(data, dtype=np.float64).reshape(-1, 13)
     if len(data) < 10 or not np.all(np.isfinite(data)):
-        raise UsageError(f"log {source}: needs at least 10 finite samples, got {len(data)}")
+        raise DataError(f"log {source}: needs at least 10 finite samples, got {len(data)}")
     data = data[np.argsort(data[:, 0], kind="stable")]
     keep = np.concatenate([[True], np.diff(data[:, 0]) > 0])
     data = data[keep]
@@ -94,7 +94,7 @@ def read_rrd_joints(contents: RecordingContents, path: str | Path) -> JointLog:
     """The controller stream a `clutternav run --rrd` recording (read from ``path``) holds."""
     table = contents.scalar_table(CONTROLLER_STREAM, JOINT_COLUMNS, CONTROLLER_TIME)
     if table is None:
-        raise UsageError(f"recording {path} holds no complete controller stream ({CONTROLLER_STREAM}/target_q, "
+        raise DataError(f"recording {path} holds no complete controller stream ({CONTROLLER_STREAM}/target_q, "
                          "actual_q): record it with `clutternav run --rrd` on a real or emulated arm (a dry run "
                          "has none)")
     t, values = table
@@ -231,7 +231,7 @@ def load_params(path: str | Path) -> ServoParams:
         d = json.loads(Path(path).read_text())
         return ServoParams(float(d["latency_s"]), tuple(float(f) for f in d["bandwidth_hz"]))
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise UsageError(f"robot params {path}: {exc}") from None
+        raise DataError(f"robot params {path}: {exc}") from None
 
 
 def _delayed(log: JointLog, latency: float, t: FloatArray | None = None) -> FloatArray:

@@ -17,7 +17,9 @@ real driver's): ``CONTACT`` (the force reached, backed off to first contact), ``
 reached without it), ``HELD_UP`` (the servos could not bring the TCP to the goal and the force
 never reached the threshold — a link resting on something, or the arm unable to push harder;
 failure ``COLLISION``, the arm holds where it is) and ``BACKOFF_FAILED`` (the force reached, but the
-line back to first contact was refused or blocked; the back-off's failure). A line the planner
+line back to first contact was refused or blocked, or the arm is inside an obstacle of the set
+it plans with — something the planner knows of lies where the arm is, and backing off would drag
+it; the back-off's failure, or ``COLLISION``). A line the planner
 refuses returns that refusal (nothing moved, no outcome).
 """
 
@@ -29,7 +31,7 @@ import numpy as np
 
 from twin.geometry.transforms import pose_to_T
 from twin.robot.contact import external_force, resisting
-from twin.robot.interface import Guarded, MotionResult, check_contact_force
+from twin.robot.interface import Guarded, MotionFailure, MotionResult, check_contact_force
 from twin.sim.scene import Scene
 
 FLOOR_SHARE = 0.15  # of the threshold: below this resisting force a contact episode ends
@@ -50,6 +52,7 @@ class GuardedArm(Protocol):
     def execute(self, plan: Any, T_goal: np.ndarray) -> MotionResult: ...
     def finish(self, T_goal: np.ndarray, t_start: float) -> MotionResult: ...
     def hold(self) -> None: ...
+    def inside_obstacles(self) -> bool: ...
     def converged(self, T_goal: np.ndarray) -> bool: ...
     def T_base_tcp(self) -> np.ndarray: ...
     def actual_tcp_pose(self) -> np.ndarray: ...
@@ -92,10 +95,14 @@ def guarded_line(arm: GuardedArm, pose: np.ndarray, speed: float, accel: float, 
             first = None
         if f >= force:
             arm.hold()
-            back = first if first is not None else arm.actual_tcp_pose()
-            res = arm.move_l(back, min(speed, 0.05), accel)
             travelled = float((arm.T_base_tcp()[:3, 3] - start) @ d_hat)
             msg = f"contact at {travelled * 1000:.1f} mm of {np.linalg.norm(d) * 1000:.1f} mm ({peak:.1f} N)"
+            if arm.inside_obstacles():  # the obstacle set puts something where the arm is: do not drag it
+                return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, sc.time - t_start,
+                                                f"{msg}; back-off refused: the arm is inside an obstacle",
+                                                MotionFailure.COLLISION)
+            back = first if first is not None else arm.actual_tcp_pose()
+            res = arm.move_l(back, min(speed, 0.05), accel)
             if res.ok:
                 return MotionResult.guarded_end(Guarded.CONTACT, sc.time - t_start, msg)
             return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, sc.time - t_start,

@@ -35,6 +35,7 @@ STATIC_OBSTACLES = ("table_top", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin
 MOVING_LINKS = ("upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 SELF_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link")  # the gripper must keep clear of these
 FINGER_GEOM_KEYS = ("finger_", "pad_")
+INSIDE_DEPTH = 0.005  # m: deeper than this into an obstacle, the arm is *inside* it (contacts never reach it)
 OBSTACLE_SLOTS = 40  # box slots for estimated obstacles (as many as the policy's N_max detections)
 PARKED = (10.0, 0.0, -5.0)  # m: where an unused obstacle slot waits, out of everything
 
@@ -180,6 +181,12 @@ class ArmIK:
             return np.asarray(q, float).copy()  # no motion: the caller's path check refuses the plan
         self.cfg.integrate_inplace(v, dt)
         return self.cfg.q.copy()
+
+    def inside(self, q: np.ndarray, depth: float = INSIDE_DEPTH) -> bool:
+        """Whether the arm's links or palm at joints ``q`` lie more than ``depth`` (m) inside one
+        of the current obstacles: what no contact does, so the obstacle set places something
+        where the arm is (moving would drag it along)."""
+        return self.clearance(q) < -depth
 
     def check_start(self, q: np.ndarray) -> None:
         """Refuse (`MotionRejected`) an obstacle set the arm at joints ``q`` is already inside

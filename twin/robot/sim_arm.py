@@ -128,6 +128,12 @@ class SimArm:
         else:
             self.ik.set_obstacles(self._true_obstacle_poses(), self.ignore)
 
+    def inside_obstacles(self) -> bool:
+        """Whether the arm at its measured joints is inside one of its planning obstacles
+        (`twin.robot.ik.ArmIK.inside`): a guarded move then does not back off."""
+        self._update_obstacles()
+        return self.ik.inside(self.actual_q())
+
     def _true_obstacle_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Ground truth (source "truth" only): every present object's pose."""
         return {n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 from twin.geometry.box import Box
 from twin.sim import physics
 from twin.sim.compose import MeshPart, ObjectSpec
@@ -180,7 +180,7 @@ def parse_obj(path: Path) -> list[tuple[str, np.ndarray]]:
             try:
                 verts.append([float(t) for t in tok[1:4]])
             except ValueError:
-                raise UsageError(f"{path}: line {k} is not a vertex of three numbers: {line[:60]!r}") from None
+                raise DataError(f"{path}: line {k} is not a vertex of three numbers: {line[:60]!r}") from None
         elif tok[0] in ("o", "g") and (not blocks or blocks[-1][1]):
             blocks.append((" ".join(tok[1:]), []))
         elif tok[0] == "f":
@@ -191,7 +191,7 @@ def parse_obj(path: Path) -> list[tuple[str, np.ndarray]]:
     V = _finite(np.asarray(verts, float).reshape(-1, 3), path)
     out = [(n, V[np.unique(ix)]) for n, ix in blocks if ix]
     if not out:
-        raise UsageError(f"{path}: no faces found (an OBJ mesh needs 'v' and 'f' lines)")
+        raise DataError(f"{path}: no faces found (an OBJ mesh needs 'v' and 'f' lines)")
     return out
 
 
@@ -201,7 +201,7 @@ def hull_volume(v: np.ndarray, what: str) -> float:
     except QhullError:
         vol = 0.0
     if vol < MIN_HULL_VOLUME:
-        raise UsageError(f"{what}: the mesh has no volume ({len(v)} vertices, {vol:.2e} m^3; at least "
+        raise DataError(f"{what}: the mesh has no volume ({len(v)} vertices, {vol:.2e} m^3; at least "
                          f"{MIN_HULL_VOLUME:.0e} m^3 needed)")
     return vol
 
@@ -250,12 +250,12 @@ def _urdf_mass(path: Path) -> float | None:
     try:
         node = ET.parse(path).getroot().find(".//inertial/mass")
     except ET.ParseError as exc:
-        raise UsageError(f"{path}: not a readable URDF ({exc})") from None
+        raise DataError(f"{path}: not a readable URDF ({exc})") from None
     if node is None or "value" not in node.attrib:
         return None
     mass = float(node.attrib["value"])
     if not mass > 0:
-        raise UsageError(f"{path}: mass must be > 0 kg, got {mass}")
+        raise DataError(f"{path}: mass must be > 0 kg, got {mass}")
     return mass
 
 
@@ -307,7 +307,7 @@ def _finite(V: np.ndarray, path: Path) -> np.ndarray:
     source mesh, not a cache derived from it) and the first bad vertex."""
     bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
     if bad.size:
-        raise UsageError(f"{path}: {bad.size} vertices are not finite numbers (vertex {bad[0] + 1}: "
+        raise DataError(f"{path}: {bad.size} vertices are not finite numbers (vertex {bad[0] + 1}: "
                          f"{V[bad[0]].tolist()}); fix or re-export the mesh")
     return V
 
@@ -317,9 +317,9 @@ def _all_vertices(path: Path) -> np.ndarray:
     try:
         return _finite(np.asarray(rows, float).reshape(-1, 3), path)
     except ValueError as exc:
-        if isinstance(exc, UsageError):
+        if isinstance(exc, DataError):
             raise
-        raise UsageError(f"{path}: a 'v' line does not hold three numbers ({exc})") from None
+        raise DataError(f"{path}: a 'v' line does not hold three numbers ({exc})") from None
 
 
 def _faces(path: Path) -> np.ndarray:
