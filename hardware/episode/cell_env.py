@@ -107,6 +107,12 @@ class CellEnv(RemovalEnv):
         except (ConnectionError, TimeoutError, RuntimeError) as exc:  # gripper faults, ur_rtde errors, lost links
             raise HardwareFault(f"step {self.steps}: {exc}") from exc
 
+    def truth_holders(self) -> tuple[object, ...]:
+        """The world's truth and the arm's prediction twin (its simulated poses are no more the
+        robot's to read than the world's)."""
+        twin = getattr(self.arm, "twin", None)
+        return (*super().truth_holders(), *((twin.scene,) if twin is not None else ()))
+
     def _after_skill(self, skill: SkillResult) -> None:
         if not skill.success:
             after_failure(self.arm, self.steps, self.cfg.recover)

@@ -135,6 +135,10 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         assert self.world is not None
         return self.world.observe()
 
+    def truth_holders(self) -> tuple[object, ...]:
+        """What holds truth the robot side must not read in perception mode (`twin.truth`)."""
+        return self.world.truth_holders if self.world is not None else ()
+
     def _info(self, **extra: Any) -> dict[str, Any]:
         assert self.world is not None and self.last is not None
         return {

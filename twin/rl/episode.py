@@ -145,9 +145,14 @@ def run_episode(
         env.truth_forbidden = forbid
     world = env.world
     assert world is not None and env.last is not None
-    with truth.forbidden(*(world.truth_holders if env.source == "perception" else ())):
-        return _loop(env, world, policy, policy_name, seed, t0, on_step, decision_info, on_start, before_step,
-                     feasibility)
+    holders = env.truth_holders() if env.source == "perception" else ()
+    try:
+        with truth.forbidden(*holders):  # (the reset forbade its scene already: its first observation too)
+            return _loop(env, world, policy, policy_name, seed, t0, on_step, decision_info, on_start, before_step,
+                         feasibility)
+    finally:
+        for holder in holders:  # the episode is over: scoring code may read them freely again
+            holder.truth_forbidden = False  # type: ignore[attr-defined]
 
 
 def _loop(env: RemovalEnv, world: World, policy: Policy, policy_name: str, seed: int, t0: float,
