@@ -11,6 +11,9 @@ It builds `twin.skill.rig.Rig` for ``scenario`` / ``seed`` and serves
 
 A physics thread steps the scene at ``realtime_factor`` × real time whenever no blocking motion
 runs; a motion steps it itself (one lock, one stepping thread at a time: `twin_backend.Pacer`).
+Depth frames are rendered by one render thread whose MuJoCo renderer is made before the
+controller starts streaming: making a renderer holds the interpreter lock for ~0.3 s, which
+would stall the 500 Hz state stream mid-episode.
 An object that lands in the bin (inside its walls, below their rim) is taken out of the
 cell, as the in-process removal does after a successful pick.
 
@@ -27,6 +30,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -100,12 +104,15 @@ class TwinServer:
         self.gripper = ModbusGripperServer(self.rig.gripper, cfg.host, cfg.modbus_port, self.lock)
         self.state = TwinStateServer(self._state_request, cfg.host, cfg.state_port)
         self.binned: list[str] = []
+        self._render = ThreadPoolExecutor(max_workers=1, thread_name_prefix="twin-render")
+        self._renderer: Any = None
         self._stop = threading.Event()
         self._physics = threading.Thread(target=self._physics_loop, name="twin-physics", daemon=True)
         self._next_bin_check = 0.0
 
     # life cycle ------------------------------------------------------------------------------
     def start(self) -> TwinServer:
+        self._render.submit(self._make_renderer).result()  # before any stream runs: see the module docstring
         try:
             self.controller.start()
             self.gripper.start()
@@ -122,6 +129,9 @@ class TwinServer:
         self.controller.close()
         self.gripper.stop()
         self.state.close()
+        if self._renderer is not None:
+            self._render.submit(self._renderer.close).result()
+        self._render.shutdown()
         if self._physics.is_alive():
             self._physics.join(timeout=2.0)
 
@@ -192,19 +202,28 @@ class TwinServer:
             return self._depth(ctx)
         raise UsageError(f"unknown op {op!r}; allowed: info, boxes, pos, depth")
 
-    def _depth(self, ctx: dict[str, Any]) -> tuple[dict[str, Any], bytes]:
+    def _make_renderer(self) -> None:
+        """(The render thread.) The renderer of the overhead camera, and one frame to warm it."""
         import mujoco
 
+        from twin.perception.camera import CameraModel
+
+        cam = CameraModel.from_mujoco(self.scene.model, self.scene.data, "overhead")
+        self._renderer = mujoco.Renderer(self.scene.model, cam.height, cam.width)
+        self._frame()
+
+    def _frame(self) -> tuple[np.ndarray, Any]:
+        """(The render thread.) One depth frame under the physics lock, and its camera."""
         from twin.perception.camera import CameraModel, render
 
-        sc = self.scene
         with self.lock:
-            cam = CameraModel.from_mujoco(sc.model, sc.data, "overhead")
-            if "renderer" not in ctx:
-                ctx["renderer"] = mujoco.Renderer(sc.model, cam.height, cam.width)
-                ctx["close"] = ctx["renderer"].close
-            frame = render(ctx["renderer"], sc.data, cam)
-        depth = np.ascontiguousarray(frame.depth, dtype="<f4")
+            cam = CameraModel.from_mujoco(self.scene.model, self.scene.data, "overhead")
+            frame = render(self._renderer, self.scene.data, cam)
+        return frame.depth, cam
+
+    def _depth(self, ctx: dict[str, Any]) -> tuple[dict[str, Any], bytes]:
+        depth_m, cam = self._render.submit(self._frame).result()
+        depth = np.ascontiguousarray(depth_m, dtype="<f4")
         reply = {"width": cam.width, "height": cam.height, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx,
                  "cy": cam.cy, "T_base_cam": cam.T_base_cam.tolist(), "bytes": depth.nbytes}
         return reply, depth.tobytes()
