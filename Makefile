@@ -2,6 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
+WORKERS ?= 2  # pytest-xdist workers of `make test` (each test server draws its own loopback address)
 
 $(VENV)/.installed: pyproject.toml scripts/setup.sh
 	./scripts/setup.sh
@@ -16,7 +17,7 @@ test: $(VENV)/.installed
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(WORKERS) --dist loadfile
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
