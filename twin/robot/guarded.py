@@ -95,14 +95,16 @@ def guarded_line(arm: GuardedArm, pose: np.ndarray, speed: float, accel: float, 
             first = None
         if f >= force:
             arm.hold()
-            travelled = float((arm.T_base_tcp()[:3, 3] - start) @ d_hat)
-            msg = f"contact at {travelled * 1000:.1f} mm of {np.linalg.norm(d) * 1000:.1f} mm ({peak:.1f} N)"
             if arm.inside_obstacles():  # the obstacle set puts something where the arm is: do not drag it
+                travelled = float((arm.T_base_tcp()[:3, 3] - start) @ d_hat)
+                msg = f"contact at {travelled * 1000:.1f} mm of {np.linalg.norm(d) * 1000:.1f} mm ({peak:.1f} N)"
                 return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, sc.time - t_start,
                                                 f"{msg}; back-off refused: the arm is inside an obstacle",
                                                 MotionFailure.COLLISION)
             back = first if first is not None else arm.actual_tcp_pose()
             res = arm.move_l(back, min(speed, 0.05), accel)
+            travelled = float((arm.T_base_tcp()[:3, 3] - start) @ d_hat)
+            msg = f"contact at {travelled * 1000:.1f} mm of {np.linalg.norm(d) * 1000:.1f} mm ({peak:.1f} N)"
             if res.ok:
                 return MotionResult.guarded_end(Guarded.CONTACT, sc.time - t_start, msg)
             return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, sc.time - t_start,
