@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from twin import truth
 from twin.errors import UsageError
 from twin.rl.env import RemovalEnv
 from twin.rl.labels import target_status
@@ -62,6 +63,10 @@ class LookaheadPolicy:
         return sorted(slots, key=lambda i: (float(np.linalg.norm(obs.boxes[i].pos - tp)), i))  # type: ignore[union-attr]
 
     def __call__(self, obs: Observation, feasible: np.ndarray, rng: np.random.Generator) -> int:
+        with truth.scoring():  # a reference on the twin's own true state, not the robot side (`twin.truth`)
+            return self._choose(obs, feasible)
+
+    def _choose(self, obs: Observation, feasible: np.ndarray) -> int:
         env = self.env
         assert env.scenario is not None and env.rig is not None
         if obs.target_slot is not None and feasible[obs.target_slot]:

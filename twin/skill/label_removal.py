@@ -192,7 +192,7 @@ def label_removal(scene: Scene, arm: SimArm, gripper: SimGripper, name: str, par
         scene.delete(name)
         reason, message = "success", ""
     settled, _ = scene.settle(max_time=settle_s, keep_awake_s=KEEP_AWAKE_S)
-    total, moved, far = measure(scene, before, moved_threshold)
+    total, moved, far = measure(before, {n: scene.pos(n) for n in scene.present}, moved_threshold, scene.removed)
     out = RemovalOutcome(name, "physical", held, reason, total, len(moved), moved, settled, scene.time - t_sim,
                          time.perf_counter() - t_wall, message, moved_far=far, attempts=reached)
     out.measured += "; label removal: pre-grasp start, lift until clear, no carry"
