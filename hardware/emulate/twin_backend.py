@@ -28,6 +28,7 @@ import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+import mujoco
 import numpy as np
 
 from twin.geometry.box import Box
@@ -51,13 +52,29 @@ PUBLISH_S = 0.001  # s of wall time between two published state samples (the sam
 
 class StateSample(NamedTuple):
     """The arm's state at one physics step: joints, joint velocities, commanded joints (rad,
-    rad/s), TCP pose (UR pose, base frame) and TCP wrench (N, base frame)."""
+    rad/s), TCP pose (UR pose, base frame), TCP wrench (N, base frame) and TCP speed (linear
+    m/s, angular rad/s, base frame)."""
 
     q: FloatArray
     qd: FloatArray
     target_q: FloatArray
     tcp_pose: FloatArray
     tcp_force: FloatArray
+    tcp_speed: FloatArray
+
+
+def site_pose(xpos: FloatArray, xmat: FloatArray) -> FloatArray:
+    """UR pose ``[x, y, z, rx, ry, rz]`` of a MuJoCo site (its ``site_xpos``, ``site_xmat``): the
+    rotation vector of the unit quaternion ``(w ≥ 0, v)``, ``θ = 2 atan2(|v|, w)`` in [0, π] — as
+    `twin.geometry.transforms.T_to_pose`, without its input checks (a physics step's matrix is a
+    rotation), so it can run at every step."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.asarray(xmat, float).reshape(9))
+    if q[0] < 0.0:
+        q = -q
+    s = float(np.linalg.norm(q[1:]))
+    rv = q[1:] * (2.0 * np.arctan2(s, q[0]) / s if s > 1e-12 else 2.0)
+    return np.concatenate([np.asarray(xpos, float), rv])
 
 
 class Yield(Exception):
@@ -126,8 +143,12 @@ class TwinArm:
 
     # state (callers hold the lock, except `state_sample`) -------------------------------------
     def _sample(self) -> StateSample:
-        return StateSample(self.sim.actual_q(), self.actual_qd(), self.sim.q_cmd.copy(), self.sim.actual_tcp_pose(),
-                           self.sim.actual_tcp_force())
+        m, d, site = self.scene.model, self.scene.data, self.sim._site
+        vel = np.zeros(6)  # MuJoCo: angular then linear, world (= base) frame
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+        return StateSample(self.sim.actual_q(), self.actual_qd(), self.sim.q_cmd.copy(),
+                           site_pose(d.site_xpos[site], d.site_xmat[site]), self.sim.actual_tcp_force(),
+                           np.concatenate([vel[3:], vel[:3]]))
 
     def publish(self, t: float = 0.0) -> None:
         """Scene controller (the stepping thread, lock held): publish the state now, at most

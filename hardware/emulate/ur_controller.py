@@ -18,8 +18,9 @@ as a real controller streams at 500 Hz whatever it is doing; others are read und
 ``actual_TCP_force`` is the backend's ``actual_tcp_force()`` (the
 twin's contact wrench on the tool; zero for an arm without physics) less the offset taken by
 ``zero_ftsensor()``. Velocities: the backend's ``actual_qd()`` when it has one, else
-the finite difference of ``q`` over the sampler period; the TCP speed is the finite
-difference of the TCP pose (linear m/s, angular rad/s as a rotation-vector rate in base).
+the finite difference of ``q`` over the sampler period; the TCP speed is the backend's (the
+twin's site velocity) when it publishes one, else the finite difference of the TCP pose (linear
+m/s, angular rad/s as a rotation-vector rate in base).
 
 Fault injection: `protective_stop`, `drop_connection`. `EmulatorProcess` runs the emulator in
 a child process, which is required when the ur_rtde client runs in the same Python program.
@@ -28,7 +29,6 @@ a child process, which is required when the ur_rtde client runs in the same Pyth
 from __future__ import annotations
 
 import logging
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -46,7 +46,6 @@ from twin.geometry.transforms import T_to_pose, pose_to_T
 from twin.robot.interface import Arm, FloatArray, MotionFailure, MotionResult
 
 log = logging.getLogger(__name__)
-GIL_SWITCH_S = 0.0005  # s: the interpreter's thread switch interval in a process serving the controller
 
 
 @dataclass(frozen=True)
@@ -91,9 +90,6 @@ class URControllerEmulator:
         self._sampler = threading.Thread(target=self._sample_loop, name="ur-state", daemon=True)
 
     def start(self) -> URControllerEmulator:
-        # The 500 Hz cycle needs the GIL every 2 ms: Python hands it between threads every 5 ms by
-        # default, so a busy physics or planning thread would hold the sampler back by up to that.
-        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
         self._sample()
         self._sampler.start()
         for server in (self.rtde, self.dashboard, self.script):
@@ -163,8 +159,9 @@ class URControllerEmulator:
         now = time.perf_counter() - self._t0
         published = getattr(self.arm, "state_sample", None)
         qd: np.ndarray | None
+        speed: np.ndarray | None = None
         if published is not None:  # published by the physics thread: never wait on its lock
-            q, qd, qt, pose, wrench = (np.asarray(v, dtype=np.float64) for v in published())
+            q, qd, qt, pose, wrench, speed = (np.asarray(v, dtype=np.float64) for v in published())
         else:
             with self.lock:
                 q = np.asarray(self.arm.actual_q(), dtype=np.float64)
@@ -179,8 +176,8 @@ class URControllerEmulator:
         dt = now - prev["timestamp"] if prev else 0.0
         if qd is None:
             qd = (q - np.asarray(prev["actual_q"])) / dt if dt > 0 else np.zeros(6)
-        tcp_speed = np.zeros(6)
-        if dt > 0:
+        tcp_speed = np.zeros(6) if speed is None else speed
+        if dt > 0 and speed is None:
             T0, T1 = pose_to_T(prev["actual_TCP_pose"]), pose_to_T(pose)
             tcp_speed[:3] = (T1[:3, 3] - T0[:3, 3]) / dt
             tcp_speed[3:] = T_to_pose(np.linalg.inv(T0) @ T1)[3:] @ T0[:3, :3].T / dt
