@@ -10,9 +10,13 @@ process, and reports, over the whole episode:
 * ``max_gap_ms``: the largest step between consecutive *distinct* controller timestamps — how
   long the controller's clock stood still (the time the state sampler could not publish),
 * ``p999_gap_ms``, ``median_gap_ms``, and the distinct states per second,
-* the episode's exit code and its outcome (a lost link shows as exit code 2).
+* the episode's exit code and its outcome (a lost link shows as exit code 2),
+* ``sample_us`` / ``publish_us``: the CPU cost (µs, this process, not the loaded episode) of
+  one state sample of the controller (`URControllerEmulator._sample`) and of the twin arm's
+  per-step published state (`TwinArm._sample`, where the code has one) — what the emulator spends
+  on streaming; ``--costs-only`` measures these alone.
 
-Usage: ``python benchmarks/bench_rtde_gap.py [--steps 2] [--source truth|perception] [--json]``
+Usage: ``python benchmarks/bench_rtde_gap.py [--steps 2] [--source truth|perception] [--costs-only] [--json]``
 """
 
 from __future__ import annotations
@@ -36,14 +40,44 @@ def gaps_ms(timestamps: np.ndarray) -> np.ndarray:
     return np.diff(t[keep]) * 1e3
 
 
+def costs(n: int = 2000) -> dict[str, float | None]:
+    """µs per controller state sample and per published arm state, on a pyramid twin server
+    (built, not started)."""
+    from hardware.emulate.loopback import free_loopback_host, free_port
+    from hardware.emulate.twin_server import TwinServer, TwinServerConfig
+
+    host = free_loopback_host()
+    server = TwinServer(TwinServerConfig("pyramid", 0, host=host, modbus_port=free_port(host),
+                                         state_port=free_port(host)))
+    ctrl, arm = server.controller, server.arm
+    out: dict[str, float | None] = {}
+    for name, call in (("sample_us", ctrl._sample), ("publish_us", getattr(arm, "_sample", None))):
+        if call is None:
+            out[name] = None
+            continue
+        call()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            call()
+        out[name] = (time.perf_counter() - t0) / n * 1e6
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2, help="episode steps (--max-steps of clutternav run)")
     parser.add_argument("--source", choices=("truth", "perception"), default="truth")
     parser.add_argument("--factor", type=float, default=1.0, help="the emulator's real-time factor")
+    parser.add_argument("--costs-only", action="store_true", help="only the streaming costs (no episode)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
+    if args.costs_only:
+        c = costs()
+        print(json.dumps(c, indent=2) if args.json else
+              f"controller state sample {c['sample_us']:.1f} us; published arm state "
+              + ("none" if c["publish_us"] is None else f"{c['publish_us']:.1f} us per physics step"))
+        return
     from hardware.emulate.loopback import free_loopback_host, free_port
     from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
 
