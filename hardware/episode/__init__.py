@@ -1,6 +1,7 @@
 """A ClutterNav episode on the real (or emulated) cell, and what is learnt from its log.
 
-    world.py        the two hardware worlds (`twin.rl.world.World`): the emulated cell, the camera cell
+    world.py        the two hardware worlds (`twin.rl.world.World`): `emulated_world.py` (the twin served
+                    as hardware), `camera_world.py` (a calibrated camera, no truth), `cell_world.py` (shared)
     identity.py     which detection now is which object before (Hungarian matching)
     bin_check.py    a released object seen arriving in the bin (camera frames only)
     cell_env.py     the removal env on a cell: `twin.rl.episode.run_episode` runs hardware episodes
