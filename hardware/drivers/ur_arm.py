@@ -489,8 +489,16 @@ class URArm:
         return self._diagnose(kind, elapsed, f"halted {err:.4g} short of the target")
 
     def _diagnose(self, kind: str, elapsed: float, what: str) -> MotionResult:
-        if self._r is not None and self._r.isProtectiveStopped():
-            return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "protective stop", elapsed)
+        """Why a motion ended short. The control and receive clients are two RTDE sessions: the
+        end of the operation can arrive on one before the safety bits on the other, so the
+        protective stop is looked for over a few cycles (at most ``stale_s / 2``) first."""
+        t_end = time.perf_counter() + 0.5 * self.config.stale_s
+        while self._r is not None:
+            if self._r.isProtectiveStopped():
+                return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "protective stop", elapsed)
+            if time.perf_counter() >= t_end:
+                break
+            time.sleep(POLL_S)
         if self._c is not None and not self._c.isProgramRunning():
             return MotionResult.failed(MotionFailure.UNREACHABLE,
                                        f"{kind}: controller program ended ({what})", elapsed)
