@@ -2,7 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
-WORKERS ?= 2  # pytest-xdist workers of `make test` (each test server draws its own loopback address)
+WORKERS ?= 2  # pytest-xdist workers of `make test` (0: one process; each test server draws its own loopback address)
 
 $(VENV)/.installed: pyproject.toml scripts/setup.sh
 	./scripts/setup.sh
