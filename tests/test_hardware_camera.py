@@ -11,7 +11,7 @@ import pytest
 from requires import require
 
 from hardware.drivers.calibration import FORMAT, load_calibration, save_calibration, validate_transform
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 
 rs = require("pyrealsense2")
 
@@ -42,7 +42,7 @@ def test_bad_transforms_are_refused_with_the_reason(tmp_path, change, message):
     T = change(_rigid())
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"format": FORMAT, "T_base_cam": np.asarray(T).tolist()}))
-    with pytest.raises(UsageError, match=message):
+    with pytest.raises(DataError, match=message):  # the file's contents: a data error, not a bad argument
         load_calibration(path)
 
 
@@ -50,12 +50,12 @@ def test_bad_files_are_refused(tmp_path):
     with pytest.raises(UsageError, match="not found"):
         load_calibration(tmp_path / "missing.json")
     (tmp_path / "a.json").write_text("{not json")
-    with pytest.raises(UsageError, match="not readable JSON"):
+    with pytest.raises(DataError, match="not readable JSON"):
         load_calibration(tmp_path / "a.json")
     (tmp_path / "b.json").write_text(json.dumps({"T_base_cam": _rigid().tolist()}))
-    with pytest.raises(UsageError, match="format"):
+    with pytest.raises(DataError, match="format"):
         load_calibration(tmp_path / "b.json")
-    with pytest.raises(UsageError, match="4x4 array of numbers"):
+    with pytest.raises(DataError, match="4x4 array of numbers"):
         validate_transform([["a"] * 4] * 4)
 
 
@@ -112,7 +112,7 @@ def test_a_real_cell_world_finds_the_target_by_colour_in_the_camera_frames(scena
     observation's target slot is the black cuboid — found in the colour frame, not from truth
     (the truth only checks it). Without a colour stream there is no target slot."""
     from hardware.drivers.realsense import SoftwareRealSense
-    from hardware.episode.world import CameraWorld, observe
+    from hardware.episode.world import CameraWorld
     from twin.perception.camera import CameraModel, render
 
     sc = scenario_factory("hw_surface", 0)
@@ -123,13 +123,15 @@ def test_a_real_cell_world_finds_the_target_by_colour_in_the_camera_frames(scena
     device = SoftwareRealSense(cam)
     try:
         device.inject(frame.depth, frame.rgb)
-        obs, cloud = observe(CameraWorld(device.read, colour=device.colour, settle_wait_s=0.0), "perception")
+        world = CameraWorld(depth=device.read, calibration=cam.T_base_cam, colour=device.colour, settle_wait_s=0.0)
+        obs = world.observe()
+        cloud = obs.extras["cloud"]
         assert obs.target_slot is not None
         box = obs.boxes[obs.target_slot]
         assert box is not None and np.linalg.norm(box.pos[:2] - scene.pos(sc.target)[:2]) < 0.02
         assert cloud is not None and len(cloud) > 0
         device.inject(frame.depth)  # depth only
-        obs, _ = observe(CameraWorld(device.read, settle_wait_s=0.0), "perception")
+        obs = CameraWorld(depth=device.read, calibration=cam.T_base_cam, settle_wait_s=0.0).observe()
         assert obs.target_slot is None
     finally:
         device.close()

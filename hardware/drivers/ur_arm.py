@@ -14,12 +14,14 @@ has a deadline of our own and ``stop()`` from another thread can interrupt them:
 * `MotionFailure.STOPPED` after ``stop()``; `MotionFailure.UNREACHABLE` when the controller's
   program ended (runtime error, e.g. no IK solution) or the arm halted short of the target;
 * ``move_until_contact``: the same watch plus the TCP force (`Guard`); at the threshold
-  ``stopL``, then back to where the contact began (``MotionResult.contact``).
+  ``stopL``, then back to where the contact began; how it ended is a `Guarded` outcome.
 
 Planning (one IK, `hardware.drivers.planner.TwinPlanner`): every line (``move_l``, guarded line) is
 planned before anything is sent by the twin's own planner, the mink IK `SimArm` uses, on the
-twin's model with the twin's obstacles (``planner``; an empty cell when none is given); a line
-it refuses is returned as that failure and never sent. Each motion is appended to ``planned``
+twin's model of the cell, around ``obstacle_boxes`` — the boxes the policy saw, set by the
+episode for each removal, less ``ignore`` (the object being picked); an empty cell (the fixed
+geometry only) when none are set. A line it refuses is returned as that failure and never sent;
+an obstacle set it cannot take raises `MotionRejected` when it is set. Each motion is appended to ``planned``
 (duration from the UR trapezoid, planned end joints). In a real run the controller's
 ``getInverseKinematics`` (seeded with the planned joints) is a cross-check only: the largest
 joint difference is kept in ``PlannedMotion.controller_ik_diff`` (rad).
@@ -45,6 +47,8 @@ import numpy as np
 
 from hardware.drivers.envelope import SafetyEnvelope, tcp_transform
 from hardware.drivers.planner import TwinPlanner
+from twin.errors import LinkError
+from twin.geometry.box import Box
 from twin.geometry.transforms import T_to_pose
 from twin.robot.interface import (
     DEFAULT_CONTACT_FORCE,
@@ -53,6 +57,7 @@ from twin.robot.interface import (
     DEFAULT_TOOL_ACCEL,
     DEFAULT_TOOL_SPEED,
     FloatArray,
+    Guarded,
     MotionFailure,
     MotionResult,
     check_contact_force,
@@ -61,7 +66,7 @@ from twin.robot.interface import (
     check_speed,
 )
 from twin.robot.profiles import trapezoid
-from twin.robot.ur_kinematics import HOME_Q, JOINT_LOWER, JOINT_UPPER, fk_dh
+from twin.robot.ur_kinematics import HOME_Q, fk_dh, joint_limit_failure
 
 log = logging.getLogger(__name__)
 
@@ -133,7 +138,7 @@ class URArm:
         self.T_flange_tcp = tcp_transform(self.config.tcp_offset)
         self.planned: list[PlannedMotion] = []
         self._q = np.array(HOME_Q if dry_run_q0 is None else dry_run_q0, dtype=np.float64)
-        self.planner = planner  # None: an empty cell (robot only), homed where the first plan starts
+        self.planner = planner  # None: the cell's planner (`TwinPlanner.for_cell`), homed where it is first needed
         self._stop = threading.Event()
         self.link_lost = False  # set by a CONNECTION failure; the clients are not used again
         self._c: Any = None
@@ -154,7 +159,7 @@ class URArm:
         try:
             socket.create_connection((host, SCRIPT_PORT), timeout=timeout).close()
         except OSError as exc:
-            raise ConnectionError(f"UR controller {host}:{SCRIPT_PORT} unreachable: {exc}") from exc
+            raise LinkError(f"UR controller {host}:{SCRIPT_PORT} unreachable: {exc}") from exc
         import rtde_control
         import rtde_receive
 
@@ -194,7 +199,7 @@ class URArm:
         """ur_rtde's own file recording of ``timestamp, target_q, actual_q`` (CSV) until `close`
         — the log `clutternav replay` identifies the servo from."""
         if not self._receive().startFileRecording(str(path), ["timestamp", "target_q", "actual_q"]):
-            raise ConnectionError(f"RTDE file recording to {path} could not start")
+            raise LinkError(f"RTDE file recording to {path} could not start")
         self._recording = True
 
     _recording = False
@@ -249,12 +254,12 @@ class URArm:
 
     def _receive(self) -> Any:
         if self._r is None:
-            raise ConnectionError("URArm is not connected; call connect() first")
+            raise LinkError("URArm is not connected; call connect() first")
         return self._r
 
     def _control(self) -> Any:
         if self._c is None:
-            raise ConnectionError("URArm is not connected; call connect() first")
+            raise LinkError("URArm is not connected; call connect() first")
         return self._c
 
     # motions ----------------------------------------------------------------------------
@@ -262,9 +267,8 @@ class URArm:
                accel: float = DEFAULT_JOINT_ACCEL) -> MotionResult:
         q1 = check_joints(q, "move_j")
         check_speed(speed, accel, joint_space=True)
-        if np.any(q1 < JOINT_LOWER) or np.any(q1 > JOINT_UPPER):  # the arm's own limits, as the twin's
-            msg = f"target {np.round(q1, 3).tolist()} beyond joint limits"
-            return MotionResult.failed(MotionFailure.JOINT_LIMIT, msg)
+        if (beyond := joint_limit_failure(q1)) is not None:  # the arm's own limits, as the twin's
+            return beyond
         q0 = self._q if self.dry_run else self.actual_q()
         self.envelope.check_move_j(q1, speed, accel, start_q=q0, T_flange_tcp=self.T_flange_tcp)
         duration = trapezoid(float(np.max(np.abs(q1 - q0))), speed, accel).duration
@@ -300,31 +304,44 @@ class URArm:
         """A guarded ``moveL`` (the same contract as `twin.robot.guarded`): the TCP force sensor is
         zeroed (``zeroFtSensor``), the line is sent asynchronously, and while it runs the part of
         ``getActualTCPForce()`` opposing the motion is watched; at ``force`` N the arm is halted
-        (``stopL``) and moved back to where that contact began. A dry run plans it as a
-        ``move_l`` (no contact)."""
+        (``stopL``) and moved back to where that contact began. How it ended (`Guarded`):
+        ``CONTACT``; ``ARRIVED``; ``HELD_UP`` when the arm stopped short without that force (a
+        protective stop — what a collision is on a real controller — or the arm halted short of
+        the target), the failure kept; ``BACKOFF_FAILED`` when the move back failed. A lost link or
+        ``stop()`` is returned as that failure. A dry run plans it as a ``move_l`` (``ARRIVED``)."""
         check_contact_force(force)
         p1, start, duration, refused = self._line("move_until_contact", pose, speed, accel)
         if refused is not None:
-            return refused
+            return refused if not refused.ok else MotionResult.guarded_end(Guarded.ARRIVED, refused.duration_s)
         d = p1[:3] - start[:3]
         if np.linalg.norm(d) < 1e-9:
-            return MotionResult.success(0.0)
+            return MotionResult.guarded_end(Guarded.ARRIVED, 0.0)
         self._control().zeroFtSensor()
         guard = Guard(d / np.linalg.norm(d), float(force))
         res = self._execute("move_l", p1, speed, accel, duration, guard)
         if guard.contact_pose is None:
-            if not res.ok and res.failure == MotionFailure.UNREACHABLE and res.duration_s > 0:
-                # held up short of the goal without the force on the tool: a contact, as in the twin
-                return MotionResult(True, None, res.duration_s, f"held short: {res.message}", contact=True)
-            return res
+            if res.ok:
+                return MotionResult.guarded_end(Guarded.ARRIVED, res.duration_s)
+            held = res.failure in (MotionFailure.PROTECTIVE_STOP, MotionFailure.COLLISION) or (
+                res.failure == MotionFailure.UNREACHABLE and res.duration_s > 0)
+            if held:  # stopped short of the goal without the force on the tool
+                return MotionResult.guarded_end(Guarded.HELD_UP, res.duration_s, f"held up: {res.message}",
+                                                res.failure)
+            return res  # a lost link, stop(): not an outcome of the guarded move
+        msg = f"contact at {guard.peak_n:.1f} N"
+        if self._planner().inside(self._q if self.dry_run else self.actual_q()):  # as the twin's guarded move
+            return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, res.duration_s,
+                                            f"{msg}; back-off refused: the arm is inside an obstacle",
+                                            MotionFailure.COLLISION)
         back_speed = min(speed, 0.05)
         self.envelope.check_move_l(guard.contact_pose, back_speed, accel, start_pose=self.actual_tcp_pose())
         back = self._execute("move_l", guard.contact_pose, back_speed, accel,
                              trapezoid(float(np.linalg.norm(guard.contact_pose[:3] - self.actual_tcp_pose()[:3])),
                                        back_speed, accel).duration)
-        msg = f"contact at {guard.peak_n:.1f} N"
-        return MotionResult(True, None, res.duration_s + back.duration_s,
-                            msg if back.ok else f"{msg}; {back.message}", contact=True)
+        if back.ok:
+            return MotionResult.guarded_end(Guarded.CONTACT, res.duration_s + back.duration_s, msg)
+        return MotionResult.guarded_end(Guarded.BACKOFF_FAILED, res.duration_s + back.duration_s,
+                                        f"{msg}; back-off: {back.message}", back.failure)
 
     def stop(self) -> None:
         """Interrupt the running motion (it returns STOPPED); outside a motion, stopL now."""
@@ -334,14 +351,35 @@ class URArm:
 
     _moving = False
 
+    def _planner(self) -> TwinPlanner:
+        if self.planner is None:
+            self.planner = TwinPlanner.for_cell(self._q if self.dry_run else self.actual_q())
+        return self.planner
+
+    @property
+    def obstacle_boxes(self) -> list[Box] | None:
+        """The boxes the planner plans around (the policy's view of the pile); None: none."""
+        return self._planner().obstacle_boxes
+
+    @obstacle_boxes.setter
+    def obstacle_boxes(self, boxes: list[Box] | None) -> None:
+        self._planner().set_boxes(boxes, self._q if self.dry_run else self.actual_q())
+
+    @property
+    def ignore(self) -> set[str]:
+        """Names among the obstacle boxes that are not obstacles (the object being picked)."""
+        return self._planner().ignored
+
+    @ignore.setter
+    def ignore(self, names: set[str]) -> None:
+        self._planner().ignored = set(names)
+
     def _plan_line(self, kind: str, p1: FloatArray, speed: float, accel: float,
                    duration: float) -> PlannedMotion | MotionResult:
         """Plan a line with the twin's planner from the present joints; a refusal is returned
         (nothing is sent). In a real run the controller's IK cross-checks the end joints."""
         q0 = self._q if self.dry_run else self.actual_q()
-        if self.planner is None:
-            self.planner = TwinPlanner([], q0)
-        plan = self.planner.plan_l(q0, p1, speed, accel, self.T_flange_tcp)
+        plan = self._planner().plan_l(q0, p1, speed, accel, self.T_flange_tcp)
         if isinstance(plan, MotionResult):
             log.warning("URArm: %s to %s refused by the planner: %s", kind, np.round(p1, 4).tolist(), plan.message)
             return plan
@@ -408,7 +446,7 @@ class URArm:
                 if guard is not None and guard.update(np.array(r.getActualTCPForce()), r.getActualTCPPose()):
                     self._halt(kind)
                     self._wait_halted(c)
-                    return MotionResult(True, None, time.perf_counter() - t0, "contact", contact=True)
+                    return MotionResult(True, None, time.perf_counter() - t0, "contact")
                 status = c.getAsyncOperationProgressEx()
                 if not status.isAsyncOperationRunning() and status.operationId() != op_before:
                     break  # our operation (a new id) has finished
@@ -451,8 +489,16 @@ class URArm:
         return self._diagnose(kind, elapsed, f"halted {err:.4g} short of the target")
 
     def _diagnose(self, kind: str, elapsed: float, what: str) -> MotionResult:
-        if self._r is not None and self._r.isProtectiveStopped():
-            return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "protective stop", elapsed)
+        """Why a motion ended short. The control and receive clients are two RTDE sessions: the
+        end of the operation can arrive on one before the safety bits on the other, so the
+        protective stop is looked for over a few cycles (at most ``stale_s / 2``) first."""
+        t_end = time.perf_counter() + 0.5 * self.config.stale_s
+        while self._r is not None:
+            if self._r.isProtectiveStopped():
+                return MotionResult.failed(MotionFailure.PROTECTIVE_STOP, "protective stop", elapsed)
+            if time.perf_counter() >= t_end:
+                break
+            time.sleep(POLL_S)
         if self._c is not None and not self._c.isProgramRunning():
             return MotionResult.failed(MotionFailure.UNREACHABLE,
                                        f"{kind}: controller program ended ({what})", elapsed)

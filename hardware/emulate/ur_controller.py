@@ -10,13 +10,17 @@ It serves
 * the script port ``script_port`` (30003): `hardware.emulate.script_server`, which runs
   ur_rtde's uploaded control script as `ControlScript`.
 
-A sampler thread reads the backend at ``state_rate_hz`` (the controller's 500 Hz cycle)
-under ``lock`` and publishes one consistent snapshot; RTDE streams read that snapshot, so they
-never wait for the backend. ``actual_TCP_force`` is the backend's ``actual_tcp_force()`` (the
+A sampler thread reads the backend at ``state_rate_hz`` (the controller's 500 Hz cycle) and
+publishes one consistent snapshot; RTDE streams read that snapshot, so they never wait for the
+backend. A backend that publishes its own state (``state_sample()``: the twin's arm, whose
+physics lock a motion holds) is read without ``lock`` — the sampler never waits on the physics,
+as a real controller streams at 500 Hz whatever it is doing; others are read under ``lock``.
+``actual_TCP_force`` is the backend's ``actual_tcp_force()`` (the
 twin's contact wrench on the tool; zero for an arm without physics) less the offset taken by
 ``zero_ftsensor()``. Velocities: the backend's ``actual_qd()`` when it has one, else
-the finite difference of ``q`` over the sampler period; the TCP speed is the finite
-difference of the TCP pose (linear m/s, angular rad/s as a rotation-vector rate in base).
+the finite difference of ``q`` over the sampler period; the TCP speed is the backend's (the
+twin's site velocity) when it publishes one, else the finite difference of the TCP pose (linear
+m/s, angular rad/s as a rotation-vector rate in base).
 
 Fault injection: `protective_stop`, `drop_connection`. `EmulatorProcess` runs the emulator in
 a child process, which is required when the ur_rtde client runs in the same Python program.
@@ -153,21 +157,27 @@ class URControllerEmulator:
     def _sample(self) -> None:
         outputs = dict(self._outputs)  # copied before the arm is read: see `write_outputs`
         now = time.perf_counter() - self._t0
-        with self.lock:
-            q = np.asarray(self.arm.actual_q(), dtype=np.float64)
-            pose = np.asarray(self.arm.actual_tcp_pose(), dtype=np.float64)
-            qd_fn = getattr(self.arm, "actual_qd", None)
-            qd = np.asarray(qd_fn(), dtype=np.float64) if qd_fn else None
-            tq_fn = getattr(self.arm, "target_q", None)  # the trajectory target, when the arm has a servo
-            qt = np.asarray(tq_fn(), dtype=np.float64) if tq_fn else q
-            f_fn = getattr(self.arm, "actual_tcp_force", None)
-            wrench = np.asarray(f_fn(), dtype=np.float64) if f_fn else np.zeros(6)
+        published = getattr(self.arm, "state_sample", None)
+        qd: np.ndarray | None
+        speed: np.ndarray | None = None
+        if published is not None:  # published by the physics thread: never wait on its lock
+            q, qd, qt, pose, wrench, speed = (np.asarray(v, dtype=np.float64) for v in published())
+        else:
+            with self.lock:
+                q = np.asarray(self.arm.actual_q(), dtype=np.float64)
+                pose = np.asarray(self.arm.actual_tcp_pose(), dtype=np.float64)
+                qd_fn = getattr(self.arm, "actual_qd", None)
+                qd = np.asarray(qd_fn(), dtype=np.float64) if qd_fn else None
+                tq_fn = getattr(self.arm, "target_q", None)  # the trajectory target, when the arm has a servo
+                qt = np.asarray(tq_fn(), dtype=np.float64) if tq_fn else q
+                f_fn = getattr(self.arm, "actual_tcp_force", None)
+                wrench = np.asarray(f_fn(), dtype=np.float64) if f_fn else np.zeros(6)
         prev = self._snapshot
         dt = now - prev["timestamp"] if prev else 0.0
         if qd is None:
             qd = (q - np.asarray(prev["actual_q"])) / dt if dt > 0 else np.zeros(6)
-        tcp_speed = np.zeros(6)
-        if dt > 0:
+        tcp_speed = np.zeros(6) if speed is None else speed
+        if dt > 0 and speed is None:
             T0, T1 = pose_to_T(prev["actual_TCP_pose"]), pose_to_T(pose)
             tcp_speed[:3] = (T1[:3, 3] - T0[:3, 3]) / dt
             tcp_speed[3:] = T_to_pose(np.linalg.inv(T0) @ T1)[3:] @ T0[:3, :3].T / dt

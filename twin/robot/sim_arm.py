@@ -28,11 +28,11 @@ from twin.geometry.transforms import (
 )
 from twin.robot import interface as itf
 from twin.robot.contact import tool_geoms
-from twin.robot.ik import ArmIK
+from twin.robot.ik import OBSTACLE_SLOTS, ArmIK
 from twin.robot.interface import MotionFailure, MotionResult
 from twin.robot.profiles import joint_trajectory, trapezoid
 from twin.robot.servo import ServoFilter, ServoParams
-from twin.robot.ur_kinematics import JOINT_LOWER, JOINT_UPPER
+from twin.robot.ur_kinematics import joint_limit_failure
 from twin.sim.scene import Scene
 
 ROT_LEVER = 0.15  # m; a rotation of θ counts as θ·ROT_LEVER of path length for the profile
@@ -67,7 +67,8 @@ class SimArm:
         if not scene.with_robot:
             raise ValueError("SimArm needs a scene with the robot")
         self.scene = scene
-        self.ik = ArmIK(list(scene.specs.values()), scene.data.qpos[scene.arm_qadr].copy())
+        objects = list(scene.specs.values())
+        self.ik = ArmIK(objects, scene.data.qpos[scene.arm_qadr].copy(), box_slots=OBSTACLE_SLOTS - len(objects))
         self.control_dt, self.line_tol, self.goal_tol = control_dt, line_tol, goal_tol
         self.settle_tol, self.settle_max_s = settle_tol, settle_max_s
         self._site = scene.model.site(scene.gripper_prefix + "tcp").id
@@ -127,6 +128,12 @@ class SimArm:
         else:
             self.ik.set_obstacles(self._true_obstacle_poses(), self.ignore)
 
+    def inside_obstacles(self) -> bool:
+        """Whether the arm at its measured joints is inside one of its planning obstacles
+        (`twin.robot.ik.ArmIK.inside`): a guarded move then does not back off."""
+        self._update_obstacles()
+        return self.ik.inside(self.actual_q())
+
     def _true_obstacle_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Ground truth (source "truth" only): every present object's pose."""
         return {n: (self.scene.pos(n), self.scene.quat(n)) for n in self.scene.present}
@@ -136,9 +143,8 @@ class SimArm:
                accel: float = itf.DEFAULT_JOINT_ACCEL) -> MotionResult:
         q = itf.check_joints(q, "move_j")
         itf.check_speed(speed, accel, joint_space=True)
-        if np.any(q < JOINT_LOWER) or np.any(q > JOINT_UPPER):
-            msg = f"target {np.round(q, 3).tolist()} beyond joint limits"
-            return MotionResult.failed(MotionFailure.JOINT_LIMIT, msg)
+        if (beyond := joint_limit_failure(q)) is not None:
+            return beyond
         duration, q_at = joint_trajectory(self.q_cmd, q, speed, accel)
         n = max(int(np.ceil(duration / self.control_dt)), 1)
         qs = np.array([q_at(k * duration / n) for k in range(n + 1)])
@@ -189,8 +195,8 @@ class SimArm:
     def move_until_contact(self, pose: np.ndarray | list[float], speed: float = itf.DEFAULT_TOOL_SPEED,
                            accel: float = itf.DEFAULT_TOOL_ACCEL, force: float = itf.DEFAULT_CONTACT_FORCE
                            ) -> MotionResult:
-        """A straight line that stops on contact (`twin.robot.guarded`): ``ok`` when the goal or a
-        resisting force of ``force`` N ended it; ``contact`` says which."""
+        """A straight line that stops on contact (`twin.robot.guarded`): ``guarded`` says how it
+        ended (contact at ``force`` N, arrived, held up, back-off failed); ``ok`` for the first two."""
         from twin.robot.guarded import guarded_line
 
         pose = itf.check_pose(pose, "move_until_contact")
@@ -290,6 +296,6 @@ def plan_line(ik: ArmIK, q0: np.ndarray, poses: dict[str, tuple[np.ndarray, np.n
         msg = f"goal missed by {res.pos_err * 1000:.1f} mm / {np.degrees(res.rot_err):.2f}°"
         return MotionResult.failed(MotionFailure.UNREACHABLE, msg)
     qs[-1] = res.q
-    if np.any(res.q < JOINT_LOWER) or np.any(res.q > JOINT_UPPER):
-        return MotionResult.failed(MotionFailure.JOINT_LIMIT, "the line needs a joint beyond its limit")
+    if (beyond := joint_limit_failure(res.q)) is not None:
+        return MotionResult.failed(MotionFailure.JOINT_LIMIT, f"the line ends beyond the limits: {beyond.message}")
     return Plan(dt if dt > 0 else control_dt, np.array(qs), np.array(path))
