@@ -114,7 +114,8 @@ class EvalConfig:
         from twin.skill.skill import SkillParams
 
         return SkillParams(contact_force=self.contact_force,
-                           push=PushParams(length=self.push_length) if self.push else None)
+                           push=PushParams(length=self.push_length) if self.push else None,
+                           **({} if self.push else {"tip": None}))  # --no-push: no tip either
 
     def predictor(self) -> Any:
         from twin.skill.predict import PredictParams

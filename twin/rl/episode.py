@@ -23,9 +23,10 @@ import numpy as np
 
 from twin.rl.env import RemovalEnv
 from twin.rl.observe import Observation
-from twin.rl.offer import FailureMemory, Feasibility, offer
+from twin.rl.offer import FailureMemory, Feasibility, offer, why_stuck
 from twin.skill.grasp import GraspParams
 from twin.skill.push import PushParams
+from twin.skill.tip import TipParams
 
 
 class Policy(Protocol):
@@ -75,6 +76,7 @@ class EpisodeResult:
     error: str = ""
     end: str = ""  # target, empty, stuck, cap
     stuck_reason: str = ""
+    stuck_objects: dict[str, str] = field(default_factory=dict)  # when stuck: each remaining object and why
     moved_far: int = 0  # objects moved beyond 5 cm, summed over the steps (the paper's hardware metric)
     pushes: int = 0  # removals that began with a push
     predictions: int = 0  # removals that predicted before acting
@@ -120,8 +122,9 @@ def run_episode(
                         sim_time_s=0.0, wall_time_s=0.0)
     sim0 = env.scenario.scene.time
     skill = env.skill
-    judge = Feasibility(skill.grasp if skill else None, (skill.push if skill else PushParams())
-                        if env.mode == "physical" else None)
+    physical = env.mode == "physical"
+    judge = Feasibility(skill.grasp if skill else None, (skill.push if skill else PushParams()) if physical else None,
+                        tip=(skill.tip if skill else TipParams()) if physical else None)
     memory = FailureMemory()
     done = False
     while not done:
@@ -129,6 +132,7 @@ def run_episode(
         feas, stuck = offer(obs, judge, memory, env.mode, feasibility)
         if stuck:
             res.end, res.stuck_reason = "stuck", stuck
+            res.stuck_objects = why_stuck(obs, judge, memory)
             break
         slot = int(policy(obs, feas, rng))
         decision = decision_info() if decision_info else {}

@@ -5,7 +5,8 @@
   the exact poses of it and of its neighbours within ``NEAR`` (to 1 mm / 0.01 in the
   quaternion): most of a pile does not move between two removals.
 * **Pushable** (`Feasibility.pushable`): when nothing is graspable, slots for which a push
-  would open a grasp (`twin.skill.push.plan_push`), cached the same way.
+  would open a grasp (`twin.skill.push.plan_push`) or a leaning box (the object or a neighbour)
+  can be tipped onto a stable face (`twin.skill.tip.plan_tip`), cached the same way.
 * **Failed, nothing changed** (`FailureMemory`): an object whose removal failed is not offered
   again until its neighbourhood changed: a neighbour within ``NEAR`` moved by more than
   ``moved`` or appeared or vanished. Objects carry no identity in perception, so a failed
@@ -52,6 +53,7 @@ class Feasibility:
     params: GraspParams | None = None
     push: object | None = None  # twin.skill.push.PushParams; None: never push
     ref_yaw: float = 0.0  # rad, the TCP yaw the ranking prefers (orders candidates, never changes a verdict)
+    tip: object | None = None  # twin.skill.tip.TipParams; None: never tip
     _grasp: dict[tuple, bool] = field(default_factory=dict)
     _push: dict[tuple, bool] = field(default_factory=dict)
     _ranked: dict[tuple, list] = field(default_factory=dict)
@@ -82,12 +84,19 @@ class Feasibility:
 
     def pushable(self, obs: Observation) -> np.ndarray:
         from twin.skill.push import PushParams, plan_push
+        from twin.skill.tip import TipParams, plan_tip
 
-        if self.push is None:
+        if self.push is None and self.tip is None:
             return np.zeros(len(obs.valid), bool)
-        assert isinstance(self.push, PushParams)
-        pp = self.push
-        return self._judge(obs, self._push, lambda me, near: plan_push(me, near, pp, self.params) is not None)
+        pp, tp = self.push, self.tip
+        assert pp is None or isinstance(pp, PushParams)
+        assert tp is None or isinstance(tp, TipParams)
+
+        def movable(me: Box, near: list[Box]) -> bool:
+            return ((pp is not None and plan_push(me, near, pp, self.params) is not None)
+                    or (tp is not None and plan_tip(me, near, tp, self.params) is not None))
+
+        return self._judge(obs, self._push, movable)
 
     def _judge(self, obs: Observation, cache: dict[tuple, bool], verdict: object) -> np.ndarray:
         out = np.zeros(len(obs.valid), bool)
@@ -149,6 +158,28 @@ def _same_set(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
         return True
     d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
     return bool(np.all(d.min(axis=1) <= tol) and np.all(d.min(axis=0) <= tol))
+
+
+def why_stuck(obs: Observation, feas: Feasibility, memory: FailureMemory) -> dict[str, str]:
+    """For an episode that is stuck: every remaining object (its true name, else ``slot_k``) and
+    why it is not offered — failed before with nothing around it changed, or why no pinch is
+    feasible (`twin.skill.grasp_rank.plan_grasp`: covered, blocked, palm, too_wide) and that no
+    push or tip opens one."""
+    from twin.skill.grasp_rank import plan_grasp
+
+    blocked = memory.blocked(obs)
+    out = {}
+    for i in np.flatnonzero(obs.valid):
+        me = obs.boxes[i]
+        if me is None:
+            continue
+        name = obs.names[i] or f"slot_{int(i)}"
+        if blocked[i]:
+            out[name] = "failed before, nothing around it changed"
+            continue
+        _, why = plan_grasp(me, neighbours(obs.boxes, int(i)), feas.params)
+        out[name] = f"no pinch ({why or 'feasible, refused by the policy'}); no push or tip opens one"
+    return out
 
 
 def offer(obs: Observation, feas: Feasibility, memory: FailureMemory, mode: str,

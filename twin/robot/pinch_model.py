@@ -67,9 +67,9 @@ def _corners(m: mujoco.MjModel, d: mujoco.MjData, g: int, R_t: np.ndarray, p_t: 
     return (world - p_t) @ R_t  # rows in the TCP frame
 
 
-@lru_cache(maxsize=256)
-def volumes_at(position: int) -> PinchVolumes:
-    """Finger and palm boxes (TCP frame) with the pinch at request ``position`` (0–255)."""
+def _posed(position: int) -> tuple[mujoco.MjModel, mujoco.MjData, np.ndarray, np.ndarray]:
+    """The gripper-only model with the pinch at request ``position``, and its TCP's rotation
+    and position (world of that model)."""
     m, d = _model()
     q1 = J1_OPEN + position / 255.0 * (J1_CLOSED - J1_OPEN)
     for f in FINGERS:
@@ -79,7 +79,13 @@ def volumes_at(position: int) -> PinchVolumes:
         d.qpos[m.jnt_qposadr[m.joint(s).id]] = SCISSOR_ANGLE[GripperMode.PINCH]
     mujoco.mj_kinematics(m, d)
     tcp = m.site("tcp").id
-    R_t, p_t = d.site_xmat[tcp].reshape(3, 3).copy(), d.site_xpos[tcp].copy()
+    return m, d, d.site_xmat[tcp].reshape(3, 3).copy(), d.site_xpos[tcp].copy()
+
+
+@lru_cache(maxsize=256)
+def volumes_at(position: int) -> PinchVolumes:
+    """Finger and palm boxes (TCP frame) with the pinch at request ``position`` (0–255)."""
+    m, d, R_t, p_t = _posed(position)
     fingers = []
     for f in FINGERS:
         geoms = [g for g in range(m.ngeom) if m.geom_contype[g] and (m.geom(g).name.startswith(f"finger_{f}_")
@@ -89,6 +95,35 @@ def volumes_at(position: int) -> PinchVolumes:
     pad_a, pad_b = m.geom("pad_a").id, m.geom("pad_b").id
     gap = float(((d.geom_xpos[pad_a] - d.geom_xpos[pad_b]) @ R_t)[0] - m.geom_size[pad_a][0] - m.geom_size[pad_b][0])
     return PinchVolumes(gap, (fingers[0], fingers[1], fingers[2]), palm)
+
+
+@lru_cache(maxsize=16)
+def finger_parts(position: int = 255) -> tuple[OBB, ...]:
+    """Every collision geom of the three fingers (knuckle, phalanges, pad) as its own box in the
+    TCP frame at request ``position``: a tighter model than the one box per finger of
+    `volumes_at`, for pushes whose fingers pass close under an overhang."""
+    m, d, R_t, p_t = _posed(position)
+    return tuple(_hull(_corners(m, d, g, R_t, p_t)) for g in range(m.ngeom)
+                 if m.geom_contype[g] and any(m.geom(g).name.startswith(f"finger_{f}_") or m.geom(g).name == f"pad_{f}"
+                                              for f in FINGERS))
+
+
+@lru_cache(maxsize=16)
+def tip_lead(position: int = 255, band: float = 0.03) -> float:
+    """How far finger A reaches along +x (TCP frame, m) within ``band`` m of the finger tips, at
+    request ``position``: the front of the distal phalanx and pad, what touches a face when
+    the closed pinch pushes with its tips (the boxes of `volumes_at` bound the whole finger,
+    whose knuckle stands 3 cm further out)."""
+    vol = volumes_at(position)
+    m, d, R_t, p_t = _posed(position)
+    front = 0.0
+    for g in range(m.ngeom):
+        name = m.geom(g).name
+        if m.geom_contype[g] and (name.startswith("finger_a_") or name == "pad_a"):
+            c = _corners(m, d, g, R_t, p_t)
+            if c[:, 2].max() >= vol.tip_z - band:
+                front = max(front, float(c[:, 0].max()))
+    return front
 
 
 def volumes_for_gap(gap: float) -> PinchVolumes:

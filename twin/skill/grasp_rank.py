@@ -94,12 +94,20 @@ def _between(vol: PinchVolumes, depth: float, clearance: float) -> OBB | None:
 
 def _point_retreat(fingers: list[OBB], pts: np.ndarray, keep: int = 3) -> np.ndarray:
     """Per finger: how far back along its z the finger must go to clear the ``keep``-th deepest
-    obstacle point inside it (0 when fewer points are inside)."""
+    obstacle point inside it (0 when fewer points are inside). A KD-tree over the points picks
+    those within each finger's circumscribed sphere; only they are tested against the box."""
     out = np.zeros(len(fingers))
-    if len(pts) == 0:
+    if len(pts) == 0 or not fingers:
         return out
-    for i, f in enumerate(fingers):
-        local = (pts - f.centre) @ f.R
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pts)
+    centres = np.array([f.centre for f in fingers])
+    radii = np.array([float(np.linalg.norm(f.half)) for f in fingers])
+    for i, (f, idx) in enumerate(zip(fingers, tree.query_ball_point(centres, radii), strict=True)):
+        if len(idx) < keep:
+            continue
+        local = (pts[idx] - f.centre) @ f.R
         inside = np.all(np.abs(local) <= f.half, axis=1)
         if inside.sum() >= keep:
             out[i] = np.sort(f.half[2] - local[inside, 2])[-keep]

@@ -1,7 +1,8 @@
 """A push that opens room for a pinch, planned on boxes and executed on the action interface.
 
 Planning (`plan_push`, pure): the candidates are the object itself and its neighbours within
-``reach`` that carry nothing. For each near-vertical face of such a box B (outward normal n,
+``reach`` that carry nothing and stand on a face (tilted less than ``max_tilt``: a leaning box
+would turn, not slide — `twin.skill.tip` handles those). For each near-vertical face of such a box B (outward normal n,
 horizontal part normalised), the closed pinch (fingers at request 255, `twin.robot.pinch_model`)
 stands ``standoff`` off that face with its TCP z down and its closing axis along the push
 direction u = −n, fingertips at the first of ``heights`` (shares of B's height; mid-height
@@ -50,6 +51,7 @@ class PushParams:
     nudge: float = 0.015  # m the pushed box may shove an unloaded box it meets
     lift: float = 0.10  # m above the start for the approach
     workspace: tuple[float, float, float, float] = (0.25, 0.80, -0.40, 0.40)  # x_min, x_max, y_min, y_max (m)
+    max_tilt: float = np.radians(25.0)  # rad: a box leaning more is tipped, not shoved
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.length) and self.standoff < self.length <= MAX_LENGTH):
@@ -100,7 +102,8 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     everyone = [box, *others]
     rests = resting(everyone)  # [i, j]: j rests on i
     index = {b.name: i for i, b in enumerate(everyone)}
-    free = [b for b in pool if not rests[index[b.name]].any()]  # nothing rests on it
+    # nothing rests on it, and it stands on a face: a leaning box turns instead of sliding (`twin.skill.tip`)
+    free = [b for b in pool if not rests[index[b.name]].any() and _tilt(b) < p.max_tilt]
     obbs = {b.name: box_obb(b) for b in everyone}
     best: Push | None = None
     for b in free:
@@ -144,6 +147,11 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
                     best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
     return best
+
+
+def _tilt(b: Box) -> float:
+    """Angle (rad) between the box's most vertical axis and the vertical."""
+    return float(np.arccos(np.clip(np.max(np.abs(quat_to_matrix(b.quat)[2, :])), 0.0, 1.0)))
 
 
 def _path_free(fingers: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: float, pushed: str,

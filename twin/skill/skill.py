@@ -4,11 +4,12 @@
    other boxes and, when given, the point cloud (`twin.skill.grasp_rank.rank_grasps`): fingers may
    shove neighbours that yield, a candidate retreats to a shallower pinch where a finger would
    land on something, covered objects have none.
-2. **Push** when none is feasible (``push`` params set): a short straight shove of a neighbour
-   or of the object with closed fingers, the one after which the object's best grasp is
-   cheapest (`twin.skill.push`), then
-   the boxes are observed again (``reobserve``; else the pushed box is assumed to have moved by
-   the push) and the candidates re-ranked. Nothing feasible after that: ``infeasible``.
+2. **Push or tip** when none is feasible (``push`` / ``tip`` params set; `twin.skill.rearrange`): a
+   short straight shove of a neighbour or of the object with closed fingers, the one after which
+   the object's best grasp is cheapest (`twin.skill.push`); when no push helps, a leaning or
+   edge-standing box (the object or a neighbour) is tipped onto a stable face by a push above its
+   centre of mass (`twin.skill.tip`). Then the boxes are observed again (``reobserve``; else
+   dead-reckoned) and the candidates re-ranked. Nothing feasible after that: ``infeasible``.
 3. **Predict** (``predictor`` given): the best few candidates are tried on a copy of the world
    and ordered by the predicted outcome (success first, then least disturbance); the skill
    then executes in that order (`twin.skill.predict`).
@@ -37,7 +38,9 @@ from twin.robot.sim_gripper import pinch_gap_to_position
 from twin.skill.grasp import Grasp, GraspParams, top_z
 from twin.skill.grasp_rank import RankWeights, rank_grasps
 from twin.skill.pick import BLOCKED, PICKED, SKIPPED, carry_to_bin, try_pick
-from twin.skill.push import PushParams, apply_push, execute_push, plan_push
+from twin.skill.push import PushParams
+from twin.skill.rearrange import make_room
+from twin.skill.tip import TipParams
 
 MAX_SKIPPED = 8  # unreachable candidates passed over before the removal gives up
 PILE_RADIUS = 0.5  # m; objects this close (horizontally) count for the transit height
@@ -62,6 +65,7 @@ class SkillParams:
     grasp: GraspParams = field(default_factory=GraspParams)
     weights: RankWeights = field(default_factory=RankWeights)
     push: PushParams | None = field(default_factory=PushParams)  # None: never push
+    tip: TipParams | None = field(default_factory=TipParams)  # None: never tip a leaning box
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.contact_force) and self.contact_force > 0):
@@ -79,7 +83,7 @@ class SkillResult:
     tcp_waypoints: list[np.ndarray] = field(default_factory=list)
     attempts: list[dict[str, Any]] = field(default_factory=list)  # per candidate tried: rank, status, reason
     candidates: int = 0  # feasible candidates after ranking
-    push: dict[str, Any] | None = None  # the push executed, if any
+    push: dict[str, Any] | None = None  # the push or tip executed, if any (``kind``)
     prediction: dict[str, Any] | None = None  # what the predictor said (twin.skill.predict)
 
 
@@ -110,22 +114,20 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
     feasible = [g for g in ranked if g.feasible]
     result = SkillResult(False, candidates=len(feasible))
-    if not feasible and p.push is not None:
-        push = plan_push(box, others, p.push, p.grasp)
-        if push is not None:
-            _ready(gripper)
-            phase("push")
-            res, shoved = execute_push(arm, gripper, push, p)
-            result.push = push.to_json() | {"ok": res.ok, "message": res.message, "shoved_m": round(shoved, 4)}
-            if not res.ok:
-                return _failed(result, "push_failed", res.message)
-            box, others = reobserve() if reobserve is not None else apply_push(push, box, others, shoved)
+    if not feasible and (p.push is not None or p.tip is not None):
+        _ready(gripper)
+        room = make_room(arm, gripper, box, others, p, phase, reobserve)
+        result.push = room.record
+        if room.failed:
+            return _failed(result, "push_failed", room.failed)
+        if room.record is not None:
+            box, others = room.box, room.others
             ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
             feasible = [g for g in ranked if g.feasible]
             result.candidates = len(feasible)
     if not feasible:
         why = ranked[0].reason if ranked else "too_wide"
-        pushed = " after a push" if result.push else ""
+        pushed = f" after a {result.push.get('kind', 'push')}" if result.push else ""
         return _failed(result, "infeasible", f"no pinch grasp{pushed}: {why}")
     if predictor is not None:
         feasible, result.prediction = predictor(feasible, box, others)
