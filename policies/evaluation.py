@@ -112,10 +112,11 @@ class EvalConfig:
         """The removal skill's parameters for physical episodes (`twin.skill.skill.SkillParams`)."""
         from twin.skill.push import PushParams
         from twin.skill.skill import SkillParams
+        from twin.skill.tip import TipParams
 
-        return SkillParams(contact_force=self.contact_force,
+        return SkillParams(contact_force=self.contact_force,  # --no-push: no tip either
                            push=PushParams(length=self.push_length) if self.push else None,
-                           **({} if self.push else {"tip": None}))  # --no-push: no tip either
+                           tip=TipParams() if self.push else None)
 
     def predictor(self) -> Any:
         from twin.skill.predict import PredictParams

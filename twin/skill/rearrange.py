@@ -3,8 +3,8 @@
 `make_room` plans a push (a shove of the object or of an unloaded neighbour standing on a face,
 after which the object's best grasp is cheapest) and a tip (a leaning or edge-standing box turned
 onto a stable face by a push above its centre of mass) and runs the one whose predicted grasp
-afterwards is cheaper (a tip that only lays the object flat ranks after any that opens a grasp). The chosen move runs on the
-action interface, then the boxes are observed again (``reobserve``; without it the boxes are
+afterwards is cheaper (a tip that only lays the object flat ranks after any that opens a grasp).
+The chosen move runs on the action interface, then the boxes are observed again (``reobserve``; without it the boxes are
 dead-reckoned: the pushed box shifted by how far it was shoved, the tipped box at its predicted
 landing pose). The record says what was done (``kind`` ``push`` or ``tip``) and how it went.
 """

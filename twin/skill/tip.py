@@ -8,20 +8,24 @@ brings n to −ẑ. So the top is pushed along u, about the pivot p — B's lowe
 along u (the edge it rolls over; a COM already beyond p along u means B is propped on that side,
 and u would push it into its prop: not tried) — and the predicted pose is
 
-    R' = Rot(e, φ) R,   c' = p + Rot(e, φ)(c − p),   then lifted so its lowest point is at
-    the pivot's height (it lands on what the pivot stood on),
+    R' = Rot(e, φ) R,   c' = p + Rot(e, φ)(c − p),   lifted so its lowest point is at the
+    pivot's height (it lands on what the pivot stood on), then raised onto any box it meets,
 
-admissible when φ ≤ ``max_turn``, nothing rests on B, and the predicted box meets no other
-box but those B stood on (or nudges an unloaded one by at most ``nudge``). The fingers (closed
-pinch, TCP z down) push at points between the centre of mass (the box centre) and B's top — above the centre of mass, so B turns instead of sliding — on a face turned towards the
-fingers and open from above (`_contacts`); the finger tips start ``standoff`` before that point. The COM passes over the pivot after a turn ψ = atan2(−u·(c − p), ẑ·(c − p)); the
-push goes ``r·(ψ + overshoot)`` past contact (r: the contact's lever about the pivot), at least
-``min_length``, at most ``max_length``. The fingers must be free of every box at the start and
-sweep only B (`twin.skill.push`'s path test). Candidates are B = the object itself and unloaded
-leaning neighbours within ``reach``; the value of a tip is the object's best grasp after it
-(`twin.skill.grasp_rank.rank_grasps` on the predicted boxes), and the cheapest wins. A tip of the
-object itself that leaves it flat (tilt below ``min_tilt``) but not yet graspable is kept, ranked
-after every tip that leads to a grasp (the skill observes again and re-plans).
+admissible when φ ≤ ``max_turn``, nothing rests on B, the raise is at most ``max_raise`` and
+the landed box meets no other box but those B stood on (or nudges an unloaded one by at most
+``nudge``). The fingers (closed pinch, TCP z down) push where B turns rather than slides: above
+its centre of mass, on a face turned towards them and open from above (`_contacts`), the tips
+starting ``standoff`` before that point (the distal phalanges make the contact,
+`twin.robot.pinch_model.tip_lead`). The COM passes over the pivot after a turn
+ψ = atan2(−u·(c − p), ẑ·(c − p)); the push goes r·(ψ + ``overshoot``) past contact (r: the
+contact's lever about e through p), clamped to [``min_length``, ``max_length``]. Every finger
+part (`twin.robot.pinch_model.finger_parts`) must descend free of every box and sweep only B.
+
+Candidates are B = the object itself and unloaded leaning neighbours within ``reach``; the value
+of a tip is the object's best grasp after it (`twin.skill.grasp_rank.rank_grasps` on the
+predicted boxes) plus 0.1·φ, and the cheapest wins. A tip of the object itself that leaves it
+flat (tilt below ``min_tilt``) but not yet graspable is kept, ranked after every tip that leads
+to a grasp (the skill observes again and re-plans).
 
 Execution runs the tip as a push (`twin.skill.push.execute_push`: lowered onto its start with a
 guarded move, shoved with a guarded line that stops at ``stall_force``).
@@ -194,7 +198,8 @@ def _parts_free(parts: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: fl
     for f in parts:
         c = R @ f.centre + T[:3, 3]
         # TCP z is vertical (down), so the part grown along its own z by ``lift`` is its descent
-        column.append(OBB(c + np.array([0.0, 0.0, 0.5 * lift]), R, f.half + np.array([0.0, 0.0, 0.5 * lift]) + clearance))
+        grow = np.array([0.0, 0.0, 0.5 * lift])
+        column.append(OBB(c + grow, R, f.half + grow + clearance))
         sweep.append(OBB(c + 0.5 * length * u, R, f.half + np.array([0.5 * length, 0.0, 0.0]) + clearance))
     if np.any(penetration(stack(column), B) > 0):
         return False
@@ -222,9 +227,10 @@ def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
         loaded = np.array([rests[index[o.name]].any() for o in rest], bool)
         for landed, u, phi, contact, length in _candidates(b, p, gp.table_z):
             if rest:
-                landed = _on_top(landed, [obbs[o.name] for o in rest], p.max_raise)
-                if landed is None:
+                raised = _on_top(landed, [obbs[o.name] for o in rest], p.max_raise)
+                if raised is None:
                     continue
+                landed = raised
                 hit = penetration(stack([box_obb(landed)]), stack([obbs[o.name] for o in rest]))[0]
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
                     continue
