@@ -19,7 +19,10 @@ class Box:
     object when known (ground truth); perception uses ``det_k``. ``points`` (optional, (P, 3), m):
     points on the object's surface in the box frame (box centre = origin, box axes) when its shape
     is known — the mesh of a YCB object, a perceived segment; None means "a solid cuboid". Grasp
-    planning uses them to find where a non-cuboid is solid (`twin.skill.grasp`).
+    planning uses them to find where a non-cuboid is solid (`twin.skill.mesh_grasp`).
+    ``normals`` (optional, (P, 3)): the outward unit surface normals at ``points`` (box frame),
+    for antipodal contacts; ``com`` (optional, (3,)): the centre of mass in the box frame (the
+    box centre when None).
     """
 
     name: str
@@ -27,6 +30,8 @@ class Box:
     size: FloatArray
     quat: FloatArray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
     points: FloatArray | None = None
+    normals: FloatArray | None = None
+    com: FloatArray | None = None
 
     @property
     def yaw(self) -> float:

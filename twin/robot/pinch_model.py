@@ -108,6 +108,39 @@ def finger_parts(position: int = 255) -> tuple[OBB, ...]:
                                               for f in FINGERS))
 
 
+@lru_cache(maxsize=1)
+def finger_spans(band: float = 0.045) -> tuple[tuple[float, float], ...]:
+    """Per finger A, B, C: the y interval (m, TCP frame) covered by its parts within ``band`` of
+    the finger tips (distal phalanx, pad, lower medial) at a mid opening: where each finger meets
+    an object while closing. A sits in the middle, B and C either side of a 3 cm gap."""
+    m, d, R_t, p_t = _posed(128)
+    tip = volumes_at(128).tip_z
+    out = []
+    for f in FINGERS:
+        ys = [_corners(m, d, g, R_t, p_t) for g in range(m.ngeom) if m.geom_contype[g]
+              and (m.geom(g).name.startswith(f"finger_{f}_") or m.geom(g).name == f"pad_{f}")]
+        near = [c[:, 1] for c in ys if c[:, 2].max() >= tip - band]
+        out.append((float(min(y.min() for y in near)), float(max(y.max() for y in near))))
+    return tuple(out)
+
+
+@lru_cache(maxsize=1)
+def pad_spans() -> tuple[tuple[float, float], ...]:
+    """Per finger A, B, C: the y interval (m, TCP frame) of its pad, at a mid opening."""
+    m, d, R_t, p_t = _posed(128)
+    return tuple((float(c[:, 1].min()), float(c[:, 1].max()))
+                 for c in (_corners(m, d, m.geom(f"pad_{f}").id, R_t, p_t) for f in FINGERS))
+
+
+@lru_cache(maxsize=1)
+def pad_span() -> tuple[float, float]:
+    """Extent (m) of finger A's pad along the TCP z axis (the approach), (z_min, z_max): the pad
+    reaches past the TCP by z_max and back towards the palm to z_min (< 0)."""
+    m, d, R_t, p_t = _posed(128)
+    c = _corners(m, d, m.geom("pad_a").id, R_t, p_t)
+    return float(c[:, 2].min()), float(c[:, 2].max())
+
+
 @lru_cache(maxsize=16)
 def tip_lead(position: int = 255, band: float = 0.03) -> float:
     """How far finger A reaches along +x (TCP frame, m) within ``band`` m of the finger tips, at

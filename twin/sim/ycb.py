@@ -38,6 +38,7 @@ from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.sim import physics
 from twin.sim.compose import MeshPart, ObjectSpec
+from twin.sim.mesh_surface import shape_of
 from twin.sim.scene import Scene
 
 ENV_DIR = "CLUTTERNAV_YCB_DIR"
@@ -358,25 +359,20 @@ RGBA = {"hammer": (0.55, 0.42, 0.30, 1.0), "mustard_bottle": (0.95, 0.80, 0.15, 
 
 
 class MeshScene(Scene):
-    """A `Scene` whose ground-truth boxes carry each mesh object's surface points (`Box.points`,
-    box frame = object frame) so grasp planning sees the shape."""
+    """A `Scene` whose ground-truth boxes carry each mesh object's shape — its outer surface
+    points and normals and its centre of mass (`Box.points`, `Box.normals`, `Box.com`; box frame
+    = object frame, `twin.sim.mesh_surface`) — so grasp planning sees the shape."""
 
     def __init__(self, model: mujoco.MjModel, objects: list[ObjectSpec], with_robot: bool) -> None:
         super().__init__(model, objects, with_robot)
-        self._points = {o.name: _points_of(o.meshes) for o in objects if o.meshes}
+        self._shape = {o.name: shape_of(o.meshes) for o in objects if o.meshes}
 
     def true_boxes(self, names: Iterable[str] | None = None) -> list[Box]:
-        return [replace(b, points=self._points.get(b.name)) for b in super().true_boxes(names)]
-
-
-@functools.lru_cache(maxsize=256)
-def _points_cached(key: tuple[tuple[str, bytes], ...]) -> np.ndarray:
-    parts = tuple(MeshPart(n, np.frombuffer(b).reshape(-1, 3)) for n, b in key)
-    return surface_points(parts)
-
-
-def _points_of(meshes: tuple[MeshPart, ...]) -> np.ndarray:
-    return _points_cached(tuple((m.name, np.ascontiguousarray(m.vertices, float).tobytes()) for m in meshes))
+        out = []
+        for b in super().true_boxes(names):
+            shape = self._shape.get(b.name)
+            out.append(b if shape is None else replace(b, points=shape[0], normals=shape[1], com=shape[2]))
+        return out
 
 
 def object_list(objects: str | tuple[str, ...] | list[str] | None) -> tuple[str, ...]:

@@ -16,7 +16,7 @@ by ``open_margin`` or by the tighter ``tight_margin`` per side (fingers into nar
 it sits ``depth`` below the point where the line through the (shifted) face centre enters the box,
 for each of ``depths`` (at most half the face's extent along the approach, for flat objects).
 
-Non-cuboids (a box with ``points``): `twin.skill.grasp_shapes`.
+Non-cuboids (a box with ``points``): `twin.skill.mesh_grasp`.
 
 Which candidate to take is decided by `twin.skill.grasp_rank` (clearance, displacement of neighbours).
 """
@@ -55,15 +55,22 @@ class GraspParams:
     yield_tilt: float = np.radians(35.0)  # rad: a neighbour leaning more (friction angle atan 0.6 = 31°) yields
     table_clearance: float = 0.004  # m, finger tips above the table
     table_z: float = TABLE_TOP_Z  # m
-    # non-cuboid (shape) grasps only:
-    depth: float = 0.025  # m, pad centre below the slice top
+    # grasps planned on a mesh (twin.skill.mesh_grasp) only:
+    depth: float = 0.025  # m, the deepest pad centre below the first material
+    mesh_depths: tuple[float, ...] = (0.025, 0.015)  # m, pad depths tried per slice
     pad_height: float = 0.03  # m, pad extent along the approach
+    pad_overlap: float = 0.008  # m of the pad that must reach past the first material (flat objects)
     finger_width_a: float = 0.045  # m, finger A extent across the closing axis (slice test)
     finger_width_bc: float = 0.11  # m, fingers B + C side by side (slice test)
-    slice_step: float = 0.005  # m, spacing of the slices along the grasp's y axis
+    mesh_slice_step: float = 0.01  # m, spacing of the slices along the grasp's y axis
     pad_half_width: float = 0.014  # m, half the pad's extent along the grasp's y axis
-    solid_fraction: float = 0.6  # material in the pad band must span this share of the width
-    max_lever: float = 0.06  # m, horizontal distance grasp point – centroid
+    contact_tol: float = 0.003  # m: material this close to the outermost counts as under the pad
+    cone: float = np.radians(25.0)  # rad, contact normals within this of the closing axis (friction atan 0.6 = 31°)
+    max_lever: float = 0.06  # m, arm of gravity about the closing axis
+    normal_axes: int = 3  # closing axes from the densest normal directions, beside the box axes
+    mesh_tilts: tuple[float, ...] = tuple(np.radians(a) for a in (20.0, -20.0))  # rad, about the closing axis
+    per_frame: int = 4  # best slices kept per (closing axis, approach)
+    max_candidates: int = 120  # mesh candidates handed to the ranking
 
 
 @dataclass
@@ -87,6 +94,8 @@ class Grasp:
     retreat: float = 0.0  # m the pose was moved back along the approach to clear landing fingers
     pushes: dict[str, float] = field(default_factory=dict)  # neighbour -> how far a finger shoves it (m)
     clearance: float = 0.0  # m, smallest gap to an untouched neighbour (capped)
+    lever: float = 0.0  # m, arm of gravity about the closing axis (mesh grasps; cuboids: 0)
+    contact: float = 1.0  # share of the pads on material (mesh grasps; cuboids: 1)
 
     @property
     def approach(self) -> np.ndarray:

@@ -40,9 +40,11 @@ import numpy as np
 
 from twin.geometry.box import Box
 from twin.geometry.obb import OBB, box_obb, column, penetration, retreat, stack
+from twin.geometry.point_obstacles import PointObstacles
 from twin.robot.pinch_model import PinchVolumes, volumes_for_gap
 from twin.skill.grasp import Grasp, GraspParams, cuboid_candidates
-from twin.skill.grasp_shapes import shape_candidates
+from twin.skill.mesh_grasp import mesh_candidates, replan
+from twin.skill.mesh_support import resting_on, surface
 
 NEAR = 0.22  # m, neighbours farther than this from the object are not considered
 CLEAR_CAP = 0.01  # m
@@ -58,6 +60,8 @@ class RankWeights:
     yaw: float = 0.05
     width: float = 0.2
     tight: float = 0.3  # a narrow pre-opening leaves less room for error in the box estimate
+    lever: float = 0.6  # mesh grasps: gravity's arm about the closing axis (the pinch resists little torque)
+    contact: float = 0.4  # mesh grasps: share of the pads not on material
 
 
 def resting(boxes: list[Box]) -> np.ndarray:
@@ -92,51 +96,40 @@ def _between(vol: PinchVolumes, depth: float, clearance: float) -> OBB | None:
                np.array([0.5 * vol.gap - 0.001, y, 0.5 * (hi - lo)]))
 
 
-def _point_retreat(fingers: list[OBB], pts: np.ndarray, keep: int = 3) -> np.ndarray:
-    """Per finger: how far back along its z the finger must go to clear the ``keep``-th deepest
-    obstacle point inside it (0 when fewer points are inside). A KD-tree over the points picks
-    those within each finger's circumscribed sphere; only they are tested against the box."""
-    out = np.zeros(len(fingers))
-    if len(pts) == 0 or not fingers:
-        return out
-    from scipy.spatial import cKDTree
+def _neighbour_points(box: Box, meshy: list[Box], cloud: np.ndarray | None, radius: float = 0.2
+                      ) -> tuple[PointObstacles, PointObstacles]:
+    """Point obstacles within ``radius`` (horizontally) of ``box``: the cloud (perception), which
+    only makes landing fingers retreat, and the surfaces of mesh neighbours, which every finger,
+    palm and sweep test meets (their boxes are loose bounds, so they are not tested as boxes)."""
+    c0 = np.asarray(box.pos, float)
 
-    tree = cKDTree(pts)
-    centres = np.array([f.centre for f in fingers])
-    radii = np.array([float(np.linalg.norm(f.half)) for f in fingers])
-    for i, (f, idx) in enumerate(zip(fingers, tree.query_ball_point(centres, radii), strict=True)):
-        if len(idx) < keep:
-            continue
-        local = (pts[idx] - f.centre) @ f.R
-        inside = np.all(np.abs(local) <= f.half, axis=1)
-        if inside.sum() >= keep:
-            out[i] = np.sort(f.half[2] - local[inside, 2])[-keep]
-    return out
+    def near(pts: np.ndarray) -> np.ndarray:
+        return pts[np.linalg.norm(pts[:, :2] - c0[:2], axis=1) < radius] if len(pts) else pts
+
+    cloud_pts = near(np.asarray(cloud, float).reshape(-1, 3)) if cloud is not None else np.zeros((0, 3))
+    mesh_pts = near(np.vstack([surface(o) for o in meshy])) if meshy else np.zeros((0, 3))
+    return PointObstacles(np.vstack([cloud_pts, mesh_pts])), PointObstacles(mesh_pts)
 
 
 def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, ref_yaw: float = 0.0,
                 cloud: np.ndarray | None = None, weights: RankWeights | None = None) -> list[Grasp]:
     """All candidates of ``box``, judged against ``others``: feasible ones first, cheapest first."""
     p, w = params or GraspParams(), weights or RankWeights()
-    cands = shape_candidates(box, p) if box.points is not None else cuboid_candidates(box, p)
+    cands = mesh_candidates(box, p) if box.points is not None else cuboid_candidates(box, p)
     if not cands:
         return []
     c0 = np.asarray(box.pos, float)
     near = [o for o in others if float(np.linalg.norm(np.asarray(o.pos) - c0)) < NEAR]
-    # something rests on it: lifting it would tip that over (meshes: their box is too loose a footprint)
-    if near and box.points is None and resting([box, *near])[0].any():
+    solid = [o for o in near if o.points is None]  # cuboids: tested as boxes
+    meshy = [o for o in near if o.points is not None]  # meshes: tested as surface points
+    # something rests on it: lifting it would tip that over (with meshes: judged on their surfaces)
+    if near and (resting([box, *near])[0].any() if box.points is None and not meshy else resting_on(box, near)):
         for g in cands:
             g.feasible, g.reason = False, "covered"
         return cands
-    load = loads(near)
-    nb = stack([box_obb(o) for o in near])
-    pts = [np.asarray(cloud, float).reshape(-1, 3)] if cloud is not None else []
-    for o in near:  # neighbours whose shape is known: their surface points are obstacles too
-        if o.points is not None:
-            pts.append(np.asarray(o.points) @ box_obb(o).R.T + np.asarray(o.pos))
-    obstacle_pts = np.vstack(pts) if pts else np.zeros((0, 3))
-    if len(obstacle_pts):
-        obstacle_pts = obstacle_pts[np.linalg.norm(obstacle_pts[:, :2] - c0[:2], axis=1) < 0.2]
+    load = loads(solid)
+    nb = stack([box_obb(o) for o in solid])
+    landing_pts, mesh_pts = _neighbour_points(box, meshy, cloud)
     vols = [volumes_for_gap(min(g.open_gap, 0.1247)) for g in cands]
 
     # pass 1: at the planned depth, which fingers land and how far back they must go
@@ -145,7 +138,7 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     K = len(cands)
     approach = np.repeat(np.array([g.approach for g in cands]), 3, axis=0)
     # a neighbour leaning beyond the friction angle has no flattish top: a finger slides off it
-    leaning = np.max(np.abs(nb[1][:, 2, :]), axis=1) < np.cos(p.yield_tilt) if near else np.zeros(0, bool)
+    leaning = np.max(np.abs(nb[1][:, 2, :]), axis=1) < np.cos(p.yield_tilt) if solid else np.zeros(0, bool)
     pen = penetration(A, nb)
     yields = (pen > 0) & leaning[None, :] & (load[None, :] == 0) & (pen <= p.max_push)
     lands = (pen > 0) & ~yields
@@ -154,8 +147,8 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     cos_t = np.maximum(np.array([np.cos(g.tilt) for g in cands]), 0.3)
     table = np.maximum(p.table_z + p.table_clearance - low.reshape(K, 3).min(axis=1), 0.0) / cos_t
     back = np.maximum(back, table)
-    if len(obstacle_pts):
-        back = np.maximum(back, _point_retreat(fingers, obstacle_pts).reshape(K, 3).max(axis=1))
+    if len(landing_pts):
+        back = np.maximum(back, landing_pts.retreat(fingers).reshape(K, 3).max(axis=1))
 
     # pass 2: at the retreated pose (batched over the candidates)
     for k, (g, v) in enumerate(zip(cands, vols, strict=True)):
@@ -164,7 +157,15 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         g.T_base_tcp[:3, 3] -= g.retreat * g.approach
         g.depth = float(g.depth - g.retreat)
         g.fingers = tuple(_world(f, g.T_base_tcp, p.clearance) for f in v.fingers)
-        if g.retreat > 0 and (g.depth < p.min_depth or (g.shaped and g.retreat > p.clearance)):
+        if g.shaped and g.retreat > p.clearance:  # a mesh pinch backed off: do its pads still close on material?
+            again = replan(box, g.T_base_tcp, p)
+            if again is None:
+                g.feasible, g.reason = False, "blocked"
+            else:
+                g.width, g.open_gap, g.contact, g.lever = again.width, again.open_gap, again.contact, again.lever
+                g.T_base_tcp, g.depth = again.T_base_tcp, again.depth
+                g.fingers = tuple(_world(f, g.T_base_tcp, p.clearance) for f in v.fingers)
+        elif g.retreat > 0 and g.depth < p.min_depth and not g.shaped:
             g.feasible, g.reason = False, "blocked"
         elif g.retreat > 0 and not g.shaped and _pad_off(box, g, p):
             g.feasible, g.reason = False, "blocked"
@@ -172,28 +173,36 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     if near and live:
         empty = OBB(np.array([0.0, 0.0, 1e3]), np.eye(3), np.zeros(3))  # for candidates with no gap above
         betw = [_between(vols[k], cands[k].depth, p.clearance) for k in live]
-        covered = penetration(stack([_world(b, cands[k].T_base_tcp) if b is not None else empty
-                                     for k, b in zip(live, betw, strict=True)]), nb).max(axis=1) > p.clearance
-        palm = penetration(stack([_world(vols[k].palm, cands[k].T_base_tcp, p.clearance) for k in live]),
-                           nb).max(axis=1) > 0
+        between = [_world(b, cands[k].T_base_tcp) if b is not None else empty for k, b in zip(live, betw, strict=True)]
+        palms = [_world(vols[k].palm, cands[k].T_base_tcp, p.clearance) for k in live]
+        covered = penetration(stack(between), nb).max(axis=1, initial=-np.inf) > p.clearance
+        palm = penetration(stack(palms), nb).max(axis=1, initial=-np.inf) > 0
         # the fingers' sweep over the descent (from `descent` m back along the approach), at the final pose
         swept = [OBB(f.centre - 0.5 * p.descent * cands[k].approach, f.R, f.half + np.array([0, 0, 0.5 * p.descent]))
                  for k in live for f in cands[k].fingers]
         pen2 = penetration(stack(swept), nb).reshape(len(live), 3, -1)
         shove = (pen2 > 0) & leaning[None, None, :] & (load[None, None, :] == 0) & (pen2 <= p.max_push)
+        swept_hit = np.zeros((len(live), 3), bool)
+        swept_gap = np.full((len(live), 3), CLEAR_CAP)
+        if len(mesh_pts):
+            covered |= mesh_pts.hits(between)
+            palm |= mesh_pts.hits(palms)
+            swept_hit = mesh_pts.hits(swept).reshape(len(live), 3)
+            swept_gap = mesh_pts.gap(swept, CLEAR_CAP).reshape(len(live), 3)
         for i, k in enumerate(live):
             g = cands[k]
             if covered[i]:
                 g.feasible, g.reason = False, "covered"
             elif palm[i]:
                 g.feasible, g.reason = False, "palm"
-            elif np.any((pen2[i] > 0) & ~shove[i]):  # a finger would still land somewhere on the way down
+            elif np.any((pen2[i] > 0) & ~shove[i]) or swept_hit[i].any():  # a finger would land on the way down
                 g.feasible, g.reason = False, "blocked"
             else:
-                touched = pen2[i].max(axis=0)
-                g.pushes = {near[j].name: float(touched[j]) for j in np.flatnonzero(touched > 0)}
+                touched = pen2[i].max(axis=0, initial=-np.inf)
+                g.pushes = {solid[j].name: float(touched[j]) for j in np.flatnonzero(touched > 0)}
                 free = pen2[i][pen2[i] <= 0]
                 g.clearance = float(min(-free.max(), CLEAR_CAP)) if free.size else CLEAR_CAP
+                g.clearance = min(g.clearance, float(swept_gap[i].min()))
     for g in cands:
         if g.feasible and not near:
             g.clearance = CLEAR_CAP
@@ -203,11 +212,12 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         if g.feasible:
             x = g.T_base_tcp[:3, 0]
             dyaw = abs((np.arctan2(x[1], x[0]) - ref_yaw + np.pi) % (2 * np.pi) - np.pi)
-            g.cost = (w.push * sum(g.pushes.values()) / 0.01 + w.depth * (d_max - g.depth) / d_max
+            g.cost = (w.push * sum(g.pushes.values()) / 0.01 + w.depth * max(d_max - g.depth, 0.0) / d_max
                       + w.tilt * g.tilt / p.max_tilt + w.shift * abs(g.shift) / max(max(p.shifts), 1e-9)
                       + w.clearance * (1.0 - g.clearance / CLEAR_CAP) + w.yaw * dyaw / np.pi
                       + w.width * g.width / p.max_width
-                      + w.tight * float(g.open_gap - g.width < 2 * p.open_margin - 1e-9))
+                      + w.tight * float(g.open_gap - g.width < 2 * p.open_margin - 1e-9)
+                      + w.lever * g.lever / p.max_lever + w.contact * (1.0 - g.contact))
     return sorted(out, key=lambda g: (not g.feasible, g.cost))
 
 

@@ -1,0 +1,71 @@
+"""What rests on an object, from surface points: for piles with mesh objects (pure numpy).
+
+A mesh object's box is a loose bound of its shape (a hammer's box is mostly air), so the box test
+of `twin.skill.grasp_rank.resting` would call a cuboid beside a hammer's handle "covered". Here
+every object is its surface (`surface`: a mesh's samples, `Box.points`; a cuboid's six faces on a
+``spacing`` grid), base frame, m. The object's upper surface is a height map: for each
+``cell`` × ``cell`` column of the table plane the highest of its points, top(i, j), over the
+footprint less its rim of cells (which a neighbour standing beside it shares). Another object
+rests on it when at least ``min_points`` of its points lie over that footprint within
+[−``below``, ``gap``] of the height map (touching it from above) and its centre is higher.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twin.geometry.box import Box
+from twin.geometry.transforms import quat_to_matrix
+
+
+def surface(box: Box, spacing: float = 0.01) -> np.ndarray:
+    """Surface points (P, 3) of ``box`` in the base frame: its mesh samples, or its faces."""
+    R = quat_to_matrix(box.quat)
+    c = np.asarray(box.pos, float)
+    if box.points is not None:
+        return c + np.asarray(box.points, float) @ R.T
+    half = 0.5 * np.asarray(box.size, float)
+    faces = []
+    for k in range(3):
+        i, j = (m for m in range(3) if m != k)
+        u = np.linspace(-half[i], half[i], max(2, int(np.ceil(2 * half[i] / spacing)) + 1))
+        v = np.linspace(-half[j], half[j], max(2, int(np.ceil(2 * half[j] / spacing)) + 1))
+        uu, vv = (g.ravel() for g in np.meshgrid(u, v, indexing="ij"))
+        for s in (-1.0, 1.0):
+            local = np.zeros((len(uu), 3))
+            local[:, k], local[:, i], local[:, j] = s * half[k], uu, vv
+            faces.append(local)
+    return c + np.vstack(faces) @ R.T
+
+
+def resting_on(box: Box, others: list[Box], cell: float = 0.01, gap: float = 0.012, below: float = 0.004,
+               min_points: int = 3) -> list[str]:
+    """Names of the objects in ``others`` that rest on ``box`` (module docstring)."""
+    P = surface(box)
+    keys = np.floor(P[:, :2] / cell).astype(np.int64)
+    flat = keys[:, 0] * 1_000_003 + keys[:, 1]
+    order = np.argsort(flat, kind="stable")
+    flat_sorted, z_sorted = flat[order], P[order, 2]
+    cells, start = np.unique(flat_sorted, return_index=True)
+    top = np.maximum.reduceat(z_sorted, start)
+    inner = np.ones(len(cells), bool)  # the footprint less its rim: a neighbour beside it shares rim cells
+    for d in (1, -1, 1_000_003, -1_000_003):
+        at = np.clip(np.searchsorted(cells, cells + d), 0, len(cells) - 1)
+        inner &= cells[at] == cells + d
+    cells, top = cells[inner], top[inner]
+    if not len(cells):
+        return []
+    out = []
+    for o in others:
+        if float(o.pos[2]) <= float(box.pos[2]):
+            continue
+        Q = surface(o)
+        qk = np.floor(Q[:, :2] / cell).astype(np.int64)
+        qf = qk[:, 0] * 1_000_003 + qk[:, 1]
+        at = np.searchsorted(cells, qf)
+        at = np.clip(at, 0, len(cells) - 1)
+        over = cells[at] == qf
+        dz = Q[over, 2] - top[at[over]]
+        if int(np.count_nonzero((dz >= -below) & (dz <= gap))) >= min_points:
+            out.append(o.name)
+    return out
