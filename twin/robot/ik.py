@@ -25,7 +25,6 @@ import mujoco
 import numpy as np
 
 from twin.geometry.box import Box
-from twin.geometry.transforms import orientation_error
 from twin.robot.interface import JOINT_NAMES
 from twin.robot.ur_kinematics import JOINT_VEL_LIMIT
 from twin.sim.compose import ARM_PREFIX, GRIPPER_PREFIX, ObjectSpec, compile_model, compose
@@ -34,6 +33,19 @@ STATIC_OBSTACLES = ("table_top", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin
 MOVING_LINKS = ("upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 SELF_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link")  # the gripper must keep clear of these
 FINGER_GEOM_KEYS = ("finger_", "pad_")
+
+
+STALL_ITERS = 40  # IK iterations without a STALL_GAIN improvement that end a solve as failed
+STALL_GAIN = 0.002
+ROT_WEIGHT = 0.1  # m per rad, weighing the orientation error in the progress test
+
+
+def _angle(A: np.ndarray, B: np.ndarray) -> float:
+    """Angle (rad) of the rotation Aᵀ B: atan2(|vee(M − Mᵀ)|/2, (tr M − 1)/2) for M = Aᵀ B (no
+    input checks: the IK's own matrices, in its inner loop)."""
+    M = A.T @ B
+    s = 0.5 * float(np.linalg.norm([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]]))
+    return float(np.arctan2(s, 0.5 * (float(np.trace(M)) - 1.0)))
 
 
 def cell_limits(home_q: np.ndarray) -> dict[str, tuple[float, float]]:
@@ -208,11 +220,19 @@ class ArmIK:
                rot_tol: float, collisions: bool) -> IKResult:
         q = np.asarray(q0, float).copy()
         pe = re = np.inf
+        best, since = np.inf, 0
         for k in range(iters):
             q = self.step(q, T_target, dt, collisions)
             T = self.tcp(q)
             pe = float(np.linalg.norm(T[:3, 3] - T_target[:3, 3]))
-            re = orientation_error(T[:3, :3], T_target[:3, :3])
+            re = _angle(T[:3, :3], T_target[:3, :3])
             if pe < pos_tol and re < rot_tol:
                 return IKResult(q, True, pe, re, k + 1)
+            err = pe + ROT_WEIGHT * re
+            if err < (1.0 - STALL_GAIN) * best:
+                best, since = err, 0
+            else:
+                since += 1
+                if since >= STALL_ITERS:  # no progress for a while: the pose is out of reach from here
+                    return IKResult(q, False, pe, re, k + 1)
         return IKResult(q, False, pe, re, iters)

@@ -69,7 +69,8 @@ class GraspParams:
     max_lever: float = 0.06  # m, arm of gravity about the closing axis
     normal_axes: int = 3  # closing axes from the densest normal directions, beside the box axes
     mesh_tilts: tuple[float, ...] = tuple(np.radians(a) for a in (20.0, -20.0))  # rad, about the closing axis
-    per_frame: int = 4  # best slices kept per (closing axis, approach)
+    per_frame: int = 5  # best slices kept per (closing axis, approach), ``spread`` apart
+    spread: float = 0.015  # m between the slices kept per frame
     max_candidates: int = 120  # mesh candidates handed to the ranking
 
 

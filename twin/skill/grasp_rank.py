@@ -115,15 +115,20 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
                 cloud: np.ndarray | None = None, weights: RankWeights | None = None) -> list[Grasp]:
     """All candidates of ``box``, judged against ``others``: feasible ones first, cheapest first."""
     p, w = params or GraspParams(), weights or RankWeights()
-    cands = mesh_candidates(box, p) if box.points is not None else cuboid_candidates(box, p)
-    if not cands:
-        return []
     c0 = np.asarray(box.pos, float)
     near = [o for o in others if float(np.linalg.norm(np.asarray(o.pos) - c0)) < NEAR]
     solid = [o for o in near if o.points is None]  # cuboids: tested as boxes
     meshy = [o for o in near if o.points is not None]  # meshes: tested as surface points
+    if box.points is not None:  # mesh candidates cost more than the test whether anything rests on it
+        if near and resting_on(box, near):
+            return [_covered(box)]
+        cands = mesh_candidates(box, p)
+    else:
+        cands = cuboid_candidates(box, p)
+    if not cands:
+        return []
     # something rests on it: lifting it would tip that over (with meshes: judged on their surfaces)
-    if near and (resting([box, *near])[0].any() if box.points is None and not meshy else resting_on(box, near)):
+    if near and box.points is None and (resting([box, *near])[0].any() if not meshy else resting_on(box, near)):
         for g in cands:
             g.feasible, g.reason = False, "covered"
         return cands
@@ -219,6 +224,14 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
                       + w.tight * float(g.open_gap - g.width < 2 * p.open_margin - 1e-9)
                       + w.lever * g.lever / p.max_lever + w.contact * (1.0 - g.contact))
     return sorted(out, key=lambda g: (not g.feasible, g.cost))
+
+
+def _covered(box: Box) -> Grasp:
+    """A stand-in candidate for a mesh object something rests on (its own candidates are not
+    generated: none could be lifted)."""
+    T = np.eye(4)
+    T[:3, 3] = np.asarray(box.pos, float)
+    return Grasp(T, 0.0, 0, float(box.pos[2]), 0.0, shaped=True, feasible=False, reason="covered")
 
 
 def _pad_off(box: Box, g: Grasp, p: GraspParams) -> bool:

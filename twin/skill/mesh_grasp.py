@@ -70,22 +70,23 @@ def closing_axes(R: np.ndarray, normals: np.ndarray | None, p: GraspParams) -> l
     return [a for a in axes if abs(float(a[2])) <= np.sin(p.max_tilt) + 1e-9]
 
 
-def approaches(x: np.ndarray, R: np.ndarray, p: GraspParams) -> list[np.ndarray]:
-    """Approach axes z ⟂ ``x`` pointing down within ``max_tilt`` of vertical (module docstring)."""
+def approaches(x: np.ndarray, R: np.ndarray, p: GraspParams) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Approach axes z ⟂ ``x`` pointing down within ``max_tilt`` of vertical (module docstring):
+    (world down projected and the object's own axes, the first turned by ``mesh_tilts``)."""
     z0 = _unit(Z_DOWN - (Z_DOWN @ x) * x)
-    out = [z0]
+    own = [z0]
     for k in range(3):
         v = R[:, k] - (R[:, k] @ x) * x
         if np.linalg.norm(v) > 0.5:
             v = _unit(v)
-            out.append(v if v @ Z_DOWN > 0 else -v)
-    out += [rotvec_to_matrix(t * x) @ z0 for t in p.mesh_tilts]
+            own.append(v if v @ Z_DOWN > 0 else -v)
     keep: list[np.ndarray] = []
-    for z in out:
+    for z in [*own, *(rotvec_to_matrix(t * x) @ z0 for t in p.mesh_tilts)]:
         fresh = all(z @ k < np.cos(np.radians(5)) for k in keep)
         if fresh and np.arccos(np.clip(z @ Z_DOWN, -1.0, 1.0)) <= p.max_tilt + 1e-6:
             keep.append(z)
-    return keep
+    n_own = sum(any(np.allclose(z, o) for o in own) for z in keep)
+    return keep[:n_own], keep[n_own:]
 
 
 def _share(b: np.ndarray, h: np.ndarray, s: float, hg: float, half: float, p: GraspParams) -> float:
@@ -123,40 +124,51 @@ def _sides(coords: Triple, s: float, hg: float, p: GraspParams) -> tuple[float, 
     return float(a[reach[0]].max()), float(a[reach[1]].min()), float(a[reach[2]].min())
 
 
-def _slice(frame: Triple, P: np.ndarray, normals: np.ndarray | None, com: np.ndarray, s: float, depth: float,
-           box: Box, p: GraspParams) -> Grasp | None:
-    """The pinch at slice ``s`` and pad ``depth`` in ``frame`` (x, y, z) for the points ``P``
-    (offsets from the box centre, base frame), or None (module docstring). B and C close
-    together, so when the material under them is skewed (c_B ≠ c_C) the frame is turned about z
-    by θ = atan2(−(c_B − c_C), y_B − y_C) (y_B, y_C: the centres of their spans), which lines it
-    up with that side; a pose whose fingers would reach into the table is moved back along the
-    approach and planned again there (once)."""
-    x, y, z = frame
-    coords = (P @ x, P @ y, P @ z)
-    b, h = coords[1], coords[2]
-    foot = np.abs(b - s) <= p.pad_half_width
-    if foot.sum() < 3:
-        return None
-    h_top, h_bot = float(h[foot].min()), float(h[foot].max())
-    hg = h_top + min(depth, 0.5 * (h_bot - h_top))
-    sides = _sides(coords, s, hg, p)
-    if sides is not None and abs(sides[1] - sides[2]) > p.contact_tol:
-        (lo_b, hi_b), (lo_c, hi_c) = finger_spans()[1:]
-        theta = float(np.arctan2(-(sides[1] - sides[2]), 0.5 * (lo_b + hi_b) - 0.5 * (lo_c + hi_c)))
-        if abs(theta) <= np.radians(30.0):
+def _slice(frame: Triple, P: np.ndarray, normals: np.ndarray | None, idx: np.ndarray, com: np.ndarray, s: float,
+           box: Box, p: GraspParams) -> list[Grasp]:
+    """The pinches at slice ``s`` for each of ``mesh_depths`` in ``frame`` (x, y, z) for the
+    points ``P`` (offsets from the box centre, base frame; ``idx``: those within reach of the
+    fingers at that slice) (module docstring). B and C close together, so when the material under
+    them is skewed (c_B ≠ c_C) the frame is turned about z by θ = atan2(−(c_B − c_C), y_B − y_C)
+    (y_B, y_C: the centres of their spans), which lines it up with that side; a pose whose fingers
+    would reach into the table is moved back along the approach and planned again there (once)."""
+    out: list[Grasp] = []
+    sub0, nsub0 = P[idx], normals[idx] if normals is not None else None
+    coords0 = (sub0 @ frame[0], sub0 @ frame[1], sub0 @ frame[2])
+    for depth in p.mesh_depths:
+        x, y, z = frame
+        coords, nsub = coords0, nsub0
+        foot = np.abs(coords[1] - s) <= p.pad_half_width
+        if foot.sum() < 3:
+            return out
+        h = coords[2]
+        h_top, h_bot = float(h[foot].min()), float(h[foot].max())
+        hg = h_top + min(depth, 0.5 * (h_bot - h_top))
+        sides = _sides(coords, s, hg, p)
+        if sides is not None and abs(sides[1] - sides[2]) > p.contact_tol:
+            (lo_b, hi_b), (lo_c, hi_c) = finger_spans()[1:]
+            theta = float(np.arctan2(-(sides[1] - sides[2]), 0.5 * (lo_b + hi_b) - 0.5 * (lo_c + hi_c)))
+            if abs(theta) > np.radians(30.0):
+                continue
             x = np.cos(theta) * x + np.sin(theta) * y
             y = np.cross(z, x)
-            frame, coords = (x, y, z), (P @ x, P @ y, P @ z)
+            near = np.flatnonzero(np.abs(P @ y - s) <= reach_b() + p.clearance)
+            sub, nsub = P[near], normals[near] if normals is not None else None
+            coords = (sub @ x, sub @ y, sub @ z)
             foot = np.abs(coords[1] - s) <= p.pad_half_width
             if foot.sum() < 3:
-                return None
-    g = _at(frame, coords, normals, com, s, hg, h_top, foot, box, p)
-    if g is None or z[2] > -1e-6:
-        return g
-    sink = _table_gap(g.T_base_tcp, g.open_gap, p)
-    if sink <= 0.0:
-        return g
-    return _at(frame, coords, normals, com, s, hg - sink / -z[2] - 1e-4, h_top, foot, box, p)
+                continue
+        g = _at((x, y, z), coords, nsub, com, s, hg, h_top, foot, box, p)
+        if g is not None and z[2] < -1e-6 and (sink := _table_gap(g.T_base_tcp, g.open_gap, p)) > 0.0:
+            g = _at((x, y, z), coords, nsub, com, s, hg - sink / -z[2] - 1e-4, h_top, foot, box, p)
+        if g is not None:
+            out.append(g)
+    return out
+
+
+def reach_b() -> float:
+    """How far (m) from the slice along y the fingers reach: the outer edge of B's and C's spans."""
+    return max(abs(v) for span in finger_spans() for v in span)
 
 
 def _at(frame: Triple, coords: Triple, normals: np.ndarray | None, com: np.ndarray, s: float, hg: float,
@@ -188,7 +200,8 @@ def _at(frame: Triple, coords: Triple, normals: np.ndarray | None, com: np.ndarr
     contact = min(_share(b[o] - (lo + hi) / 2 - s, h[o], 0.0, hg, 0.5 * (hi - lo), p)
                   for o, (lo, hi) in zip(on, pads, strict=True))
     pinch = 0.5 * (c_a + c_b) * x + s * y + hg * z  # offset from the box centre
-    lever = abs(float(x @ np.cross(com - pinch, np.array([0.0, 0.0, 1.0]))))
+    d = com - pinch
+    lever = abs(float(x[0] * d[1] - x[1] * d[0]))  # x · (d × ẑ)
     if lever > p.max_lever:
         return None
     T = np.eye(4)
@@ -225,6 +238,18 @@ def _prescore(g: Grasp, p: GraspParams) -> float:
     return g.lever / p.max_lever + 0.5 * g.tilt / p.max_tilt + 0.5 * (1.0 - g.contact) - 0.2 * g.depth / p.depth
 
 
+def _spread(found: list[Grasp], y: np.ndarray, c: np.ndarray, p: GraspParams) -> list[Grasp]:
+    """Up to ``per_frame`` of ``found``, best pre-score first, at slices at least ``spread`` m
+    apart (neighbours that block one slice often leave another free), then the next best."""
+    ranked = sorted(found, key=lambda g: _prescore(g, p))
+    kept: list[Grasp] = []
+    for g in ranked:
+        s = float((g.T_base_tcp[:3, 3] - c) @ y)
+        if len(kept) < p.per_frame and all(abs(s - float((k.T_base_tcp[:3, 3] - c) @ y)) >= p.spread for k in kept):
+            kept.append(g)
+    return kept
+
+
 def mesh_candidates(box: Box, params: GraspParams) -> list[Grasp]:
     """Pinch candidates on the points of ``box`` (module docstring), unranked."""
     assert box.points is not None
@@ -234,14 +259,28 @@ def mesh_candidates(box: Box, params: GraspParams) -> list[Grasp]:
     N = np.asarray(box.normals, float) @ R.T if box.normals is not None else None
     com = R @ np.asarray(box.com, float) if box.com is not None else P.mean(axis=0)
     out: list[Grasp] = []
+    w = reach_b() + p.clearance
     for ax in closing_axes(R, N, p):
         for x in (ax, -ax):
-            for z in approaches(x, R, p):
+            own, tilted = approaches(x, R, p)
+            best_s: list[float] = []
+            for k, z in enumerate([*own, *tilted]):
                 y = np.cross(z, x)
                 b = P @ y
+                order = np.argsort(b, kind="stable")
+                b_sorted = b[order]
                 lo = max(float(b.min()) + 0.5 * p.pad_half_width, float(com @ y) - p.max_lever)
                 hi = min(float(b.max()) - 0.5 * p.pad_half_width, float(com @ y) + p.max_lever)
-                found = [g for s in np.arange(lo, hi + 1e-9, p.mesh_slice_step) for d in p.mesh_depths
-                         if (g := _slice((x, y, z), P, N, com, float(s), d, box, p)) is not None]
-                out += sorted(found, key=lambda g: _prescore(g, p))[: p.per_frame]
+                # the tilted approaches are tried at the best slices of the first one and at every other slice
+                step = p.mesh_slice_step * (2 if k >= len(own) else 1)
+                slices = sorted({*best_s, *np.round(np.arange(lo, hi + 1e-9, step), 6)}) if k >= len(own) else (
+                    np.arange(lo, hi + 1e-9, step))
+                found = []
+                for s in slices:
+                    i0, i1 = np.searchsorted(b_sorted, [s - w, s + w])
+                    found += _slice((x, y, z), P, N, order[i0:i1], com, float(s), box, p)
+                kept = _spread(found, y, np.asarray(box.pos, float), p)
+                if k == 0:
+                    best_s = sorted({round(float((g.T_base_tcp[:3, 3] - box.pos) @ y), 6) for g in kept})
+                out += kept
     return sorted(out, key=lambda g: _prescore(g, p))[: p.max_candidates]

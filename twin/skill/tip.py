@@ -21,7 +21,8 @@ starting ``standoff`` before that point (the distal phalanges make the contact,
 contact's lever about e through p), clamped to [``min_length``, ``max_length``]. Every finger
 part (`twin.robot.pinch_model.finger_parts`) must descend free of every box and sweep only B.
 
-Candidates are B = the object itself and unloaded leaning neighbours within ``reach``; the value
+Candidates are B = the object itself and unloaded leaning neighbours within ``reach``, cuboids
+only (a mesh object's box says little about how it would turn); the value
 of a tip is the object's best grasp after it (`twin.skill.grasp_rank.rank_grasps` on the
 predicted boxes) plus 0.1·φ, and the cheapest wins. A tip of the object itself that leaves it
 flat (tilt below ``min_tilt``) but not yet graspable is kept, ranked after every tip that leads
@@ -218,7 +219,7 @@ def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
     rests = resting(everyone)  # [i, j]: j rests on i
     index = {b.name: i for i, b in enumerate(everyone)}
     pool = [b for b in everyone if (b is box or np.linalg.norm(np.asarray(b.pos)[:2] - c0[:2]) < p.reach)
-            and tilt(b) >= p.min_tilt and not rests[index[b.name]].any()]
+            and b.points is None and tilt(b) >= p.min_tilt and not rests[index[b.name]].any()]
     obbs = {b.name: box_obb(b) for b in everyone}
     best: tuple[float, Tip] | None = None
     for b in pool:
