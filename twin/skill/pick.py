@@ -14,7 +14,9 @@ carry to the bin. Written against the action interface (`Arm`, `Gripper`) only.
    shallow pinch), else the arm backs out to the pre-grasp: ``descent_blocked``;
 3. close with ``close_force``; the gripper's own object detection must report contact (else
    ``grasp_missed``);
-4. lift ``lift`` straight up — more if the object's bottom would not yet clear the pile —
+4. lift: the first ``slip.probe`` m slowly, watched for a slip (`twin.skill.slip`: fingers that close on,
+   an object that moves against them — then it is set down where it was: ``slipped``), then
+   ``lift`` straight up — more if the object's bottom would not yet clear the pile —
    (halved down to 5 cm when out of reach); the object must still be
    held (gripper status and, when given, ``track`` — the object's position, ground truth in the
    twin — must rise with the TCP), else ``dropped``.
@@ -34,10 +36,12 @@ import numpy as np
 from twin.geometry.transforms import T_to_pose
 from twin.robot.interface import Arm, Gripper, MotionFailure, MotionResult
 from twin.skill.grasp import Grasp
+from twin.skill.slip import probe_lift, set_down
 
 MIN_LIFT = 0.05  # m; the shortest lift tried when the full one is out of reach
 CARRY_MAX_Z = 0.35  # m (base frame); the bin is not reachable higher up (0.65 m above the table)
 PICKED, BLOCKED, SKIPPED, FAILED = "picked", "descent_blocked", "unreachable", "failed"
+SLIPPED = "slipped"  # the grasp slipped in the first centimetres and was set down (twin.skill.slip)
 
 
 @dataclass(frozen=True)
@@ -126,6 +130,12 @@ def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], n
     z0 = track()[2] if track is not None else None
     phase("lift")
     now_T = np.asarray(arm.actual_tcp_pose(), float)
+    if getattr(p, "slip", None) is not None:  # the first centimetres, watched (twin.skill.slip)
+        check = probe_lift(arm, gripper, p.slip, p.accel, track)
+        if check.slipped:
+            phase("set down")
+            set_down(arm, gripper, now_T, T_to_pose(pre), p.approach_speed, p.accel, p.open_position, p.close_force)
+            return Attempt(SLIPPED, "slipped", check.message)
     clear = pile_top + p.clearance_z - bottom  # the object's bottom above the pile
     lift, res = max(p.lift, clear), MotionResult.failed(MotionFailure.UNREACHABLE, "no lift tried")
     while True:

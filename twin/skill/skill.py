@@ -15,7 +15,9 @@
    then executes in that order (`twin.skill.predict`).
 4. **Try** the candidates in order (`twin.skill.pick.try_pick`), at most ``max_attempts`` that reach
    the object: a descent stopped by contact backs out and moves on to the next candidate, an
-   unreachable pre-grasp is skipped; anything else ends the removal with its reason.
+   unreachable pre-grasp is skipped, a grasp that slips in the first centimetres of the lift is
+   set down where it was (`twin.skill.slip`) and the object re-planned (observed again, the
+   candidates like the slipped one left out); anything else ends the removal with its reason.
 5. **Carry** the held object to the bin and release it (`twin.skill.pick.carry_to_bin`).
 
 The same function runs on `SimArm`/`SimGripper` and on `URArm`/`Robotiq3F`; everything it
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import count
 from typing import Any
 
 import numpy as np
@@ -37,9 +40,10 @@ from twin.robot.interface import DEFAULT_CONTACT_FORCE, Arm, Gripper, GripperMod
 from twin.robot.sim_gripper import pinch_gap_to_position
 from twin.skill.grasp import Grasp, GraspParams, top_z
 from twin.skill.grasp_rank import RankWeights, rank_grasps
-from twin.skill.pick import BLOCKED, PICKED, SKIPPED, carry_to_bin, try_pick
+from twin.skill.pick import BLOCKED, PICKED, SKIPPED, SLIPPED, carry_to_bin, try_pick
 from twin.skill.push import PushParams
 from twin.skill.rearrange import make_room
+from twin.skill.slip import SlipParams
 from twin.skill.tip import TipParams
 
 MAX_SKIPPED = 8  # unreachable candidates passed over before the removal gives up
@@ -66,6 +70,7 @@ class SkillParams:
     weights: RankWeights = field(default_factory=RankWeights)
     push: PushParams | None = field(default_factory=PushParams)  # None: never push
     tip: TipParams | None = field(default_factory=TipParams)  # None: never tip a leaning box
+    slip: SlipParams | None = field(default_factory=SlipParams)  # None: lift without watching for a slip
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.contact_force) and self.contact_force > 0):
@@ -136,9 +141,11 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
                    default=p.grasp.table_z)
     bottom = float(box.pos[2]) - (top_z(box) - float(box.pos[2]))  # the object's lowest point
     skipped = reached = 0
-    for rank, g in enumerate(feasible):
-        if reached >= p.max_attempts or skipped >= MAX_SKIPPED:
+    queue, slipped = list(feasible), []
+    for rank in count():  # bounded: every pass pops the queue, which refills only after a slip (max_attempts)
+        if not queue or reached >= p.max_attempts or skipped >= MAX_SKIPPED:
             break
+        g = queue.pop(0)
         result.grasp = g
         attempt = try_pick(arm, gripper, g, p, track, phase, pile_top, bottom)
         status, reason, message = attempt.status, attempt.reason, attempt.message
@@ -150,6 +157,12 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
             continue
         reached += 1
         if status == BLOCKED:
+            continue
+        if status == SLIPPED:  # set down where it was: look again and re-plan without that grasp
+            slipped.append(g)
+            box, others = reobserve() if reobserve is not None else (box, others)
+            queue = [c for c in rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
+                     if c.feasible and not any(_alike(c, o) for o in slipped)]
             continue
         if status != PICKED:
             return _failed(result, reason, message)
@@ -163,6 +176,12 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         return result
     last = result.attempts[-1] if result.attempts else {"reason": "unreachable"}
     return _failed(result, str(last["reason"]), f"{len(result.attempts)} candidates tried, none held")
+
+
+def _alike(a: Grasp, b: Grasp, near: float = 0.02, angle: float = np.radians(20.0)) -> bool:
+    """Two candidates that pinch the same place the same way (within ``near`` m and ``angle``)."""
+    return bool(np.linalg.norm(a.T_base_tcp[:3, 3] - b.T_base_tcp[:3, 3]) < near
+                and abs(float(a.T_base_tcp[:3, 0] @ b.T_base_tcp[:3, 0])) > np.cos(angle))
 
 
 def _ready(gripper: Gripper) -> None:
