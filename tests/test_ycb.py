@@ -16,6 +16,7 @@ from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.robot.sim_gripper import PINCH_GAP_OPEN_M
 from twin.sim import physics, ycb
+from twin.sim.mesh_surface import shape_of
 from twin.sim.scenarios import SCENARIOS, layout, make_scenario
 from twin.sim.scene import Scene
 from twin.skill.grasp import GraspParams
@@ -188,8 +189,9 @@ def test_ycb_scene_settles_and_steps_clean():
 def _tee_box(tmp_path: Path, yaw: float = 0.3) -> Box:
     m = ycb.load(write_t_object(tmp_path / "lib" / "YcbTee").parent, "tee")
     q = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
-    pts = ycb.surface_points(m.hulls)
-    return Box("tee", np.array([0.5, 0.0, physics.TABLE_TOP_Z + 0.01]), np.array(m.size), np.array(q), pts)
+    pts, normals, com = shape_of(m.hulls)
+    return Box("tee", np.array([0.5, 0.0, physics.TABLE_TOP_Z + 0.01]), np.array(m.size), np.array(q), pts,
+               normals, com)
 
 
 def test_shape_grasp_takes_the_handle_and_avoids_neighbours(tmp_path):

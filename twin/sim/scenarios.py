@@ -13,9 +13,12 @@ the time limit. The cuboid generators live in `twin.sim.cuboids`.
   settings (`twin.sim.hw_scenarios`): target on the surface at the pile's edge, under several
   layers, confined at the perimeter of a less dense single layer;
 * ``covered`` — the target, one box on it, free boxes around (the smallest known answer);
-* ``ycb`` — layered drop of N YCB objects (default 30; `twin.sim.ycb.ycb_pile`). It needs data (the
-  YCB models) and takes keyword options (``ycb_dir``, ``objects``, ``density``), so it is listed
-  in `DATA_SCENARIOS`, not in `SCENARIOS` (the self-contained cuboid scenarios).
+* ``ycb`` — layered drop of N YCB objects (default 30; `twin.sim.ycb_piles.ycb_pile`); ``mixed`` —
+  YCB objects among cuboids (a third of 30); ``ycb_surface``, ``ycb_occluded``, ``ycb_perimeter``
+  — the three hardware settings with YCB objects (`twin.sim.ycb_piles`), whose generators place a
+  target of the asked kind themselves. They need data (the YCB models) and take keyword options
+  (``ycb_dir``, ``objects``, ``density``), so they are listed in `DATA_SCENARIOS`, not in
+  `SCENARIOS` (the self-contained cuboid scenarios).
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ from twin.sim.compose import ObjectSpec
 from twin.sim.cuboids import SIDE_RANGE, TARGET_RGBA, clutter, covered, pyramid, stack, wall
 from twin.sim.hw_scenarios import hw_occluded, hw_perimeter, hw_surface
 from twin.sim.scene import Scene
-from twin.sim.ycb import MeshScene, ycb_pile
+from twin.sim.ycb import MeshScene
+from twin.sim.ycb_piles import mixed_pile, ycb_occluded, ycb_perimeter, ycb_pile, ycb_surface
 
 __all__ = ["ALL_SCENARIOS", "DATA_SCENARIOS", "PAPER_SCENARIOS", "SCENARIOS", "SIDE_RANGE", "TARGET_RGBA",
            "Layout", "Scenario", "ScenarioInfo", "layout", "make_scenario"]
@@ -49,6 +53,7 @@ class ScenarioInfo:
     allowed_n: tuple[int, int]  # inclusive range of object counts
     options: tuple[str, ...] = ()  # keyword options the generator accepts
     scene_type: type[Scene] = Scene  # what `make_scenario` builds
+    places_target: bool = False  # the generator places the target itself: it is given the target kind
 
 
 def _hardware_scenarios() -> dict[str, ScenarioInfo]:
@@ -69,7 +74,12 @@ PAPER_SCENARIOS = ("clutter", "pyramid", "stack", "wall")  # the paper's simulat
 
 
 def _data_scenarios() -> dict[str, ScenarioInfo]:
-    return {"ycb": ScenarioInfo(ycb_pile, 30, (1, 40), ("ycb_dir", "objects", "density"), MeshScene)}
+    opts = ("ycb_dir", "objects", "density")
+    return {"ycb": ScenarioInfo(ycb_pile, 30, (1, 40), opts, MeshScene),
+            "mixed": ScenarioInfo(mixed_pile, 30, (3, 40), opts, MeshScene),
+            "ycb_surface": ScenarioInfo(ycb_surface, 12, (4, 20), opts, MeshScene, places_target=True),
+            "ycb_occluded": ScenarioInfo(ycb_occluded, 15, (6, 20), opts, MeshScene, places_target=True),
+            "ycb_perimeter": ScenarioInfo(ycb_perimeter, 10, (6, 16), opts, MeshScene, places_target=True)}
 
 
 DATA_SCENARIOS: dict[str, ScenarioInfo] = _data_scenarios()
@@ -93,7 +103,11 @@ def layout(name: str, seed: int, n: int | None = None, target: str | None = None
     if not lo <= n <= hi:
         raise UsageError(f"scenario {name!r} supports {lo}..{hi} objects, got {n}")
     rng = np.random.default_rng(seed)
-    specs, candidates = info.generator(rng, n, **options)
+    if info.places_target and target is not None:  # a kind or a name of that kind: placed as the target
+        specs, candidates = info.generator(rng, n, **options, target_kind=_kind_of(target, options.get("objects")))
+        target = specs[int(candidates[0])].name
+    else:
+        specs, candidates = info.generator(rng, n, **options)
     names = [s.name for s in specs]
     if target is None:
         target = names[int(candidates[int(rng.integers(len(candidates)))])]
@@ -106,6 +120,17 @@ def layout(name: str, seed: int, n: int | None = None, target: str | None = None
         target = names[pool[int(rng.integers(len(pool)))]]
     specs = [s if s.name != target else replace(s, rgba=TARGET_RGBA) for s in specs]
     return Layout(specs, target)
+
+
+def _kind_of(target: str, objects: Any) -> str:
+    """A target given by kind (``hammer``) or by an object name of that kind (``hammer_11``)."""
+    from twin.sim.ycb import object_list
+
+    kinds = object_list(objects)
+    if target in kinds:
+        return target
+    base = target.rsplit("_", 1)[0]
+    return base if base in kinds else target
 
 
 @dataclass

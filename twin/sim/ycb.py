@@ -32,11 +32,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
-from scipy.spatial.transform import Rotation
 
 from twin.errors import UsageError
 from twin.geometry.box import Box
-from twin.sim import physics
 from twin.sim.compose import MeshPart, ObjectSpec
 from twin.sim.mesh_surface import shape_of
 from twin.sim.scene import Scene
@@ -336,23 +334,7 @@ def _faces(path: Path) -> np.ndarray:
     return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
 
 
-def surface_points(hulls: tuple[MeshPart, ...], spacing: float = 0.004) -> np.ndarray:
-    """Points on the surfaces of the convex hulls (object frame, m), at most ``spacing`` apart
-    along each triangle's edges (barycentric grid; deterministic)."""
-    out = []
-    for part in hulls:
-        v = part.vertices
-        hull = ConvexHull(v)
-        for tri in v[hull.simplices]:
-            k = max(1, int(np.ceil(np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=0), axis=1)) / spacing)))
-            i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
-            m = (i + j) <= k
-            a, b = i[m] / k, j[m] / k
-            out.append(tri[0] + a[:, None] * (tri[1] - tri[0]) + b[:, None] * (tri[2] - tri[0]))
-    return np.unique(np.round(np.vstack(out), 5), axis=0)
-
-
-# ---- the ycb scenario ----------------------------------------------------------------------
+# ---- mesh scenes and object lists ---------------------------------------------------------
 PRESETS = {"paper": ("mustard_bottle", "foam_brick", "hammer")}  # bottle, soap-like bar, hammer
 RGBA = {"hammer": (0.55, 0.42, 0.30, 1.0), "mustard_bottle": (0.95, 0.80, 0.15, 1.0),
         "foam_brick": (0.80, 0.25, 0.20, 1.0), "gelatin_box": (0.85, 0.30, 0.45, 1.0)}
@@ -389,68 +371,3 @@ def object_list(objects: str | tuple[str, ...] | list[str] | None) -> tuple[str,
         raise UsageError(f"--objects-list needs comma-separated YCB names or a preset ({', '.join(PRESETS)}), "
                          f"got {objects!r}")
     return names
-
-
-def _drop_quat(rng: np.random.Generator, size: Vec3) -> Quat:
-    """A resting-like orientation: box axis k points up (±) with probability ∝ the area of the
-    face it is normal to, then a random yaw and up to 17° tilt. Quaternion (w, x, y, z)."""
-    area = np.array([size[1] * size[2], size[0] * size[2], size[0] * size[1]])
-    k = int(rng.choice(3, p=area / area.sum()))
-    up = np.zeros(3)
-    up[k] = 1.0 if rng.uniform() < 0.5 else -1.0
-    align, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [up])
-    tilt = Rotation.from_euler("xy", rng.uniform(-0.3, 0.3, size=2))
-    rot = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)) * tilt * align
-    x, y, z, w = rot.as_quat()
-    return (float(w), float(x), float(y), float(z))
-
-
-def ycb_pile(rng: np.random.Generator, n: int, ycb_dir: str | None = None, objects: str | None = None,
-             density: float | None = None) -> tuple[list[ObjectSpec], list[int]]:
-    """Layered drop of ``n`` objects drawn (uniformly, seeded) from ``objects``: layers of up to
-    8, each at rejection-sampled centres in a disc of radius 0.15 m around the pile centre with
-    non-overlapping world AABBs (5 mm apart), spawned 1 cm above the settled pile's top and
-    settled (physics, objects alone) before the next layer — as the cuboid ``clutter``."""
-    root = resolve_dir(ycb_dir)
-    models = [load(root, name, density) for name in object_list(objects)]
-    kinds = rng.integers(len(models), size=n)
-    cx, cy = physics.PILE_CENTER
-    specs: list[ObjectSpec] = []
-    top = physics.TABLE_TOP_Z
-    while len(specs) < n:
-        layer: list[ObjectSpec] = []
-        rects: list[tuple[np.ndarray, np.ndarray]] = []
-        while len(layer) < 8 and len(specs) + len(layer) < n:
-            i = len(specs) + len(layer)
-            model = models[int(kinds[i])]
-            quat = _drop_quat(rng, model.size)
-            half = np.abs(Rotation.from_quat(quat, scalar_first=True).as_matrix()) @ (0.5 * np.array(model.size))
-            for _ in range(200):
-                r, a = 0.15 * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
-                p = np.array([cx + r * np.cos(a), cy + r * np.sin(a)])
-                lo, hi = p - half[:2] - 0.005, p + half[:2] + 0.005
-                if all(np.any(lo > h) or np.any(hi < lo_) for lo_, h in rects):
-                    break
-            else:
-                break  # the layer is full
-            rects.append((lo, hi))
-            pos = (float(p[0]), float(p[1]), float(top + 0.01 + half[2]))
-            layer.append(model.spec(f"{model.name}_{i:02d}", pos, quat, RGBA.get(model.name, (0.8, 0.8, 0.8, 1.0))))
-        scene = MeshScene.build(specs + layer, with_robot=False)
-        scene.settle(max_time=3.0)
-        specs = [replace(s, pos=_vec3(scene.pos(s.name)), quat=_quat(scene.quat(s.name))) for s in specs + layer]
-        top = max(_top(b) for b in scene.true_boxes())
-    return specs, list(range(n))
-
-
-def _vec3(v: np.ndarray) -> Vec3:
-    return (float(v[0]), float(v[1]), float(v[2]))
-
-
-def _quat(q: np.ndarray) -> Quat:
-    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
-
-
-def _top(box: Box) -> float:
-    R = Rotation.from_quat(box.quat, scalar_first=True).as_matrix()
-    return float(box.pos[2] + np.sum(0.5 * np.asarray(box.size) * np.abs(R[2, :])))
