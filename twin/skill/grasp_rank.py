@@ -41,10 +41,11 @@ import numpy as np
 from twin.geometry.box import Box
 from twin.geometry.obb import OBB, box_obb, column, penetration, retreat, stack
 from twin.geometry.point_obstacles import PointObstacles
-from twin.robot.pinch_model import PinchVolumes, volumes_for_gap
+from twin.robot.pinch_model import PinchVolumes, finger_parts, volumes_for_gap
+from twin.robot.sim_gripper import pinch_gap_to_position
 from twin.skill.grasp import Grasp, GraspParams, cuboid_candidates
 from twin.skill.mesh_grasp import mesh_candidates, replan
-from twin.skill.mesh_support import resting_on, surface
+from twin.skill.mesh_support import as_cuboid, resting_on, surface
 
 NEAR = 0.22  # m, neighbours farther than this from the object are not considered
 CLEAR_CAP = 0.01  # m
@@ -99,8 +100,10 @@ def _between(vol: PinchVolumes, depth: float, clearance: float) -> OBB | None:
 def _neighbour_points(box: Box, meshy: list[Box], cloud: np.ndarray | None, radius: float = 0.2
                       ) -> tuple[PointObstacles, PointObstacles]:
     """Point obstacles within ``radius`` (horizontally) of ``box``: the cloud (perception), which
-    only makes landing fingers retreat, and the surfaces of mesh neighbours, which every finger,
-    palm and sweep test meets (their boxes are loose bounds, so they are not tested as boxes)."""
+    only makes landing fingers (one box each) retreat, and the surfaces of mesh neighbours, which
+    every finger part, palm and sweep test meets (their boxes are loose bounds, so they are not
+    tested as boxes; and a finger's one box is a loose bound of a slanted finger, so its parts are
+    used, `twin.robot.pinch_model.finger_parts`)."""
     c0 = np.asarray(box.pos, float)
 
     def near(pts: np.ndarray) -> np.ndarray:
@@ -108,15 +111,16 @@ def _neighbour_points(box: Box, meshy: list[Box], cloud: np.ndarray | None, radi
 
     cloud_pts = near(np.asarray(cloud, float).reshape(-1, 3)) if cloud is not None else np.zeros((0, 3))
     mesh_pts = near(np.vstack([surface(o) for o in meshy])) if meshy else np.zeros((0, 3))
-    return PointObstacles(np.vstack([cloud_pts, mesh_pts])), PointObstacles(mesh_pts)
+    return PointObstacles(cloud_pts), PointObstacles(mesh_pts)
 
 
 def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, ref_yaw: float = 0.0,
                 cloud: np.ndarray | None = None, weights: RankWeights | None = None) -> list[Grasp]:
     """All candidates of ``box``, judged against ``others``: feasible ones first, cheapest first."""
     p, w = params or GraspParams(), weights or RankWeights()
+    box = as_cuboid(box)  # a mesh object that is a box (a foam brick) is planned as the cuboid it is
     c0 = np.asarray(box.pos, float)
-    near = [o for o in others if float(np.linalg.norm(np.asarray(o.pos) - c0)) < NEAR]
+    near = [as_cuboid(o) for o in others if float(np.linalg.norm(np.asarray(o.pos) - c0)) < NEAR]
     solid = [o for o in near if o.points is None]  # cuboids: tested as boxes
     meshy = [o for o in near if o.points is not None]  # meshes: tested as surface points
     if box.points is not None:  # mesh candidates cost more than the test whether anything rests on it
@@ -154,6 +158,11 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     back = np.maximum(back, table)
     if len(landing_pts):
         back = np.maximum(back, landing_pts.retreat(fingers).reshape(K, 3).max(axis=1))
+    parts = [finger_parts(pinch_gap_to_position(min(g.open_gap, 0.1247))) for g in cands] if len(mesh_pts) else []
+    if len(mesh_pts):
+        n_parts = len(parts[0])
+        at_depth = [_world(f, g.T_base_tcp, p.clearance) for g, ps in zip(cands, parts, strict=True) for f in ps]
+        back = np.maximum(back, mesh_pts.retreat(at_depth).reshape(K, n_parts).max(axis=1))
 
     # pass 2: at the retreated pose (batched over the candidates)
     for k, (g, v) in enumerate(zip(cands, vols, strict=True)):
@@ -187,13 +196,16 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
                  for k in live for f in cands[k].fingers]
         pen2 = penetration(stack(swept), nb).reshape(len(live), 3, -1)
         shove = (pen2 > 0) & leaning[None, None, :] & (load[None, None, :] == 0) & (pen2 <= p.max_push)
-        swept_hit = np.zeros((len(live), 3), bool)
-        swept_gap = np.full((len(live), 3), CLEAR_CAP)
+        swept_hit = np.zeros((len(live), 1), bool)
+        swept_gap = np.full((len(live), 1), CLEAR_CAP)
         if len(mesh_pts):
             covered |= mesh_pts.hits(between)
             palm |= mesh_pts.hits(palms)
-            swept_hit = mesh_pts.hits(swept).reshape(len(live), 3)
-            swept_gap = mesh_pts.gap(swept, CLEAR_CAP).reshape(len(live), 3)
+            swept_parts = [OBB(q.centre - 0.5 * p.descent * cands[k].approach, q.R,
+                               q.half + np.array([0, 0, 0.5 * p.descent]))
+                           for k in live for q in (_world(f, cands[k].T_base_tcp, p.clearance) for f in parts[k])]
+            swept_hit = mesh_pts.hits(swept_parts).reshape(len(live), -1)
+            swept_gap = mesh_pts.gap(swept_parts, CLEAR_CAP).reshape(len(live), -1)
         for i, k in enumerate(live):
             g = cands[k]
             if covered[i]:

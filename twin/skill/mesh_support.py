@@ -1,4 +1,8 @@
-"""What rests on an object, from surface points: for piles with mesh objects (pure numpy).
+"""What rests on an object, from surface points, and which mesh objects are boxes (pure numpy).
+
+`box_like`: a mesh object whose surface samples all lie on its box's faces (within ``tol``; a
+share ``share`` of them at least) is planned, pushed and tipped as a cuboid (a foam brick, a
+gelatin box): its box is its shape.
 
 A mesh object's box is a loose bound of its shape (a hammer's box is mostly air), so the box test
 of `twin.skill.grasp_rank.resting` would call a cuboid beside a hammer's handle "covered". Here
@@ -12,10 +16,27 @@ rests on it when at least ``min_points`` of its points lie over that footprint w
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from twin.geometry.box import Box
 from twin.geometry.transforms import quat_to_matrix
+
+
+def box_like(box: Box, tol: float = 0.004, share: float = 0.97) -> bool:
+    """True for a cuboid, or a mesh object whose surface points lie on its box's faces (module
+    docstring)."""
+    if box.points is None:
+        return True
+    half = 0.5 * np.asarray(box.size, float)
+    gap = np.min(half - np.abs(np.asarray(box.points, float)), axis=1)  # distance to the nearest face
+    return bool(np.mean(gap <= tol) >= share)
+
+
+def as_cuboid(box: Box) -> Box:
+    """``box`` without its shape when it is `box_like` (planned as a cuboid), else unchanged."""
+    return replace(box, points=None, normals=None, com=None) if box.points is not None and box_like(box) else box
 
 
 def surface(box: Box, spacing: float = 0.01) -> np.ndarray:

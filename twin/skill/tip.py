@@ -22,7 +22,8 @@ contact's lever about e through p), clamped to [``min_length``, ``max_length``].
 part (`twin.robot.pinch_model.finger_parts`) must descend free of every box and sweep only B.
 
 Candidates are B = the object itself and unloaded leaning neighbours within ``reach``, cuboids
-only (a mesh object's box says little about how it would turn); the value
+and box-like meshes only (`twin.skill.mesh_support.box_like`: another mesh object's box says
+little about how it would turn); the value
 of a tip is the object's best grasp after it (`twin.skill.grasp_rank.rank_grasps` on the
 predicted boxes) plus 0.1·φ, and the cheapest wins. A tip of the object itself that leaves it
 flat (tilt below ``min_tilt``) but not yet graspable is kept, ranked after every tip that leads
@@ -47,6 +48,7 @@ from twin.robot.interface import Arm, Gripper, MotionResult
 from twin.robot.pinch_model import finger_parts, tip_lead, volumes_at
 from twin.skill.grasp import GraspParams
 from twin.skill.grasp_rank import rank_grasps, resting
+from twin.skill.mesh_support import box_like
 from twin.skill.push import Push, PushParams, _pose, _tilt, execute_push
 
 Z = np.array([0.0, 0.0, 1.0])
@@ -219,7 +221,7 @@ def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
     rests = resting(everyone)  # [i, j]: j rests on i
     index = {b.name: i for i, b in enumerate(everyone)}
     pool = [b for b in everyone if (b is box or np.linalg.norm(np.asarray(b.pos)[:2] - c0[:2]) < p.reach)
-            and b.points is None and tilt(b) >= p.min_tilt and not rests[index[b.name]].any()]
+            and box_like(b) and tilt(b) >= p.min_tilt and not rests[index[b.name]].any()]
     obbs = {b.name: box_obb(b) for b in everyone}
     best: tuple[float, Tip] | None = None
     for b in pool:
