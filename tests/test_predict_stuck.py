@@ -86,7 +86,10 @@ def test_an_episode_with_nothing_graspable_ends_stuck_at_once(grid_scenario):
     env = RemovalEnv(mode="physical", scenarios=(grid_scenario,))
     res = run_episode(env, _first_pick, "first", grid_scenario, 0, max_steps=40)
     assert res.end == "stuck" and not res.success
-    assert res.attempts == 0 and "grasped or pushed" in res.stuck_reason
+    assert res.attempts == 0 and "grasped, pushed or tipped" in res.stuck_reason
+    # the record names every remaining object and why it could not be taken
+    assert sorted(res.stuck_objects) == sorted(env.scenario.scene.present)
+    assert all("no pinch (" in why and "no push or tip" in why for why in res.stuck_objects.values())
 
 
 def test_a_failed_object_is_not_retried_while_nothing_around_it_changed(grid_scenario):

@@ -33,23 +33,25 @@ class PointObstacles:
     def __len__(self) -> int:
         return len(self.points)
 
-    def _near(self, boxes: list[OBB], grow: float = 0.0) -> list[list[int]]:
+    def near(self, boxes: list[OBB], grow: float = 0.0) -> list[list[int]]:
+        """Per box: the indices of the points within its circumscribed sphere (grown by ``grow``)."""
         if self.tree is None or not boxes:
             return [[] for _ in boxes]
         centres = np.array([b.centre for b in boxes])
         radii = np.array([float(np.linalg.norm(b.half)) + grow for b in boxes])
         return list(self.tree.query_ball_point(centres, radii))
 
-    def _local(self, b: OBB, idx: list[int]) -> np.ndarray:
+    def local(self, b: OBB, idx: list[int]) -> np.ndarray:
+        """The points ``idx`` in the frame of box ``b``."""
         return (self.points[idx] - b.centre) @ b.R
 
     def retreat(self, boxes: list[OBB]) -> np.ndarray:
         """Per box: the move (m) back along its −z that clears the ``keep``-th deepest point."""
         out = np.zeros(len(boxes))
-        for i, (b, idx) in enumerate(zip(boxes, self._near(boxes), strict=True)):
+        for i, (b, idx) in enumerate(zip(boxes, self.near(boxes), strict=True)):
             if len(idx) < self.keep:
                 continue
-            local = self._local(b, idx)
+            local = self.local(b, idx)
             inside = np.all(np.abs(local) <= b.half, axis=1)
             if inside.sum() >= self.keep:
                 out[i] = np.sort(b.half[2] - local[inside, 2])[-self.keep]
@@ -58,18 +60,18 @@ class PointObstacles:
     def hits(self, boxes: list[OBB]) -> np.ndarray:
         """Per box: at least ``keep`` points inside it (bool)."""
         out = np.zeros(len(boxes), bool)
-        for i, (b, idx) in enumerate(zip(boxes, self._near(boxes), strict=True)):
+        for i, (b, idx) in enumerate(zip(boxes, self.near(boxes), strict=True)):
             if len(idx) >= self.keep:
-                inner = np.all(np.abs(self._local(b, idx)) < b.half - self.depth, axis=1)
+                inner = np.all(np.abs(self.local(b, idx)) < b.half - self.depth, axis=1)
                 out[i] = int(inner.sum()) >= self.keep
         return out
 
     def gap(self, boxes: list[OBB], cap: float) -> np.ndarray:
         """Per box: distance (m) to the nearest point outside it, at most ``cap``."""
         out = np.full(len(boxes), cap)
-        for i, (b, idx) in enumerate(zip(boxes, self._near(boxes, cap), strict=True)):
+        for i, (b, idx) in enumerate(zip(boxes, self.near(boxes, cap), strict=True)):
             if idx:
-                d = np.linalg.norm(np.maximum(np.abs(self._local(b, idx)) - b.half, 0.0), axis=1)
+                d = np.linalg.norm(np.maximum(np.abs(self.local(b, idx)) - b.half, 0.0), axis=1)
                 outside = d[d > 0]
                 if outside.size:
                     out[i] = min(cap, float(outside.min()))

@@ -13,8 +13,10 @@
   object is recognised by its centre (within ``same``).
 
 `offer` combines them: graspable and not failed; else (physical mode) pushable and not failed;
-else stuck, with the reason. In delete mode (no grasp at all) a step with nothing graspable
-offers every object not failed, as the paper's deletion can take anything.
+else movable by an exploring push (`Feasibility.explorable`: the object itself pushed where it has
+most room, no grasp predicted after it) and not failed; else stuck, with the reason. In delete
+mode (no grasp at all) a step with nothing graspable offers every object not failed, as the
+paper's deletion can take anything.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ class Feasibility:
     _grasp: dict[tuple, bool] = field(default_factory=dict)
     _push: dict[tuple, bool] = field(default_factory=dict)
     _ranked: dict[tuple, list] = field(default_factory=dict)
+    _explore: dict[tuple, bool] = field(default_factory=dict)
 
     def graspable(self, obs: Observation) -> np.ndarray:
         return self._judge(obs, self._grasp, self._can_grasp)
@@ -97,6 +100,16 @@ class Feasibility:
                     or (tp is not None and plan_tip(me, near, tp, self.params) is not None))
 
         return self._judge(obs, self._push, movable)
+
+    def explorable(self, obs: Observation) -> np.ndarray:
+        """Slots whose object an exploring push can move (`twin.skill.push.plan_push`, ``explore``):
+        the last resort before an episode is stuck."""
+        from twin.skill.push import PushParams, plan_push
+
+        if not isinstance(self.push, PushParams):
+            return np.zeros(len(obs.valid), bool)
+        pp = self.push
+        return self._judge(obs, self._explore, lambda me, near: plan_push(me, near, pp, self.params, True) is not None)
 
     def _judge(self, obs: Observation, cache: dict[tuple, bool], verdict: object) -> np.ndarray:
         out = np.zeros(len(obs.valid), bool)
@@ -178,7 +191,7 @@ def why_stuck(obs: Observation, feas: Feasibility, memory: FailureMemory) -> dic
             out[name] = "failed before, nothing around it changed"
             continue
         _, why = plan_grasp(me, neighbours(obs.boxes, int(i)), feas.params)
-        out[name] = f"no pinch ({why or 'feasible, refused by the policy'}); no push or tip opens one"
+        out[name] = f"no pinch ({why or 'feasible, refused by the policy'}); no push or tip can move it"
     return out
 
 
@@ -198,4 +211,7 @@ def offer(obs: Observation, feas: Feasibility, memory: FailureMemory, mode: str,
     pushable = feas.pushable(obs) & untried
     if pushable.any():
         return pushable, ""
-    return pushable, "no remaining object can be grasped or pushed into a graspable place"
+    explorable = feas.explorable(obs) & untried
+    if explorable.any():
+        return explorable, ""
+    return explorable, "no remaining object can be grasped, pushed or tipped"

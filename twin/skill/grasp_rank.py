@@ -45,10 +45,14 @@ from twin.robot.pinch_model import PinchVolumes, finger_parts, volumes_for_gap
 from twin.robot.sim_gripper import pinch_gap_to_position
 from twin.skill.grasp import Grasp, GraspParams, cuboid_candidates
 from twin.skill.mesh_grasp import mesh_candidates, replan
-from twin.skill.mesh_support import as_cuboid, resting_on, surface
+from twin.skill.mesh_neighbours import gap as mesh_gap
+from twin.skill.mesh_neighbours import hits as mesh_hits
+from twin.skill.mesh_neighbours import meet, neighbours
+from twin.skill.mesh_support import as_cuboid, resting_on
 
 NEAR = 0.22  # m, neighbours farther than this from the object are not considered
 CLEAR_CAP = 0.01  # m
+POINT_MARGIN = 0.003  # m finger parts grow by against mesh samples (half their 6 mm spacing)
 
 
 @dataclass(frozen=True)
@@ -97,21 +101,13 @@ def _between(vol: PinchVolumes, depth: float, clearance: float) -> OBB | None:
                np.array([0.5 * vol.gap - 0.001, y, 0.5 * (hi - lo)]))
 
 
-def _neighbour_points(box: Box, meshy: list[Box], cloud: np.ndarray | None, radius: float = 0.2
-                      ) -> tuple[PointObstacles, PointObstacles]:
-    """Point obstacles within ``radius`` (horizontally) of ``box``: the cloud (perception), which
-    only makes landing fingers (one box each) retreat, and the surfaces of mesh neighbours, which
-    every finger part, palm and sweep test meets (their boxes are loose bounds, so they are not
-    tested as boxes; and a finger's one box is a loose bound of a slanted finger, so its parts are
-    used, `twin.robot.pinch_model.finger_parts`)."""
-    c0 = np.asarray(box.pos, float)
-
-    def near(pts: np.ndarray) -> np.ndarray:
-        return pts[np.linalg.norm(pts[:, :2] - c0[:2], axis=1) < radius] if len(pts) else pts
-
-    cloud_pts = near(np.asarray(cloud, float).reshape(-1, 3)) if cloud is not None else np.zeros((0, 3))
-    mesh_pts = near(np.vstack([surface(o) for o in meshy])) if meshy else np.zeros((0, 3))
-    return PointObstacles(cloud_pts), PointObstacles(mesh_pts)
+def _cloud_points(box: Box, cloud: np.ndarray | None, radius: float = 0.2) -> PointObstacles:
+    """The cloud's points (perception) within ``radius`` (horizontally) of ``box``: obstacles that
+    make landing fingers (one box each) retreat."""
+    if cloud is None:
+        return PointObstacles(np.zeros((0, 3)))
+    pts = np.asarray(cloud, float).reshape(-1, 3)
+    return PointObstacles(pts[np.linalg.norm(pts[:, :2] - np.asarray(box.pos, float)[:2], axis=1) < radius])
 
 
 def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, ref_yaw: float = 0.0,
@@ -138,7 +134,8 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         return cands
     load = loads(solid)
     nb = stack([box_obb(o) for o in solid])
-    landing_pts, mesh_pts = _neighbour_points(box, meshy, cloud)
+    landing_pts = _cloud_points(box, cloud)
+    ns = neighbours(box, meshy, near) if meshy else []  # mesh neighbours: their surface samples
     vols = [volumes_for_gap(min(g.open_gap, 0.1247)) for g in cands]
 
     # pass 1: at the planned depth, which fingers land and how far back they must go
@@ -158,11 +155,12 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     back = np.maximum(back, table)
     if len(landing_pts):
         back = np.maximum(back, landing_pts.retreat(fingers).reshape(K, 3).max(axis=1))
-    parts = [finger_parts(pinch_gap_to_position(min(g.open_gap, 0.1247))) for g in cands] if len(mesh_pts) else []
-    if len(mesh_pts):
+    parts = [finger_parts(pinch_gap_to_position(min(g.open_gap, 0.1247))) for g in cands] if ns else []
+    if ns:
         n_parts = len(parts[0])
-        at_depth = [_world(f, g.T_base_tcp, p.clearance) for g, ps in zip(cands, parts, strict=True) for f in ps]
-        back = np.maximum(back, mesh_pts.retreat(at_depth).reshape(K, n_parts).max(axis=1))
+        grow = p.clearance + POINT_MARGIN
+        at_depth = [_world(f, g.T_base_tcp, grow) for g, ps in zip(cands, parts, strict=True) for f in ps]
+        back = np.maximum(back, meet(ns, at_depth, p.yield_tilt, p.max_push)[0].reshape(K, n_parts).max(axis=1))
 
     # pass 2: at the retreated pose (batched over the candidates)
     for k, (g, v) in enumerate(zip(cands, vols, strict=True)):
@@ -198,14 +196,22 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         shove = (pen2 > 0) & leaning[None, None, :] & (load[None, None, :] == 0) & (pen2 <= p.max_push)
         swept_hit = np.zeros((len(live), 1), bool)
         swept_gap = np.full((len(live), 1), CLEAR_CAP)
-        if len(mesh_pts):
-            covered |= mesh_pts.hits(between)
-            palm |= mesh_pts.hits(palms)
+        mesh_shoves: list[dict[str, float]] = [{} for _ in live]
+        if ns:
+            covered |= mesh_hits(ns, between)
+            palm |= mesh_hits(ns, palms)
             swept_parts = [OBB(q.centre - 0.5 * p.descent * cands[k].approach, q.R,
                                q.half + np.array([0, 0, 0.5 * p.descent]))
-                           for k in live for q in (_world(f, cands[k].T_base_tcp, p.clearance) for f in parts[k])]
-            swept_hit = mesh_pts.hits(swept_parts).reshape(len(live), -1)
-            swept_gap = mesh_pts.gap(swept_parts, CLEAR_CAP).reshape(len(live), -1)
+                           for k in live for q in (_world(f, cands[k].T_base_tcp, p.clearance + POINT_MARGIN)
+                                                   for f in parts[k])]
+            lands, shoves = meet(ns, swept_parts, p.yield_tilt, p.max_push)
+            swept_hit = (lands > 0).reshape(len(live), -1)
+            swept_gap = mesh_gap(ns, swept_parts, CLEAR_CAP).reshape(len(live), -1)
+            n_parts = len(parts[live[0]])
+            for i in range(len(live)):
+                for d in shoves[i * n_parts:(i + 1) * n_parts]:
+                    for name, m in d.items():
+                        mesh_shoves[i][name] = max(mesh_shoves[i].get(name, 0.0), m)
         for i, k in enumerate(live):
             g = cands[k]
             if covered[i]:
@@ -216,7 +222,7 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
                 g.feasible, g.reason = False, "blocked"
             else:
                 touched = pen2[i].max(axis=0, initial=-np.inf)
-                g.pushes = {solid[j].name: float(touched[j]) for j in np.flatnonzero(touched > 0)}
+                g.pushes = {solid[j].name: float(touched[j]) for j in np.flatnonzero(touched > 0)} | mesh_shoves[i]
                 free = pen2[i][pen2[i] <= 0]
                 g.clearance = float(min(-free.max(), CLEAR_CAP)) if free.size else CLEAR_CAP
                 g.clearance = min(g.clearance, float(swept_gap[i].min()))

@@ -38,6 +38,7 @@ from twin.skill.grasp import GraspParams, up_axis
 from twin.skill.grasp_rank import rank_grasps, resting
 
 MAX_LENGTH = 0.15  # m; longer pushes leave the pile region
+EXPLORE_COST = 200.0  # value of an exploring push (no grasp predicted after it): after any other move
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,7 @@ class Push:
     length: float
     cost_after: float  # best grasp cost of the object after the push
     shove: float = 0.0  # m the pushed box is expected to move (length − standoff)
+    explore: bool = False  # no grasp is predicted after it: it only changes the pile (plan_push)
 
     @property
     def end(self) -> np.ndarray:
@@ -79,7 +81,7 @@ class Push:
     def to_json(self) -> dict[str, Any]:
         return {"pushed": self.pushed, "direction": np.round(self.direction, 4).tolist(),
                 "start": np.round(T_to_pose(self.start), 4).tolist(), "length_m": self.length,
-                "grasp_cost_after": round(self.cost_after, 4)}
+                "grasp_cost_after": round(self.cost_after, 4), "explore": self.explore}
 
 
 def _pose(face_point: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -91,8 +93,11 @@ def _pose(face_point: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
-              grasp: GraspParams | None = None) -> Push | None:
-    """The push that makes ``box`` graspable with the cheapest grasp (module docstring), or None."""
+              grasp: GraspParams | None = None, explore: bool = False) -> Push | None:
+    """The push that makes ``box`` graspable with the cheapest grasp (module docstring), or None.
+    With ``explore`` and no such push: the admissible push of ``box`` itself after which it stands
+    farthest from its nearest neighbour (centre to centre) — a push that changes the pile when
+    nothing else can, valued `EXPLORE_COST` (the pile is observed and planned again after it)."""
     p, gp = params or PushParams(), grasp or GraspParams()
     vol = volumes_at(255)
     lead = max(f.centre[0] + f.half[0] for f in vol.fingers)  # front of the closed pinch along +x
@@ -106,6 +111,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     free = [b for b in pool if not rests[index[b.name]].any() and _tilt(b) < p.max_tilt]
     obbs = {b.name: box_obb(b) for b in everyone}
     best: Push | None = None
+    roomiest: tuple[float, Push] | None = None
     for b in free:
         R = quat_to_matrix(b.quat)
         half = 0.5 * np.asarray(b.size, float)
@@ -141,12 +147,16 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 loaded = np.array([rests[index[o.name]].any() for o in rest], bool)
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
                     continue
+                if explore and b.name == box.name:
+                    room = min((float(np.linalg.norm(moved.pos - o.pos)) for o in others), default=1.0)
+                    if roomiest is None or room > roomiest[0]:
+                        roomiest = (room, Push(b.name, u, T, p.length, EXPLORE_COST, p.length - p.standoff, True))
                 target = moved if b.name == box.name else box
                 nb = [moved if o.name == b.name else o for o in others]
                 ranked = rank_grasps(target, nb, gp)
                 if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
                     best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
-    return best
+    return best if best is not None or roomiest is None else roomiest[1]
 
 
 def _tilt(b: Box) -> float:

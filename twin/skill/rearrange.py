@@ -4,6 +4,9 @@
 after which the object's best grasp is cheapest) and a tip (a leaning or edge-standing box turned
 onto a stable face by a push above its centre of mass) and runs the one whose predicted grasp
 afterwards is cheaper (a tip that only lays the object flat ranks after any that opens a grasp).
+When neither helps, an *exploring* push of the object itself (the admissible one that leaves it
+with the most room, `twin.skill.push.plan_push`'s ``explore``) changes the pile so the next
+observation may offer something new: the episode ends ``stuck`` only when no move is left.
 The chosen move runs on the action interface, then the boxes are observed again (``reobserve``; without it the boxes are
 dead-reckoned: the pushed box shifted by how far it was shoved, the tipped box at its predicted
 landing pose). The record says what was done (``kind`` ``push`` or ``tip``) and how it went.
@@ -57,7 +60,17 @@ def make_room(arm: Arm, gripper: Gripper, box: Box, others: list[Box], p: Any,
         box, others = reobserve() if reobserve is not None else apply_push(push, box, others, shoved)
         return Room(box, others, record)
     if tip is None:
-        return Room(box, others)
+        explore = plan_push(box, others, p.push, p.grasp, explore=True) if p.push is not None else None
+        if explore is None:
+            return Room(box, others)
+        phase("push")
+        res, shoved = execute_push(arm, gripper, explore, p)
+        record = {"kind": "explore", **explore.to_json(), "ok": res.ok, "message": res.message,
+                  "shoved_m": round(shoved, 4)}
+        if not res.ok and shoved <= 0.0:
+            return Room(box, others, record, res.message)
+        box, others = reobserve() if reobserve is not None else apply_push(explore, box, others, shoved)
+        return Room(box, others, record)
     phase("tip")
     res, shoved = execute_tip(arm, gripper, tip, p, p.tip)
     record = {**tip.to_json(), "ok": res.ok, "message": res.message, "shoved_m": round(shoved, 4)}
