@@ -3,7 +3,9 @@ the argument (or the file) and the accepted range, and nothing written.
 
 `CASES` is the table (``python -m tests.test_cli_bad_input`` prints its size per command).
 Placeholders: ``{tmp}`` the test's folder (must stay as it was), ``{file}`` a plain file there,
-``{empty}`` an empty folder, ``{lib}`` a YCB folder with one tee-shaped object, ``{long}`` a path
+``{empty}`` an empty folder, ``{lib}`` a YCB folder with one tee-shaped object, ``{nomesh}`` one
+whose object folder holds no mesh, ``{flat}`` / ``{thin}`` official-layout meshes that cannot be
+decomposed (no volume; 1 mm thin: no cache file may be left beside them), ``{long}`` a path
 whose last name is 300 bytes long.
 """
 
@@ -104,6 +106,14 @@ CASES: list[tuple[list[str], str]] = [
     (["perceive", "--scenario", "ycb", "--ycb-dir", "{empty}"], "no YCB meshes"),
     (["scene", "--scenario", "ycb", "--ycb-dir", "{nan}", "--objects-list", "bad", "--objects", "1"],
      "collision_vhacd.obj: 1 vertices are not finite"),
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{nomesh}"], "no YCB meshes"),
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{lib}", "--objects-list", "spoon"], "unknown YCB object 'spoon'"),
+    ([*_E, "--scenarios", "mixed:spoon", "--ycb-dir", "{lib}"], "tee_shape"),
+    # meshes that cannot be decomposed: refused before CoACD runs, no cache file left beside them
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{flat}", "--objects-list", "flat", "--objects", "1"],
+     "textured.obj: the mesh has no volume"),
+    (["remove", "--scenario", "ycb", "--ycb-dir", "{thin}", "--objects-list", "sheet", "--objects", "1", "--top"],
+     "mm thin"),
     # output paths that cannot be written: checked before the work
     (["scene", "--scenario", "stack", "--rrd", "{file}/x.rrd"], "is a file, not a folder"),
     (["scene", "--scenario", "stack", "--rrd", "{tmp}/" + L + ".rrd"], "bytes long"),
@@ -176,8 +186,17 @@ def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     bad = root / "nan" / "YcbBad"
     bad.mkdir(parents=True)
     (bad / "collision_vhacd.obj").write_text("v nan 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 2 3 4\nf 1 3 4\n")
+    (root / "nomesh" / "YcbThing").mkdir(parents=True)  # a YCB-like folder without any mesh
+    (root / "nomesh" / "YcbThing" / "model.urdf").write_text("<robot/>")
+    flat = root / "flat" / "099_flat" / "google_16k"  # official layout, a mesh with no volume
+    flat.mkdir(parents=True)
+    (flat / "textured.obj").write_text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0.1 0.1 0\nf 1 2 3\nf 2 4 3\n")
+    thin = root / "thin" / "098_sheet" / "google_16k"  # a closed box 1 mm thin
+    thin.mkdir(parents=True)
+    (thin / "textured.obj").write_text("\n".join([*_hull((0, 0, 0), (0.1, 0.1, 0.001)), *_faces(0)]) + "\n")
     labels = Path(__file__).parent / "data" / "labels_small"
-    out = {"file": root / "afile", "empty": root / "empty", "lib": root / "lib", "nan": root / "nan", "labels": labels}
+    out = {"file": root / "afile", "empty": root / "empty", "lib": root / "lib", "nan": root / "nan", "labels": labels,
+           "nomesh": root / "nomesh", "flat": root / "flat", "thin": root / "thin"}
     for name in ("labels_doctored", "labels_v0", "labels_feat", "labels_none"):
         shutil.copytree(labels, root / name)
         out[name] = root / name

@@ -11,17 +11,22 @@ from typing import Any
 
 
 def _scenario_problem(name: str) -> str | None:
-    """Why ``name`` is no eval scenario (None: it is one): a cuboid scenario, or ycb:<kind>."""
-    from twin.sim.scenarios import SCENARIOS
+    """Why ``name`` is no eval scenario (None: it is one): a cuboid scenario, or a YCB scenario
+    with an optional target kind (ycb:<kind>, mixed[:<kind>], ycb_surface[:<kind>], ...)."""
+    from twin.sim.scenarios import DATA_SCENARIOS, SCENARIOS
 
     base, _, target = name.partition(":")
     if base == "ycb" and target:
         return None
+    if base in DATA_SCENARIOS and base != "ycb" and (target or ":" not in name):
+        return None
     if base in SCENARIOS and not target and ":" not in name:
         return None
     if base in SCENARIOS:
-        return f"scenario {name!r}: {base} takes no target kind (only ycb:<kind>, e.g. ycb:hammer)"
-    return f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}, or ycb:<target kind> (e.g. ycb:hammer)"
+        return f"scenario {name!r}: {base} takes no target kind (only YCB scenarios do, e.g. ycb:hammer)"
+    data = ", ".join(f"{d}[:<kind>]" for d in DATA_SCENARIOS if d != "ycb")
+    return (f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}, ycb:<target kind> (e.g. ycb:hammer), "
+            f"{data}")
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -169,11 +174,11 @@ def _check_layouts(scenarios: tuple[str, ...], seed: int, ycb_dir: str | None) -
     """Lay out every scenario of trial 0 (cheap: no physics) so that a bad target kind, an
     empty or broken YCB folder or a bad object count stops the run before the first trial."""
     from policies.evaluation import split_scenario
-    from twin.sim.scenarios import layout
+    from twin.sim.scenarios import DATA_SCENARIOS, layout
 
     for s in scenarios:
         base, target = split_scenario(s)
-        opts = {"ycb_dir": ycb_dir} if base == "ycb" else {}
+        opts = {"ycb_dir": ycb_dir} if base in DATA_SCENARIOS else {}
         layout(base, seed, None, target, **opts)
 
 

@@ -43,6 +43,7 @@ ENV_DIR = "CLUTTERNAV_YCB_DIR"
 ENV_CACHE = "CLUTTERNAV_CACHE_DIR"
 DEFAULT_DENSITY = 400.0  # kg/m^3, for objects without a known mass (roughly a filled package)
 MIN_HULL_VOLUME = 1e-9  # m^3 (1 mm^3): a hull below this has no volume
+MIN_THICKNESS = 0.002  # m: a raw mesh thinner than this (its tight box's smallest side) is not decomposed
 OBTAIN = ("the ycb scenario needs YCB object models: download the YCB object set's google_16k meshes "
           "(https://www.ycbbenchmarks.com, e.g. 006_mustard_bottle/google_16k/textured.obj) or a "
           "convex-decomposition layout (YcbHammer/collision_vhacd.obj + model.urdf) and pass "
@@ -271,14 +272,27 @@ def decompose(src: Path, cache_dir: Path | None, key: str, threshold: float = 0.
         out = base / f"{key}_{tag.split('=')[1][:12]}.obj"
     if out.is_file() and out.read_text(errors="replace").split("\n", 1)[0] == tag:
         return out
+    V, F = _all_vertices(src), _faces(src)
+    if not len(F):
+        raise UsageError(f"{src}: no faces to decompose (an OBJ mesh needs 'f' lines)")
+    thin = min(oriented_box(V, src)[2])  # raises for a mesh without volume (flat, a line, a point)
+    if thin < MIN_THICKNESS:
+        raise UsageError(f"{src}: the mesh is {thin * 1000:.2f} mm thin; at least {MIN_THICKNESS * 1000:.0f} mm "
+                         "is needed to decompose it into solid parts")
     try:
         import coacd
     except ImportError:
         raise UsageError(f"{src} needs a convex decomposition: install coacd (pip install "
                          "'clutternav-twin[ycb]') or use a decomposed layout") from None
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(_all_vertices(src), _faces(src)), threshold=threshold,
-                            max_convex_hull=max_hulls, seed=0)
+    try:
+        parts = coacd.run_coacd(coacd.Mesh(V, F), threshold=threshold, max_convex_hull=max_hulls, seed=0)
+    except Exception as exc:  # the library's own failure, whatever its type: one line for the user
+        raise UsageError(f"{src}: the convex decomposition failed ({type(exc).__name__}: {exc})") from None
+    if not parts:
+        raise UsageError(f"{src}: the convex decomposition produced no parts")
+    for k, (pv, _) in enumerate(parts):  # checked before anything is cached
+        hull_volume(np.asarray(pv, float), f"{src} (decomposed part {k})")
     lines, base_i = [tag], 1
     for k, (pv, pf) in enumerate(parts):
         lines.append(f"o hull_{k}")
@@ -294,10 +308,15 @@ def decompose(src: Path, cache_dir: Path | None, key: str, threshold: float = 0.
 
 
 def _write(out: Path, text: str) -> Path:
+    """``text`` to ``out`` through a temporary file that is renamed when complete (and removed if
+    anything, a signal included, stops the write): the cache is never half-written."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    tmp.replace(out)
+    try:
+        tmp.write_text(text)
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
     return out
 
 
