@@ -15,7 +15,8 @@
    then executes in that order (`twin.skill.predict`).
 4. **Try** the candidates in order (`twin.skill.pick.try_pick`), at most ``max_attempts`` that reach
    the object: a descent stopped by contact backs out and moves on to the next candidate, an
-   unreachable pre-grasp is skipped, a grasp that slips in the first centimetres of the lift is
+   unreachable pre-grasp is skipped (when every candidate is out of reach, room is made as in
+   step 2 and the object planned again, once), a grasp that slips in the first centimetres of the lift is
    set down where it was (`twin.skill.slip`) and the object re-planned (observed again, the
    candidates like the slipped one left out); anything else ends the removal with its reason.
 5. **Carry** the held object to the bin and release it (`twin.skill.pick.carry_to_bin`).
@@ -142,9 +143,22 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
     bottom = float(box.pos[2]) - (top_z(box) - float(box.pos[2]))  # the object's lowest point
     skipped = reached = 0
     queue, slipped = list(feasible), []
-    for rank in count():  # bounded: every pass pops the queue, which refills only after a slip (max_attempts)
+    for rank in count():  # bounded: every pass pops the queue; it refills after a slip (max_attempts) or once
         if not queue or reached >= p.max_attempts or skipped >= MAX_SKIPPED:
-            break
+            if reached or result.push is not None or candidates is not None or (p.push is None and p.tip is None):
+                break
+            # every candidate was beyond the arm's reach: make room (push or tip) and plan again, once
+            room = make_room(arm, gripper, box, others, p, phase, reobserve)
+            result.push = room.record
+            if room.failed:
+                return _failed(result, "push_failed", room.failed)
+            if room.record is None:
+                break
+            box, others = room.box, room.others
+            queue = [c for c in rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
+                     if c.feasible]
+            skipped = 0
+            continue
         g = queue.pop(0)
         result.grasp = g
         attempt = try_pick(arm, gripper, g, p, track, phase, pile_top, bottom)

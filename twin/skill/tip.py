@@ -5,8 +5,9 @@ vertical axis is more than ``min_tilt`` off vertical (a box on an edge, or propp
 neighbour at 40–50°). Each of its six faces, outward normal n, is a landing face: turning B
 about the horizontal axis e = ẑ × u, u = n_h/|n_h| (n's horizontal part), by φ = ∠(n, −ẑ)
 brings n to −ẑ. So the top is pushed along u, about the pivot p — B's lowest corner farthest
-along u (the edge it rolls over; a COM already beyond p along u means B is propped on that side,
-and u would push it into its prop: not tried) — and the predicted pose is
+along u (the edge it rolls over; a COM already beyond p along u by more than ``balance`` means B
+is propped on that side, and u would push it into its prop: not tried; within it, B stands
+balanced on its edge and either side will do) — and the predicted pose is
 
     R' = Rot(e, φ) R,   c' = p + Rot(e, φ)(c − p),   lifted so its lowest point is at the
     pivot's height (it lands on what the pivot stood on), then raised onto any box it meets,
@@ -59,6 +60,7 @@ NOT_GRASPABLE_COST = 100.0  # rank of a tip that only lays the object flat (re-p
 @dataclass(frozen=True)
 class TipParams:
     min_tilt: float = np.radians(25.0)  # rad: a box leaning more than this may be tipped
+    balance: float = np.radians(5.0)  # rad: a COM this little past the edge is balanced on it (an edge-standing box)
     max_turn: float = np.radians(75.0)  # rad: the largest turn onto a landing face
     face_cos: float = 0.5  # a pushed face turns at most 60° away from the push
     edge: float = 0.008  # m, contacts at least this far below the box's top
@@ -170,8 +172,9 @@ def _candidates(b: Box, p: TipParams, table_z: float) -> list[tuple[Box, np.ndar
             pivot = low[int(np.argmax(low @ u))]
             arm_c = c - pivot
             psi = float(np.arctan2(-(u @ arm_c), arm_c @ Z))
-            if psi < 0.0:  # the COM is past that edge already: something props it there, u pushes into it
+            if psi < -p.balance:  # the COM is well past that edge already: something props it there
                 continue
+            psi = max(psi, 0.0)
             for contact in _contacts(b, u, p)[: p.contacts]:
                 lever = float(np.linalg.norm(np.cross(np.cross(Z, u), contact - pivot)))
                 length = float(np.clip(lever * (psi + p.overshoot), p.min_length, p.max_length))
