@@ -55,7 +55,7 @@ def test_a_box_that_cannot_be_pinched_is_tipped_onto_a_face_and_removed(case, th
     before = {n: rig.scene.pos(n) for n in ("n", "w-1", "w+1")}
     out = rig.remove("b", "physical")
     skill = rig.last_skill
-    assert skill is not None and skill.push is not None and skill.push["kind"] == "tip", skill.push
+    assert skill is not None and skill.push is not None and skill.push["kind"] == "tip", skill and skill.push
     assert out.success, f"{case}: {out.outcome} ({out.message})"
     assert "b" in rig.scene.removed
     assert skill.push["ok"] and skill.push["shoved_m"] > 0.01  # the fingers pushed past the contact
