@@ -23,10 +23,11 @@ material c_A = max a over its width (``finger_width_a``) from h_top down to the 
 fingers B + C the innermost c_B = min a over theirs (``finger_width_bc``): the width c_A − c_B
 must lie in [``min_width``, ``max_width``]. The fingers must close **on material**: within the pad
 rectangle (|b − s| ≤ pad half width, |h − h_g| ≤ ``pad_height``/2) points lie within ``contact_tol``
-of c_A and of c_B; and the pair is **antipodal**: the mean normal of A's contact points n_A and
-of B's n_B satisfy n_A·x ≥ cos ``cone`` and −n_B·x ≥ cos ``cone`` (inside the friction cone,
-atan 0.6 = 31°). Each grasp records its ``contact`` — the smaller of the two shares of the pad
-rectangle (4 mm cells) holding contact points — and its ``lever``, the arm of gravity about the
+of c_A and of c_B; and the pinch is **antipodal**: the mean normal of each pad's contact points
+(n_A; n_B, n_C) lies inside the friction cone (atan 0.6 = 31°) about the closing direction,
+n_A·x ≥ cos ``cone``, −n_B·x ≥ cos ``cone``, −n_C·x ≥ cos ``cone``. Each grasp records its
+``contact`` — the smallest share of a pad's rectangle (4 mm cells) holding contact points — and
+its ``lever``, the arm of gravity about the
 closing axis, |x·((c_m − p_g) × ẑ)| (c_m the COM, p_g the pinch point): a pinch resists little
 torque about its closing axis, so levers beyond ``max_lever`` are dropped.
 
@@ -193,9 +194,9 @@ def _at(frame: Triple, coords: Triple, normals: np.ndarray | None, com: np.ndarr
     if not all(o.any() for o in on):
         return None  # a finger would close on air (or on material above its pad)
     if normals is not None:
-        n_a, n_b = normals[on[0]].mean(axis=0), normals[on[1] | on[2]].mean(axis=0)
-        cone = np.cos(p.cone)
-        if n_a @ x < cone * np.linalg.norm(n_a) or -(n_b @ x) < cone * np.linalg.norm(n_b):
+        means = [normals[o].mean(axis=0) for o in on]  # each pad's contact normal, inside the friction cone
+        if any(s * float(n @ x) < np.cos(p.cone) * float(np.linalg.norm(n))
+               for s, n in zip((1.0, -1.0, -1.0), means, strict=True)):
             return None
     contact = min(_share(b[o] - (lo + hi) / 2 - s, h[o], 0.0, hg, 0.5 * (hi - lo), p)
                   for o, (lo, hi) in zip(on, pads, strict=True))
