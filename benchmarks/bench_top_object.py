@@ -5,7 +5,9 @@ and its highest object is removed by the physical skill (`twin.skill.rig.Rig.rem
 boxes). Prints successes, failure reasons, the tilt of the object (degrees from level) and of
 the approach used, disturbance and wall time per seed, and the totals; ``--json`` for scripts.
 
-Usage: ``python benchmarks/bench_top_object.py [--scenario clutter] [--seeds 0-19] [--predict K] [--json]``
+Usage: ``python benchmarks/bench_top_object.py [--scenario clutter] [--seeds 0-19] [--predict K]
+[--objects N] [--ycb-dir DIR] [--json]`` (``--scenario ycb --objects 12``: the top of a 12-object
+YCB pile; the YCB folder defaults to ``$CLUTTERNAV_YCB_DIR`` or ../shared/ycb beside the project)
 (the slow test `tests/test_dense_grasp.py` asks for 19 of seeds 0–19; 7001–7020 are seeds the
 project never tuned on).
 """
@@ -14,14 +16,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
 from twin.errors import UsageError
 from twin.geometry.transforms import quat_to_matrix
+from twin.sim.scenarios import DATA_SCENARIOS, layout, make_scenario
+from twin.sim.ycb import ENV_DIR
 from twin.skill.predict import PredictParams
 from twin.skill.rig import Rig
 
@@ -42,16 +48,21 @@ def main() -> None:
     ap.add_argument("--scenario", default="clutter")
     ap.add_argument("--seeds", default="0-19")
     ap.add_argument("--predict", type=int, default=0)
+    ap.add_argument("--objects", type=int, default=None, help="objects in the pile (default: the scenario's)")
+    ap.add_argument("--ycb-dir", default=os.environ.get(ENV_DIR) or str(Path(__file__).resolve().parents[1]
+                                                                         / "../shared/ycb"))
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    opts = {"ycb_dir": args.ycb_dir} if args.scenario in DATA_SCENARIOS else {}
     try:
         seeds = seed_range(args.seeds)
         predict = PredictParams(candidates=args.predict) if args.predict else None
+        layout(args.scenario, seeds[0], args.objects, **opts)  # a bad scenario, count or folder: stop now
     except UsageError as exc:
         ap.exit(2, f"bench_top_object: error: {exc}\n")
     rows = []
     for seed in seeds:
-        rig = Rig.build(args.scenario, seed)
+        rig = Rig.from_scenario(make_scenario(args.scenario, seed, args.objects, with_robot=True, **opts))
         name = rig.top_object()
         R = quat_to_matrix(rig.scene.quat(name))
         tilt = float(np.degrees(np.arccos(min(1.0, float(np.max(np.abs(R[2, :])))))))
@@ -59,6 +70,7 @@ def main() -> None:
         out = rig.remove(name, "physical", predict=predict)
         g = rig.last_skill.grasp if rig.last_skill else None
         rows.append({"seed": seed, "object": name, "object_tilt_deg": round(tilt, 1), "outcome": out.outcome,
+                     "moved_far": out.moved_far,
                      "approach_tilt_deg": round(float(np.degrees(g.tilt)), 1) if g else None,
                      "attempts": out.attempts, "disturbance_m": round(out.disturbance_m, 4),
                      "wall_s": round(time.perf_counter() - t, 2)})
@@ -66,7 +78,8 @@ def main() -> None:
             print(f"seed {seed}: {name} tilted {tilt:4.1f}° -> {out.outcome}"
                   f" (approach {rows[-1]['approach_tilt_deg']}°, D {out.disturbance_m * 100:.2f} cm)", flush=True)
     ok = sum(r["outcome"] == "success" for r in rows)
-    summary = {"scenario": args.scenario, "seeds": args.seeds, "successes": ok, "trials": len(rows),
+    summary = {"scenario": args.scenario, "objects": args.objects, "seeds": args.seeds, "successes": ok,
+               "trials": len(rows),
                "outcomes": dict(Counter(r["outcome"] for r in rows)),
                "median_wall_s": statistics.median(r["wall_s"] for r in rows), "runs": rows}
     if args.json:
