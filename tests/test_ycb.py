@@ -233,3 +233,45 @@ def test_physical_removal_alone_on_the_table(obj):
     assert rig.last_skill is not None and rig.last_skill.grasp is not None
     assert rig.last_skill.grasp.width <= GraspParams().max_width
     assert rig.scene.warnings() == {}
+
+
+@needs_shared
+def test_mixed_pile_puts_ycb_objects_among_cuboids():
+    sc = make_scenario("mixed", 3, 30, "hammer", with_robot=False, ycb_dir=str(SHARED))
+    kinds = [sc.scene.specs[n].kind for n in sc.scene.present]
+    assert len(kinds) == 30 and kinds.count("cuboid") == 20 and sc.settled
+    assert sc.scene.specs[sc.target].kind == "hammer"
+    boxes = sc.scene.true_boxes()
+    assert all((b.points is None) == (sc.scene.specs[b.name].kind == "cuboid") for b in boxes)
+    assert layout("mixed", 3, 30, "hammer", ycb_dir=str(SHARED)).target == sc.target  # same seed, same pile
+
+
+@needs_shared
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["mustard_bottle", "foam_brick", "hammer"])
+def test_hardware_settings_with_ycb_objects(kind):
+    from scipy.spatial import cKDTree
+
+    from twin.skill.grasp import top_z
+    from twin.skill.mesh_support import resting_on, surface
+
+    c = np.array(physics.PILE_CENTER)
+    rim = make_scenario("ycb_surface", 1, 12, kind, with_robot=False, ycb_dir=str(SHARED))
+    boxes = {b.name: b for b in rim.scene.true_boxes()}
+    t = boxes[rim.target]
+    assert rim.scene.specs[rim.target].kind == kind
+    assert not resting_on(t, [b for b in boxes.values() if b.name != t.name])  # on the surface, uncovered
+    assert 0.06 < float(np.linalg.norm(t.pos[:2] - c)) < 0.30  # at the rim (a bottle may roll a little off)
+    occluded = make_scenario("ycb_occluded", 1, 15, kind, with_robot=False, ycb_dir=str(SHARED))
+    boxes = {b.name: b for b in occluded.scene.true_boxes()}
+    t = boxes[occluded.target]
+    assert float(np.linalg.norm(t.pos[:2] - c)) < 0.10 and top_z(t) < max(top_z(b) for b in boxes.values())
+    assert resting_on(t, [b for b in boxes.values() if b.name != t.name])  # something lies on it
+    perimeter = make_scenario("ycb_perimeter", 1, 10, kind, with_robot=False, ycb_dir=str(SHARED))
+    boxes = {b.name: b for b in perimeter.scene.true_boxes()}
+    t = boxes[perimeter.target]
+    tree = cKDTree(surface(t))
+    gaps = sorted(float(tree.query(surface(b))[0].min()) for n, b in boxes.items() if n != t.name)
+    assert perimeter.scene.specs[perimeter.target].kind == kind and len(boxes) == 10
+    assert gaps[0] < 0.03, gaps[:4]  # neighbours pulled in close to it (5-12 mm, then settled)
+    assert not resting_on(t, [b for n, b in boxes.items() if n != t.name])

@@ -18,9 +18,9 @@ the next. World frame = UR5e base frame, m; the table top is z = −0.30.
 * ``ycb_perimeter`` — "confined at the perimeter of a less dense pile": one layer of N−1 objects
   over a disc of 0.22 m (what does not fit lands on top), the target lying flat just outside its
   rim in a seeded direction to one side of the pile (±y ± 27°, within the arm's reach), its long
-  side along the rim, and its
-  three nearest neighbours moved towards it (along the line between the centres) until 5–12 mm
-  separate their boxes' extents along that line — too narrow for a finger — then settled.
+  side along the rim, and (up to) its three nearest neighbours that can be moved without landing
+  in another object moved towards it (along the line between the centres, bisected on the nearest
+  surface samples) until 5–12 mm separate their shapes — too narrow for a finger — then settled.
 
 The generators that place a target know its kind (``target_kind``, e.g. ``hammer``; otherwise a
 seeded draw from ``objects``) and return its index as the only target candidate.
@@ -32,12 +32,14 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from twin.errors import UsageError
 from twin.sim import physics
 from twin.sim.compose import ObjectSpec
 from twin.sim.cuboids import cuboid_spec, random_sides
+from twin.sim.mesh_surface import shape_of
 from twin.sim.ycb import RGBA, MeshScene, YcbModel, load, object_list, resolve_dir
 
 Vec3 = tuple[float, float, float]
@@ -210,11 +212,27 @@ def ycb_perimeter(rng: np.random.Generator, n: int, ycb_dir: str | None = None, 
     specs.append(target.spec(f"{target.name}_{n - 1:02d}", (float(tp[0]), float(tp[1]),
                                                                 physics.TABLE_TOP_Z + 0.01 + float(half_t[2])),
                              quat, RGBA.get(target.name, (0.8, 0.8, 0.8, 1.0))))
-    near = sorted(range(n - 1), key=lambda i: float(np.linalg.norm(np.asarray(specs[i].pos[:2]) - tp)))[:3]
-    for i in near:  # pulled in along the line between the centres, to a gap of 5-12 mm
+    near = sorted(range(n - 1), key=lambda i: float(np.linalg.norm(np.asarray(specs[i].pos[:2]) - tp)))
+    tree = cKDTree(_surface(specs[-1]))
+    pulled = 0
+    for i in near:  # pulled in along the line between the centres, to a gap of 5-12 mm between the shapes
+        if pulled == 3:
+            break
         d = np.asarray(specs[i].pos[:2]) - tp
-        u = d / max(float(np.linalg.norm(d)), 1e-9)
-        reach = _support(quat, target.size, u) + _support(specs[i].quat, specs[i].size, u)
-        reach += float(rng.uniform(*CONFINE_GAP))
-        specs[i] = replace(specs[i], pos=(float(tp[0] + reach * u[0]), float(tp[1] + reach * u[1]), specs[i].pos[2]))
+        u = np.array([*(d / max(float(np.linalg.norm(d)), 1e-9)), 0.0])
+        gap, lo, hi = float(rng.uniform(*CONFINE_GAP)), 0.0, float(np.linalg.norm(d)) + 0.3
+        for _ in range(30):  # bisection on the centre distance: the nearest surface points `gap` apart
+            mid = 0.5 * (lo + hi)
+            at = replace(specs[i], pos=(float(tp[0] + mid * u[0]), float(tp[1] + mid * u[1]), specs[i].pos[2]))
+            lo, hi = (mid, hi) if float(tree.query(_surface(at))[0].min()) < gap else (lo, mid)
+        moved = replace(specs[i], pos=(float(tp[0] + hi * u[0]), float(tp[1] + hi * u[1]), specs[i].pos[2]))
+        pts = _surface(moved)
+        if all(float(cKDTree(_surface(o)).query(pts)[0].min()) > 0.003 for j, o in enumerate(specs[:-1]) if j != i):
+            specs[i], pulled = moved, pulled + 1  # (one that would land in another object stays where it was)
     return settle(specs), [n - 1]
+
+
+def _surface(spec: ObjectSpec) -> np.ndarray:
+    """The outer surface samples of ``spec`` at its pose (base frame, m)."""
+    R = Rotation.from_quat(spec.quat, scalar_first=True).as_matrix()
+    return np.asarray(spec.pos) + shape_of(spec.meshes)[0] @ R.T
