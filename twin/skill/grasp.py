@@ -58,6 +58,8 @@ class GraspParams:
     # grasps planned on a mesh (twin.skill.mesh_grasp) only:
     depth: float = 0.025  # m, the deepest pad centre below the first material
     mesh_depths: tuple[float, ...] = (0.025, 0.015)  # m, pad depths tried per slice
+    deep_depths: tuple[float, ...] = (0.05, 0.08)  # m, tried as well where the object is taller than `tall`
+    tall: float = 0.09  # m along the approach
     pad_height: float = 0.03  # m, pad extent along the approach
     pad_overlap: float = 0.008  # m of the pad that must reach past the first material (flat objects)
     finger_width_a: float = 0.045  # m, finger A extent across the closing axis (slice test)

@@ -15,7 +15,9 @@ turned about x by ``mesh_tilts``; at most ``max_tilt`` from vertical.
 For each frame the points are taken in its coordinates (a, b, h) = (x·p, y·p, z·p) about the box
 centre, and the object is cut every ``mesh_slice_step`` along b within ``max_lever`` of the COM. At
 slice s the pad footprint is |b − s| ≤ ``pad_half_width``; the pad centre goes ``depth`` past the
-first material along z in that footprint (h_top), at most half the footprint's thickness, and
+first material along z in that footprint (h_top) — for each of ``mesh_depths``, and of
+``deep_depths`` too where the object is taller than ``tall`` along z (an upright bottle, whose
+cap is too narrow for B and C) — at most half the footprint's thickness, and
 never so deep that the fingers would reach into the table (the pose moves back along z until
 their lowest corner clears it; for a flat object the pad then sits partly above it: at least
 ``pad_overlap`` of the pad must reach past h_top). Closing, finger A meets the outermost
@@ -136,7 +138,11 @@ def _slice(frame: Triple, P: np.ndarray, normals: np.ndarray | None, idx: np.nda
     out: list[Grasp] = []
     sub0, nsub0 = P[idx], normals[idx] if normals is not None else None
     coords0 = (sub0 @ frame[0], sub0 @ frame[1], sub0 @ frame[2])
-    for depth in p.mesh_depths:
+    foot0 = np.abs(coords0[1] - s) <= p.pad_half_width
+    if foot0.sum() < 3:
+        return out
+    tall = float(np.ptp(coords0[2][foot0])) > p.tall  # a tall object: its narrow top (a cap) may not do
+    for depth in (*p.mesh_depths, *(p.deep_depths if tall else ())):
         x, y, z = frame
         coords, nsub = coords0, nsub0
         foot = np.abs(coords[1] - s) <= p.pad_half_width
