@@ -146,7 +146,7 @@ def run_hardware_episode(arm: Any, gripper: Any, world: World, policy: Policy, p
 
     removed_ok: set[str] = set()
     skill_params = params or SkillParams()
-    judge, memory = Feasibility(skill_params.grasp, skill_params.push), FailureMemory()
+    judge, memory = Feasibility(skill_params.grasp, skill_params.push, tip=skill_params.tip), FailureMemory()
     try:
         obs, cloud = observe(world, cfg.source, match_gate=cfg.match_gate, robot_q=_q(arm))
         if on_observe:

@@ -15,13 +15,14 @@ from twin.robot.interface import DEFAULT_CONTACT_FORCE
 from twin.skill.predict import MODES, PredictParams
 from twin.skill.push import MAX_LENGTH, PushParams
 from twin.skill.skill import SkillParams
+from twin.skill.tip import TipParams
 
 
 def add_skill_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("physical removal skill")
     g.add_argument("--contact-force", type=float, default=DEFAULT_CONTACT_FORCE,
                    help=f"N of resisting force that stops the guarded descent (> 0; default {DEFAULT_CONTACT_FORCE:g})")
-    g.add_argument("--no-push", action="store_true", help="never push when nothing is graspable")
+    g.add_argument("--no-push", action="store_true", help="never push or tip when nothing is graspable")
     g.add_argument("--push-length", type=float, default=PushParams().length,
                    help=f"m the push travels (0.008 < L <= {MAX_LENGTH}; default {PushParams().length})")
     g.add_argument("--predict", type=int, default=0, metavar="K",
@@ -33,7 +34,8 @@ def add_skill_args(p: argparse.ArgumentParser) -> None:
 def skill_from_args(args: argparse.Namespace) -> tuple[SkillParams, PredictParams | None]:
     try:
         push = None if args.no_push else PushParams(length=args.push_length)
-        skill = SkillParams(contact_force=args.contact_force, push=push)
+        skill = SkillParams(contact_force=args.contact_force, push=push,  # --no-push: no tip either
+                            tip=None if push is None else TipParams())
     except UsageError as exc:
         raise UsageError(f"--contact-force / --push-length: {exc}") from None
     if args.predict < 0:
