@@ -51,6 +51,7 @@ class GraspParams:
     shifts: tuple[float, ...] = (0.0, 0.012, -0.012, 0.024, -0.024)  # m, along the face (TCP y)
     clearance: float = 0.002  # m, finger-to-neighbour gap that counts as free
     max_push: float = 0.012  # m, how far a finger may shove a neighbour that can yield
+    mesh_push: float = 0.012  # m, the same for a mesh neighbour (shoved on its steep, unloaded sides)
     descent: float = 0.10  # m of approach the fingers sweep before the pinch (the skill's pre-grasp distance)
     yield_tilt: float = np.radians(35.0)  # rad: a neighbour leaning more (friction angle atan 0.6 = 31°) yields
     table_clearance: float = 0.004  # m, finger tips above the table

@@ -160,7 +160,7 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         n_parts = len(parts[0])
         grow = p.clearance + POINT_MARGIN
         at_depth = [_world(f, g.T_base_tcp, grow) for g, ps in zip(cands, parts, strict=True) for f in ps]
-        back = np.maximum(back, meet(ns, at_depth, p.yield_tilt, p.max_push)[0].reshape(K, n_parts).max(axis=1))
+        back = np.maximum(back, meet(ns, at_depth, p.yield_tilt, p.mesh_push)[0].reshape(K, n_parts).max(axis=1))
 
     # pass 2: at the retreated pose (batched over the candidates)
     for k, (g, v) in enumerate(zip(cands, vols, strict=True)):
@@ -204,7 +204,7 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
                                q.half + np.array([0, 0, 0.5 * p.descent]))
                            for k in live for q in (_world(f, cands[k].T_base_tcp, p.clearance + POINT_MARGIN)
                                                    for f in parts[k])]
-            lands, shoves = meet(ns, swept_parts, p.yield_tilt, p.max_push)
+            lands, shoves = meet(ns, swept_parts, p.yield_tilt, p.mesh_push)
             swept_hit = (lands > 0).reshape(len(live), -1)
             swept_gap = mesh_gap(ns, swept_parts, CLEAR_CAP).reshape(len(live), -1)
             n_parts = len(parts[live[0]])
