@@ -40,12 +40,19 @@ import numpy as np
 
 from twin.geometry.box import Box
 from twin.geometry.obb import OBB, box_obb, column, penetration, retreat, stack
-from twin.robot.pinch_model import PinchVolumes, volumes_for_gap
+from twin.geometry.point_obstacles import PointObstacles
+from twin.robot.pinch_model import PinchVolumes, finger_parts, volumes_for_gap
+from twin.robot.sim_gripper import pinch_gap_to_position
 from twin.skill.grasp import Grasp, GraspParams, cuboid_candidates
-from twin.skill.grasp_shapes import shape_candidates
+from twin.skill.mesh_grasp import mesh_candidates, replan
+from twin.skill.mesh_neighbours import gap as mesh_gap
+from twin.skill.mesh_neighbours import hits as mesh_hits
+from twin.skill.mesh_neighbours import meet, neighbours
+from twin.skill.mesh_support import as_cuboid, resting_on
 
 NEAR = 0.22  # m, neighbours farther than this from the object are not considered
 CLEAR_CAP = 0.01  # m
+POINT_MARGIN = 0.003  # m finger parts grow by against mesh samples (half their 6 mm spacing)
 
 
 @dataclass(frozen=True)
@@ -58,6 +65,8 @@ class RankWeights:
     yaw: float = 0.05
     width: float = 0.2
     tight: float = 0.3  # a narrow pre-opening leaves less room for error in the box estimate
+    lever: float = 0.6  # mesh grasps: gravity's arm about the closing axis (the pinch resists little torque)
+    contact: float = 0.4  # mesh grasps: share of the pads not on material
 
 
 def resting(boxes: list[Box]) -> np.ndarray:
@@ -92,43 +101,41 @@ def _between(vol: PinchVolumes, depth: float, clearance: float) -> OBB | None:
                np.array([0.5 * vol.gap - 0.001, y, 0.5 * (hi - lo)]))
 
 
-def _point_retreat(fingers: list[OBB], pts: np.ndarray, keep: int = 3) -> np.ndarray:
-    """Per finger: how far back along its z the finger must go to clear the ``keep``-th deepest
-    obstacle point inside it (0 when fewer points are inside)."""
-    out = np.zeros(len(fingers))
-    if len(pts) == 0:
-        return out
-    for i, f in enumerate(fingers):
-        local = (pts - f.centre) @ f.R
-        inside = np.all(np.abs(local) <= f.half, axis=1)
-        if inside.sum() >= keep:
-            out[i] = np.sort(f.half[2] - local[inside, 2])[-keep]
-    return out
+def _cloud_points(box: Box, cloud: np.ndarray | None, radius: float = 0.2) -> PointObstacles:
+    """The cloud's points (perception) within ``radius`` (horizontally) of ``box``: obstacles that
+    make landing fingers (one box each) retreat."""
+    if cloud is None:
+        return PointObstacles(np.zeros((0, 3)))
+    pts = np.asarray(cloud, float).reshape(-1, 3)
+    return PointObstacles(pts[np.linalg.norm(pts[:, :2] - np.asarray(box.pos, float)[:2], axis=1) < radius])
 
 
 def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, ref_yaw: float = 0.0,
                 cloud: np.ndarray | None = None, weights: RankWeights | None = None) -> list[Grasp]:
     """All candidates of ``box``, judged against ``others``: feasible ones first, cheapest first."""
     p, w = params or GraspParams(), weights or RankWeights()
-    cands = shape_candidates(box, p) if box.points is not None else cuboid_candidates(box, p)
+    box = as_cuboid(box)  # a mesh object that is a box (a foam brick) is planned as the cuboid it is
+    c0 = np.asarray(box.pos, float)
+    near = [as_cuboid(o) for o in others if float(np.linalg.norm(np.asarray(o.pos) - c0)) < NEAR]
+    solid = [o for o in near if o.points is None]  # cuboids: tested as boxes
+    meshy = [o for o in near if o.points is not None]  # meshes: tested as surface points
+    if box.points is not None:  # mesh candidates cost more than the test whether anything rests on it
+        if near and resting_on(box, near):
+            return [_covered(box)]
+        cands = mesh_candidates(box, p)
+    else:
+        cands = cuboid_candidates(box, p)
     if not cands:
         return []
-    c0 = np.asarray(box.pos, float)
-    near = [o for o in others if float(np.linalg.norm(np.asarray(o.pos) - c0)) < NEAR]
-    # something rests on it: lifting it would tip that over (meshes: their box is too loose a footprint)
-    if near and box.points is None and resting([box, *near])[0].any():
+    # something rests on it: lifting it would tip that over (with meshes: judged on their surfaces)
+    if near and box.points is None and (resting([box, *near])[0].any() if not meshy else resting_on(box, near)):
         for g in cands:
             g.feasible, g.reason = False, "covered"
         return cands
-    load = loads(near)
-    nb = stack([box_obb(o) for o in near])
-    pts = [np.asarray(cloud, float).reshape(-1, 3)] if cloud is not None else []
-    for o in near:  # neighbours whose shape is known: their surface points are obstacles too
-        if o.points is not None:
-            pts.append(np.asarray(o.points) @ box_obb(o).R.T + np.asarray(o.pos))
-    obstacle_pts = np.vstack(pts) if pts else np.zeros((0, 3))
-    if len(obstacle_pts):
-        obstacle_pts = obstacle_pts[np.linalg.norm(obstacle_pts[:, :2] - c0[:2], axis=1) < 0.2]
+    load = loads(solid)
+    nb = stack([box_obb(o) for o in solid])
+    landing_pts = _cloud_points(box, cloud)
+    ns = neighbours(box, meshy, near) if meshy else []  # mesh neighbours: their surface samples
     vols = [volumes_for_gap(min(g.open_gap, 0.1247)) for g in cands]
 
     # pass 1: at the planned depth, which fingers land and how far back they must go
@@ -137,7 +144,7 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     K = len(cands)
     approach = np.repeat(np.array([g.approach for g in cands]), 3, axis=0)
     # a neighbour leaning beyond the friction angle has no flattish top: a finger slides off it
-    leaning = np.max(np.abs(nb[1][:, 2, :]), axis=1) < np.cos(p.yield_tilt) if near else np.zeros(0, bool)
+    leaning = np.max(np.abs(nb[1][:, 2, :]), axis=1) < np.cos(p.yield_tilt) if solid else np.zeros(0, bool)
     pen = penetration(A, nb)
     yields = (pen > 0) & leaning[None, :] & (load[None, :] == 0) & (pen <= p.max_push)
     lands = (pen > 0) & ~yields
@@ -146,8 +153,14 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     cos_t = np.maximum(np.array([np.cos(g.tilt) for g in cands]), 0.3)
     table = np.maximum(p.table_z + p.table_clearance - low.reshape(K, 3).min(axis=1), 0.0) / cos_t
     back = np.maximum(back, table)
-    if len(obstacle_pts):
-        back = np.maximum(back, _point_retreat(fingers, obstacle_pts).reshape(K, 3).max(axis=1))
+    if len(landing_pts):
+        back = np.maximum(back, landing_pts.retreat(fingers).reshape(K, 3).max(axis=1))
+    parts = [finger_parts(pinch_gap_to_position(min(g.open_gap, 0.1247))) for g in cands] if ns else []
+    if ns:
+        n_parts = len(parts[0])
+        grow = p.clearance + POINT_MARGIN
+        at_depth = [_world(f, g.T_base_tcp, grow) for g, ps in zip(cands, parts, strict=True) for f in ps]
+        back = np.maximum(back, meet(ns, at_depth, p.yield_tilt, p.mesh_push)[0].reshape(K, n_parts).max(axis=1))
 
     # pass 2: at the retreated pose (batched over the candidates)
     for k, (g, v) in enumerate(zip(cands, vols, strict=True)):
@@ -156,7 +169,15 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         g.T_base_tcp[:3, 3] -= g.retreat * g.approach
         g.depth = float(g.depth - g.retreat)
         g.fingers = tuple(_world(f, g.T_base_tcp, p.clearance) for f in v.fingers)
-        if g.retreat > 0 and (g.depth < p.min_depth or (g.shaped and g.retreat > p.clearance)):
+        if g.shaped and g.retreat > p.clearance:  # a mesh pinch backed off: do its pads still close on material?
+            again = replan(box, g.T_base_tcp, p)
+            if again is None:
+                g.feasible, g.reason = False, "blocked"
+            else:
+                g.width, g.open_gap, g.contact, g.lever = again.width, again.open_gap, again.contact, again.lever
+                g.T_base_tcp, g.depth = again.T_base_tcp, again.depth
+                g.fingers = tuple(_world(f, g.T_base_tcp, p.clearance) for f in v.fingers)
+        elif g.retreat > 0 and g.depth < p.min_depth and not g.shaped:
             g.feasible, g.reason = False, "blocked"
         elif g.retreat > 0 and not g.shaped and _pad_off(box, g, p):
             g.feasible, g.reason = False, "blocked"
@@ -164,28 +185,47 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     if near and live:
         empty = OBB(np.array([0.0, 0.0, 1e3]), np.eye(3), np.zeros(3))  # for candidates with no gap above
         betw = [_between(vols[k], cands[k].depth, p.clearance) for k in live]
-        covered = penetration(stack([_world(b, cands[k].T_base_tcp) if b is not None else empty
-                                     for k, b in zip(live, betw, strict=True)]), nb).max(axis=1) > p.clearance
-        palm = penetration(stack([_world(vols[k].palm, cands[k].T_base_tcp, p.clearance) for k in live]),
-                           nb).max(axis=1) > 0
+        between = [_world(b, cands[k].T_base_tcp) if b is not None else empty for k, b in zip(live, betw, strict=True)]
+        palms = [_world(vols[k].palm, cands[k].T_base_tcp, p.clearance) for k in live]
+        covered = penetration(stack(between), nb).max(axis=1, initial=-np.inf) > p.clearance
+        palm = penetration(stack(palms), nb).max(axis=1, initial=-np.inf) > 0
         # the fingers' sweep over the descent (from `descent` m back along the approach), at the final pose
         swept = [OBB(f.centre - 0.5 * p.descent * cands[k].approach, f.R, f.half + np.array([0, 0, 0.5 * p.descent]))
                  for k in live for f in cands[k].fingers]
         pen2 = penetration(stack(swept), nb).reshape(len(live), 3, -1)
         shove = (pen2 > 0) & leaning[None, None, :] & (load[None, None, :] == 0) & (pen2 <= p.max_push)
+        swept_hit = np.zeros((len(live), 1), bool)
+        swept_gap = np.full((len(live), 1), CLEAR_CAP)
+        mesh_shoves: list[dict[str, float]] = [{} for _ in live]
+        if ns:
+            covered |= mesh_hits(ns, between)
+            palm |= mesh_hits(ns, palms)
+            swept_parts = [OBB(q.centre - 0.5 * p.descent * cands[k].approach, q.R,
+                               q.half + np.array([0, 0, 0.5 * p.descent]))
+                           for k in live for q in (_world(f, cands[k].T_base_tcp, p.clearance + POINT_MARGIN)
+                                                   for f in parts[k])]
+            lands, shoves = meet(ns, swept_parts, p.yield_tilt, p.mesh_push)
+            swept_hit = (lands > 0).reshape(len(live), -1)
+            swept_gap = mesh_gap(ns, swept_parts, CLEAR_CAP).reshape(len(live), -1)
+            n_parts = len(parts[live[0]])
+            for i in range(len(live)):
+                for d in shoves[i * n_parts:(i + 1) * n_parts]:
+                    for name, m in d.items():
+                        mesh_shoves[i][name] = max(mesh_shoves[i].get(name, 0.0), m)
         for i, k in enumerate(live):
             g = cands[k]
             if covered[i]:
                 g.feasible, g.reason = False, "covered"
             elif palm[i]:
                 g.feasible, g.reason = False, "palm"
-            elif np.any((pen2[i] > 0) & ~shove[i]):  # a finger would still land somewhere on the way down
+            elif np.any((pen2[i] > 0) & ~shove[i]) or swept_hit[i].any():  # a finger would land on the way down
                 g.feasible, g.reason = False, "blocked"
             else:
-                touched = pen2[i].max(axis=0)
-                g.pushes = {near[j].name: float(touched[j]) for j in np.flatnonzero(touched > 0)}
+                touched = pen2[i].max(axis=0, initial=-np.inf)
+                g.pushes = {solid[j].name: float(touched[j]) for j in np.flatnonzero(touched > 0)} | mesh_shoves[i]
                 free = pen2[i][pen2[i] <= 0]
                 g.clearance = float(min(-free.max(), CLEAR_CAP)) if free.size else CLEAR_CAP
+                g.clearance = min(g.clearance, float(swept_gap[i].min()))
     for g in cands:
         if g.feasible and not near:
             g.clearance = CLEAR_CAP
@@ -195,12 +235,21 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         if g.feasible:
             x = g.T_base_tcp[:3, 0]
             dyaw = abs((np.arctan2(x[1], x[0]) - ref_yaw + np.pi) % (2 * np.pi) - np.pi)
-            g.cost = (w.push * sum(g.pushes.values()) / 0.01 + w.depth * (d_max - g.depth) / d_max
+            g.cost = (w.push * sum(g.pushes.values()) / 0.01 + w.depth * max(d_max - g.depth, 0.0) / d_max
                       + w.tilt * g.tilt / p.max_tilt + w.shift * abs(g.shift) / max(max(p.shifts), 1e-9)
                       + w.clearance * (1.0 - g.clearance / CLEAR_CAP) + w.yaw * dyaw / np.pi
                       + w.width * g.width / p.max_width
-                      + w.tight * float(g.open_gap - g.width < 2 * p.open_margin - 1e-9))
+                      + w.tight * float(g.open_gap - g.width < 2 * p.open_margin - 1e-9)
+                      + w.lever * g.lever / p.max_lever + w.contact * (1.0 - g.contact))
     return sorted(out, key=lambda g: (not g.feasible, g.cost))
+
+
+def _covered(box: Box) -> Grasp:
+    """A stand-in candidate for a mesh object something rests on (its own candidates are not
+    generated: none could be lifted)."""
+    T = np.eye(4)
+    T[:3, 3] = np.asarray(box.pos, float)
+    return Grasp(T, 0.0, 0, float(box.pos[2]), 0.0, shaped=True, feasible=False, reason="covered")
 
 
 def _pad_off(box: Box, g: Grasp, p: GraspParams) -> bool:

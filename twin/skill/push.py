@@ -1,7 +1,8 @@
 """A push that opens room for a pinch, planned on boxes and executed on the action interface.
 
 Planning (`plan_push`, pure): the candidates are the object itself and its neighbours within
-``reach`` that carry nothing. For each near-vertical face of such a box B (outward normal n,
+``reach`` that carry nothing and stand on a face (tilted less than ``max_tilt``: a leaning box
+would turn, not slide — `twin.skill.tip` handles those). For each near-vertical face of such a box B (outward normal n,
 horizontal part normalised), the closed pinch (fingers at request 255, `twin.robot.pinch_model`)
 stands ``standoff`` off that face with its TCP z down and its closing axis along the push
 direction u = −n, fingertips at the first of ``heights`` (shares of B's height; mid-height
@@ -37,6 +38,7 @@ from twin.skill.grasp import GraspParams, up_axis
 from twin.skill.grasp_rank import rank_grasps, resting
 
 MAX_LENGTH = 0.15  # m; longer pushes leave the pile region
+EXPLORE_COST = 200.0  # value of an exploring push (no grasp predicted after it): after any other move
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,7 @@ class PushParams:
     nudge: float = 0.015  # m the pushed box may shove an unloaded box it meets
     lift: float = 0.10  # m above the start for the approach
     workspace: tuple[float, float, float, float] = (0.25, 0.80, -0.40, 0.40)  # x_min, x_max, y_min, y_max (m)
+    max_tilt: float = np.radians(25.0)  # rad: a box leaning more is tipped, not shoved
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.length) and self.standoff < self.length <= MAX_LENGTH):
@@ -67,6 +70,7 @@ class Push:
     length: float
     cost_after: float  # best grasp cost of the object after the push
     shove: float = 0.0  # m the pushed box is expected to move (length − standoff)
+    explore: bool = False  # no grasp is predicted after it: it only changes the pile (plan_push)
 
     @property
     def end(self) -> np.ndarray:
@@ -77,7 +81,7 @@ class Push:
     def to_json(self) -> dict[str, Any]:
         return {"pushed": self.pushed, "direction": np.round(self.direction, 4).tolist(),
                 "start": np.round(T_to_pose(self.start), 4).tolist(), "length_m": self.length,
-                "grasp_cost_after": round(self.cost_after, 4)}
+                "grasp_cost_after": round(self.cost_after, 4), "explore": self.explore}
 
 
 def _pose(face_point: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -89,8 +93,11 @@ def _pose(face_point: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
-              grasp: GraspParams | None = None) -> Push | None:
-    """The push that makes ``box`` graspable with the cheapest grasp (module docstring), or None."""
+              grasp: GraspParams | None = None, explore: bool = False) -> Push | None:
+    """The push that makes ``box`` graspable with the cheapest grasp (module docstring), or None.
+    With ``explore`` and no such push: the admissible push of ``box`` itself after which it stands
+    farthest from its nearest neighbour (centre to centre) — a push that changes the pile when
+    nothing else can, valued `EXPLORE_COST` (the pile is observed and planned again after it)."""
     p, gp = params or PushParams(), grasp or GraspParams()
     vol = volumes_at(255)
     lead = max(f.centre[0] + f.half[0] for f in vol.fingers)  # front of the closed pinch along +x
@@ -100,9 +107,11 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     everyone = [box, *others]
     rests = resting(everyone)  # [i, j]: j rests on i
     index = {b.name: i for i, b in enumerate(everyone)}
-    free = [b for b in pool if not rests[index[b.name]].any()]  # nothing rests on it
+    # nothing rests on it, and it stands on a face: a leaning box turns instead of sliding (`twin.skill.tip`)
+    free = [b for b in pool if not rests[index[b.name]].any() and _tilt(b) < p.max_tilt]
     obbs = {b.name: box_obb(b) for b in everyone}
     best: Push | None = None
+    roomiest: tuple[float, Push] | None = None
     for b in free:
         R = quat_to_matrix(b.quat)
         half = 0.5 * np.asarray(b.size, float)
@@ -138,12 +147,21 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 loaded = np.array([rests[index[o.name]].any() for o in rest], bool)
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
                     continue
+                if explore and b.name == box.name:
+                    room = min((float(np.linalg.norm(moved.pos - o.pos)) for o in others), default=1.0)
+                    if roomiest is None or room > roomiest[0]:
+                        roomiest = (room, Push(b.name, u, T, p.length, EXPLORE_COST, p.length - p.standoff, True))
                 target = moved if b.name == box.name else box
                 nb = [moved if o.name == b.name else o for o in others]
                 ranked = rank_grasps(target, nb, gp)
                 if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
                     best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
-    return best
+    return best if best is not None or roomiest is None else roomiest[1]
+
+
+def _tilt(b: Box) -> float:
+    """Angle (rad) between the box's most vertical axis and the vertical."""
+    return float(np.arccos(np.clip(np.max(np.abs(quat_to_matrix(b.quat)[2, :])), 0.0, 1.0)))
 
 
 def _path_free(fingers: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: float, pushed: str,
