@@ -197,7 +197,7 @@ def load_critic(
 
 # The default critic of each removal mode, chosen by held-out validation (`clutternav critic-eval`,
 # results/critic/) and the evaluation headline (README, "Removability critic").
-DEFAULT_CRITICS = {"delete": "critic_delete_extended.pt", "physical": "critic_physical_20k.pt"}
+DEFAULT_CRITICS = {"delete": "critic_delete_extended.pt", "physical": "critic_physical_set.pt"}
 
 
 REPO_ROOT = SHIPPED_DIR.parent.parent

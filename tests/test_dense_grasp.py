@@ -184,10 +184,10 @@ def test_a_tilted_box_on_an_empty_table_is_lifted_without_slipping(rotvec):
     assert res.success, res.message
     g = res.grasp
     assert g is not None
-    R_box = quat_to_matrix(rig.scene.quat("box_00"))
-    # the pads close along one of the tilted box's own axes (flat on its faces), the approach
-    # perpendicular to it: tilted as far as that axis is from horizontal
-    assert np.max(np.abs(R_box.T @ g.T_base_tcp[:3, 0])) > 0.99
+    # the pads close along one of the tilted box's own axes as it stood when the grasp was
+    # planned (flat on its faces), the approach perpendicular to it: tilted as far as that axis
+    # is from horizontal (the box's pose after the removal is wherever it landed in the bin)
+    assert np.max(np.abs(R_now.T @ g.T_base_tcp[:3, 0])) > 0.99
     assert np.degrees(g.tilt) >= np.degrees(np.arcsin(min(abs(g.T_base_tcp[2, 0]), 1.0))) - 1e-6
     slip = np.linalg.norm(rel["carry"][:3, 3] - rel["lift"][:3, 3])
     turn = np.degrees(np.arccos(np.clip((np.trace(rel["lift"][:3, :3].T @ rel["carry"][:3, :3]) - 1) / 2, -1, 1)))

@@ -126,12 +126,12 @@ def test_doctored_truncated_or_foreign_labels_are_refused(tmp_path: Path) -> Non
 def test_an_interrupted_run_resumes_without_duplicates_or_gaps(tmp_path: Path) -> None:
     from policies.label_job import LabelConfig, run_labels, tasks
 
-    root = _copy(tmp_path)
-    cfg = json.loads((root / "manifest.json").read_text())["config"]
-    config = LabelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
+    root = tmp_path / "labels"
+    config = LabelConfig(("covered",), 4, 2, behaviours=("random", "geometric"), seed0=100)
     keys = {t.key for t in tasks(config)}
-    assert done_keys(root) == keys
-    victim = sorted((root / "shards").glob("*.json"))[3]
+    stats = run_labels(config, root, progress=False)  # made by this code (the labels follow the physics)
+    assert stats["written"] == len(keys) and done_keys(root) == keys
+    victim = sorted((root / "shards").glob("*.json"))[2]
     with np.load(victim.with_suffix(".npz")) as z:
         before = {k: z[k] for k in z.files}
     victim.unlink()  # interrupted between the arrays and their sidecar
