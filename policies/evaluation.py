@@ -271,8 +271,12 @@ def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, 
                     "disturbance_ci95": bootstrap_ci([r["disturbance_m"] for r in ok]),
                 }
             )
-    _paired(rows, records)
+    for reference in PAIRED_REFERENCES:
+        _paired(rows, records, reference)
     return rows
+
+
+PAIRED_REFERENCES = ("clutternav", "clutternav_exposure")  # the policies every other is tested against
 
 
 def _paired(rows: list[dict[str, Any]], records: list[dict[str, Any]], reference: str = "clutternav") -> None:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from policies.evaluation import PAPER_DISTURBANCE, PAPER_REMOVALS, EvalConfig
+from policies.evaluation import PAIRED_REFERENCES, PAPER_DISTURBANCE, PAPER_REMOVALS, EvalConfig
 from twin.io import atomic_path
 
 LABELS = {
@@ -163,21 +163,26 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
                   f"{pm:g} removals, {pf:g} moved |\n")
         w("\n")
     w("## Intervals and paired tests\n\n")
+    refs = [p for p in PAIRED_REFERENCES if any(r["policy"] == p for r in rows)] or ["clutternav"]
+    names = " and ".join(LABELS.get(p, p) for p in refs)
     w("Means with 95 % bootstrap intervals (2 000 resamples, seeded); p: two-sided Wilcoxon signed-rank test "
-      "of the policy against ClutterNav on the same scenario seeds (removals where both reached the target, "
+      f"of the policy against {names} on the same scenario seeds (removals where both reached the target, "
       "disturbance on every seed), – below 6 pairs.\n\n")
-    w("| scenario | policy | removals [95 % CI] | p vs ClutterNav | disturbance, m [95 % CI] | p vs ClutterNav |\n")
-    w("|---|---|---|---|---|---|\n")
+    head = "".join(f" p removals vs {LABELS.get(p, p)} |" for p in refs)
+    head_d = "".join(f" p disturbance vs {LABELS.get(p, p)} |" for p in refs)
+    w(f"| scenario | policy | removals [95 % CI] |{head} disturbance, m [95 % CI] |{head_d}\n")
+    w("|---|---|---|" + "---|" * len(refs) + "---|" + "---|" * len(refs) + "\n")
     for r in rows:
-        vs = r.get("vs_clutternav", {})
-
-        def p_of(k: str, vs: dict[str, Any] = vs) -> str:
+        def p_of(ref: str, k: str, r: dict[str, Any] = r) -> str:
+            vs = r.get(f"vs_{ref}", {})
             v = vs.get(k, {}).get("p_value", math.nan)
             return f"{v:.3g} ({vs[k]['pairs']} pairs)" if math.isfinite(v) else "–"
 
         rc, dc = r.get("removals_ci95", (math.nan, math.nan)), r.get("disturbance_ci95", (math.nan, math.nan))
-        w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {_ci(r['removals_mean'], rc, 2)} | "
-          f"{p_of('removals')} | {_ci(r['disturbance_mean_m'], dc, 3)} | {p_of('disturbance')} |\n")
+        pr = "".join(f" {p_of(ref, 'removals')} |" for ref in refs)
+        pd = "".join(f" {p_of(ref, 'disturbance')} |" for ref in refs)
+        w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {_ci(r['removals_mean'], rc, 2)} |{pr} "
+          f"{_ci(r['disturbance_mean_m'], dc, 3)} |{pd}\n")
     w("\n")
     w("## Success, grasping and time\n\n")
     w("| scenario | policy | target reached | stuck / capped | grasp success | failures | pushes | prediction "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -106,3 +107,29 @@ def test_demo_short_run_writes_a_readable_recording(tmp_path, capsys):
     names = " ".join(contents.entities)
     for part in ("charts/removability_Q", "charts/score_S", "perception/points", "perception/boxes", "twin/"):
         assert part in names, f"{part} missing from the demo recording"
+
+
+def test_every_policy_is_tested_against_both_clutternav_planners():
+    """The report's paired tests: each other policy against the paper's planner and against its
+    exposure variant, on the same seeds; a clear difference gives a small p, equal runs none."""
+    from policies.evaluation import EvalConfig, aggregate
+    from policies.report import markdown
+
+    cfg = EvalConfig(("clutter",), ("clutternav", "clutternav_exposure", "geometric"), trials=8, mode="physical")
+    base = {"scenario": "clutter", "success": True, "error": "", "attempts": 1, "failures": {}, "moved": 0,
+            "sim_time_s": 1.0, "wall_time_s": 1.0, "end": "target", "moved_far": 0, "pushes": 0}
+    records = []
+    for k in range(8):
+        plan = (("clutternav", 9 + k % 3), ("clutternav_exposure", 4 + k % 2), ("geometric", 9 + k % 3))
+        for policy, removals in plan:
+            records.append({**base, "policy": policy, "trial": k, "scenario_seed": 3000 + k, "removals": removals,
+                            "disturbance_m": 0.01 * removals})
+    rows = {r["policy"]: r for r in aggregate(records, cfg)}
+    geo = rows["geometric"]
+    assert geo["vs_clutternav_exposure"]["removals"]["pairs"] == 8
+    assert geo["vs_clutternav_exposure"]["removals"]["p_value"] < 0.01  # always 5 more
+    assert geo["vs_clutternav"]["removals"]["mean_difference"] == 0  # the same removals: no test
+    assert math.isnan(geo["vs_clutternav"]["removals"]["p_value"])
+    assert "vs_clutternav_exposure" not in rows["clutternav_exposure"]
+    text = markdown(list(rows.values()), cfg, "clutternav eval ...", 0, records)
+    assert "p removals vs ClutterNav-E (exposure)" in text and "p removals vs ClutterNav |" in text
