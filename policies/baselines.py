@@ -179,7 +179,6 @@ class ExposurePolicy:
         ``S_i = minmax(Q)_i + w · minmax(top_i)``."""
         from policies.planner import minmax
 
-        self.last = None  # no planner decision to log for this step
         obs = np.asarray(obs)
         valid = obs[:, -1] >= 0.5
         allowed = valid & (np.ones(len(valid), bool) if feasible is None else np.asarray(feasible, bool))
@@ -192,7 +191,14 @@ class ExposurePolicy:
         idx = np.flatnonzero(valid)
         score = np.full(len(valid), -np.inf)
         score[idx] = minmax(q[idx]) + self.weight * minmax(top[idx])
-        return int(np.argmax(np.where(allowed, score, -np.inf)))
+        choice = int(np.argmax(np.where(allowed, score, -np.inf)))
+        # the decision as logged: Q, the height term in the influence's place, S (NaN off the pile)
+        nan = np.full(len(valid), np.nan)
+        height = nan.copy()
+        height[idx] = minmax(top[idx])
+        self.last = PlannerDecision(np.where(valid, q, np.nan), height, np.where(valid, score, np.nan), choice, -1,
+                                    np.zeros(0))
+        return choice
 
 
 def footprint(pos: FloatArray, size: FloatArray, yaw: float, margin: float) -> FloatArray:

@@ -188,3 +188,28 @@ def test_cli_trains_on_labels_and_judges_on_labels(tmp_path: Path, capsys) -> No
     hits = judged["target_term"]["all"]
     assert judged["states"] == res["states"] and hits["states"] >= 5 and hits["geometric"] == 1.0
     assert set(hits) >= {"paper", "influence", "exposure", "geometric", "chance"}
+
+
+def test_exposure_policy_digs_from_the_top_when_the_target_is_hidden() -> None:
+    """Perception without the target in view: the exposure variant takes the highest removable
+    object, and its decision (Q, the height term, S) is kept for the decision view."""
+    from policies.baselines import ExposurePolicy, SlotBoxes
+    from twin.geometry.box import Box
+
+    torch.manual_seed(0)
+    critic = SetCritic(n_max=8, n_features=3, d_model=16, layers=1, heads=2).eval()
+    boxes = [Box(f"b{k}", np.array([0.4 + 0.1 * k, 0.0, z]), np.array([0.08, 0.08, 0.08]), np.array([1.0, 0, 0, 0]))
+             for k, z in enumerate((0.04, 0.20, 0.12))]
+    obs = np.zeros((critic.n_max, 4), np.float32)
+    obs[:3, :3] = 0.5
+    obs[:3, -1] = 1.0
+    policy = ExposurePolicy(critic, weight=100.0)  # the height term decides
+    feasible = np.zeros(critic.n_max, bool)
+    feasible[:3] = True
+    choice = policy.hidden_target(obs, SlotBoxes.from_boxes(boxes, critic.n_max), feasible, np.random.default_rng(0))
+    assert choice == 1  # the highest
+    assert policy.last is not None and policy.last.choice == 1
+    assert np.isfinite(policy.last.q[:3]).all() and np.isnan(policy.last.q[3:]).all()
+    feasible[1] = False
+    assert policy.hidden_target(obs, SlotBoxes.from_boxes(boxes, critic.n_max), feasible,
+                                np.random.default_rng(0)) == 2

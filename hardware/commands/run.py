@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-HARDWARE_POLICIES = ("clutternav", "random", "conservative", "geometric")
+HARDWARE_POLICIES = ("clutternav", "clutternav_exposure", "random", "conservative", "geometric")
 
 
 def add_args(p: argparse.ArgumentParser) -> None:

@@ -2,10 +2,13 @@
 
 The twin builds a seeded pyramid, the overhead camera's depth goes through the perception
 pipeline, the shipped critic and the planner choose, the UR5e + 3F remove objects until the
-target is out. The recording (``runs/demo.rrd``) holds the robot's motion, the point cloud
-coloured by segment, the fitted boxes, and per step the decision view: boxes coloured by the
-combined score S, target and choice marked, the bar charts of influence |G|, removability Q and
-S (the paper's Figs. 7–9; `clutternav figures runs/demo.rrd --out DIR` draws them as PNG).
+target is out. ``--policy`` is the exposure variant by default (``clutternav_exposure``, the
+best planner of the physical headline) or the paper's planner (``clutternav``). The recording
+(``runs/demo.rrd``) holds the robot's motion, the point cloud coloured by segment, the fitted
+boxes, and per step the decision view: boxes coloured by the combined score S, target and choice
+marked, the bar charts of the influence (|G| for the paper's planner, the exposure E for the
+variant), removability Q and S (the paper's Figs. 7–9; `clutternav figures runs/demo.rrd --out
+DIR` draws them as PNG).
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ from __future__ import annotations
 import argparse
 import time
 from typing import Any
+
+DEMO_POLICIES = ("clutternav_exposure", "clutternav")  # planners with a decision view
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -25,6 +30,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=types.int_range(1, 1000), default=20, help="removal cap (a short demo: 1-2)")
     p.add_argument("--source", choices=("perception", "truth"), default="perception")
     p.add_argument("--weights", default=None, help="critic file (default: the shipped physical critic)")
+    p.add_argument("--policy", choices=DEMO_POLICIES, default=DEMO_POLICIES[0],
+                   help="the exposure variant (default) or the paper's planner")
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     p.add_argument("--json", action="store_true")
 
@@ -79,9 +86,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
     rrd = output_file(args.rrd, ".rrd", what="--rrd")  # its folder created (runs/ on a fresh checkout)
-    critic, meta = load_critic(args.weights or shipped_weights("physical"))
+    weights = args.weights or shipped_weights("physical")
+    critic, _ = load_critic(weights)
     env = RemovalEnv(mode="physical", source=args.source)
-    policy = make_policy("clutternav", critic, env)
+    policy = make_policy(args.policy, critic, env)
     rec: dict[str, Any] = {}
     t0 = time.perf_counter()
 
@@ -109,10 +117,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     res_steps: list[Any] = []
     if not args.json:
-        print(f"demo: {args.scenario} seed {args.seed}, physical removals, {args.source} boxes, critic "
-              f"{meta.removal_mode}-mode ({meta.steps} steps)")
+        print(f"demo: {args.scenario} seed {args.seed}, {args.policy}, physical removals, {args.source} boxes, "
+              f"critic {weights}")
     try:
-        res = run_episode(env, policy, "clutternav", args.scenario, args.seed, max_steps=args.max_steps,
+        res = run_episode(env, policy, args.policy, args.scenario, args.seed, max_steps=args.max_steps,
                           seed=args.seed, on_step=on_step, decision_info=policy.info, on_start=on_start,
                           before_step=before_step)
     except BaseException as exc:
@@ -122,7 +130,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     rec["r"].__exit__(None, None, None)
     env.close()
     wall = time.perf_counter() - t0
-    out = {"scenario": args.scenario, "seed": args.seed, "target": res.target, "target_reached": res.success,
+    out = {"scenario": args.scenario, "seed": args.seed, "policy": args.policy, "target": res.target,
+           "target_reached": res.success,
            "removals": res.removals, "attempts": res.attempts, "failures": res.failures,
            "disturbance_m": res.disturbance_m, "moved": res.moved, "sim_time_s": res.sim_time_s,
            "wall_time_s": wall, "rrd": str(rrd), "steps": res.to_json(with_steps=True)["steps"]}
