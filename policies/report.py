@@ -19,7 +19,7 @@ LABELS = {
     "clutternav": "ClutterNav",
     "random": "Random",
     "conservative": "Conservative",
-    "sac_her": "SAC+HER",
+    "sac_her": "SAC+HER (deletion-trained actor)",
     "geometric": "Geometric",
     "oracle": "Oracle (1-step)",
     "clutternav_exposure": "ClutterNav-E (exposure)",

@@ -16,8 +16,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-LABELS = {"clutternav": "ClutterNav", "random": "Random", "conservative": "Conservative",
-          "sac_her": "SAC+HER", "geometric": "Geometric", "oracle": "Oracle"}
+LABELS = {"clutternav": "ClutterNav", "clutternav_exposure": "ClutterNav-E", "random": "Random",
+          "conservative": "Conservative", "sac_her": "SAC+HER (deletion-trained)", "geometric": "Geometric",
+          "oracle": "Oracle", "lookahead": "Lookahead"}
 
 
 def _cell(r: dict[str, Any], key: str, digits: int) -> str:
@@ -32,6 +33,30 @@ def _cell(r: dict[str, Any], key: str, digits: int) -> str:
     return cell
 
 
+RATIO_PAIRS = (("clutternav_exposure", "geometric"), ("clutternav", "conservative"))  # the first both present
+
+
+def _ratio(by: dict[tuple[str, str], dict[str, Any]], pols: list[str], s: str) -> str:
+    num, den = RATIO_PAIRS[0] if RATIO_PAIRS[0][0] in pols and RATIO_PAIRS[0][1] in pols else RATIO_PAIRS[1]
+    if num not in pols or den not in pols:
+        return "–"
+    c, k = by[(s, num)], by[(s, den)]
+    if not (k["removals_mean"] and math.isfinite(c["removals_mean"]) and math.isfinite(k["removals_mean"])):
+        return "–"
+    return (f"{c['removals_mean'] / k['removals_mean']:.2f}×, "
+            f"{c['disturbance_mean_m'] / max(k['disturbance_mean_m'], 1e-9):.2f}×")
+
+
+def merged(datas: list[dict[str, Any]]) -> dict[str, Any]:
+    """Several folders of the same policies as one table (their scenarios one after another)."""
+    pols = datas[0]["config"]["policies"]
+    for d in datas[1:]:
+        if d["config"]["policies"] != pols:
+            raise ValueError(f"folders hold different policies: {pols} and {d['config']['policies']}")
+    scens = [s for d in datas for s in d["config"]["scenarios"]]
+    return {"config": {"policies": pols, "scenarios": scens}, "results": [r for d in datas for r in d["results"]]}
+
+
 def tables(data: dict[str, Any]) -> str:
     cfg, rows = data["config"], data["results"]
     pols, scens = cfg["policies"], cfg["scenarios"]
@@ -43,21 +68,16 @@ def tables(data: dict[str, Any]) -> str:
         for s in scens:
             out.append(f"| {s} | " + " | ".join(_cell(by[(s, p)], key, digits) for p in pols) + " |")
     out.append("")
-    out.append("| scenario | target reached | grasp success | stuck / capped | " + "ClutterNav ÷ Conservative: "
-               "removals, disturbance |")
+    num, den = RATIO_PAIRS[0] if RATIO_PAIRS[0][0] in pols and RATIO_PAIRS[0][1] in pols else RATIO_PAIRS[1]
+    out.append("| scenario | target reached | grasp success | stuck / capped | "
+               f"{LABELS[num]} ÷ {LABELS[den]}: removals, disturbance |")
     out.append("|---|---|---|---|---|")
     for s in scens:
         rs = [by[(s, p)] for p in pols]
         reach = "/".join(f"{r['success_rate']:.0%}" for r in rs)
         grasp = "/".join(f"{r['grasp_success_rate']:.0%}" for r in rs)
         stuck = "/".join(f"{r.get('stuck', 0)}+{r.get('capped', 0)}" for r in rs)
-        ratio = "–"
-        if ("clutternav" in pols) and ("conservative" in pols):
-            c, k = by[(s, "clutternav")], by[(s, "conservative")]
-            if k["removals_mean"] and math.isfinite(c["removals_mean"]) and math.isfinite(k["removals_mean"]):
-                ratio = (f"{c['removals_mean'] / k['removals_mean']:.2f}×, "
-                         f"{c['disturbance_mean_m'] / max(k['disturbance_mean_m'], 1e-9):.2f}×")
-        out.append(f"| {s} | {reach} | {grasp} | {stuck} | {ratio} |")
+        out.append(f"| {s} | {reach} | {grasp} | {stuck} | {_ratio(by, pols, s)} |")
     out.append("")
     out.append("(per policy, in the column order above)")
     return "\n".join(out)
@@ -65,13 +85,22 @@ def tables(data: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("folder", type=Path, help="an evaluation --out folder holding results.json")
+    ap.add_argument("folder", type=Path, nargs="+",
+                    help="evaluation --out folders holding results.json (several: one table, same policies)")
     a = ap.parse_args(argv)
-    path = a.folder / "results.json"
-    if not path.is_file():
-        print(f"error: {path} does not exist (run clutternav eval --out {a.folder} first)", file=sys.stderr)
+    datas = []
+    for folder in a.folder:
+        path = folder / "results.json"
+        if not path.is_file():
+            print(f"error: {path} does not exist (run clutternav eval --out {folder} first)", file=sys.stderr)
+            return 2
+        datas.append(json.loads(path.read_text()))
+    try:
+        data = merged(datas)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(tables(json.loads(path.read_text())))
+    print(tables(data))
     return 0
 
 
