@@ -16,14 +16,14 @@ report says which cells were reused.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
 
+from policies.eval_files import read_config
 from policies.evaluation import JOB, EvalConfig, Task, tasks
 from policies.registry import READS_CRITIC
-from policies.trial_log import CONFIG, Key, config_dict, read_trials
+from policies.trial_log import CONFIG, EXECUTION_KEYS, Key, config_dict, read_trials
 from twin.errors import UsageError
 
 # Keys that may differ between the two runs: what is run, and the critic the reused policies ignore.
@@ -39,13 +39,8 @@ def reusable(source: Path, cfg: EvalConfig) -> dict[Key, dict[str, Any]]:
     cfg_path = source / CONFIG
     if not cfg_path.is_file():
         raise UsageError(f"--reuse {source}: no evaluation run there ({CONFIG} missing)")
-    try:
-        have = json.loads(cfg_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise UsageError(f"--reuse {source}: unreadable {CONFIG} ({exc})") from None
+    have = {k: v for k, v in read_config(cfg_path).items() if k not in EXECUTION_KEYS}  # newer keys: defaults
     want = config_dict(cfg)
-    defaults = config_dict(EvalConfig((), (), 1))  # keys newer than the source run: at their defaults there
-    have = {**{k: v for k, v in defaults.items() if k not in have}, **have}
     differ = sorted(k for k in (set(have) | set(want)) - FREE_KEYS if have.get(k) != want.get(k))
     if differ:
         shown = "; ".join(f"{k}: {have.get(k)!r} there, {want.get(k)!r} now" for k in differ[:4])

@@ -6,8 +6,11 @@
   keys that differ, unless ``--overwrite`` (which clears the folder's run files first).
 * ``trials.jsonl`` — one JSON record per finished trial, appended and flushed (``fsync``) as
   each trial finishes, so a killed run loses at most the trials in flight. A trailing partial
-  line (the process died mid-write) is ignored on reading; a record is keyed by
-  ``(scenario, policy, trial)`` and a key seen twice keeps its first record.
+  line (the process died mid-write) is ignored on reading and cut off before the next append; a
+  record is keyed by ``(scenario, policy, trial)`` and a key seen twice keeps its first record.
+
+Both files are read through `policies.eval_files` (declared schemas, format version): a
+doctored or foreign file is one line naming the file and the field.
 
 The report (`policies.report.write_all`) is regenerated from the log at the end of a run or by
 ``clutternav eval --report DIR``.
@@ -21,6 +24,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from policies.eval_files import FORMAT, read_config, read_records
 from twin.errors import UsageError
 from twin.io import write_json
 
@@ -47,11 +51,7 @@ def read_trials(folder: Path) -> dict[Key, dict[str, Any]]:
     out: dict[Key, dict[str, Any]] = {}
     if not path.exists():
         return out
-    for line in path.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut off by a kill
+    for rec in read_records(path):
         out.setdefault(key_of(rec), rec)
     return out
 
@@ -66,7 +66,7 @@ def prepare(folder: Path, cfg: Any, overwrite: bool) -> dict[Key, dict[str, Any]
         for name in (CONFIG, TRIALS, *REPORT_FILES):
             (folder / name).unlink(missing_ok=True)
     elif cfg_path.exists():
-        have = json.loads(cfg_path.read_text())
+        have = {k: v for k, v in read_config(cfg_path).items() if k not in EXECUTION_KEYS}
         diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
         if diff:
             shown = "; ".join(f"{k}: {have.get(k)!r} there, {want.get(k)!r} now" for k in diff[:4])
@@ -78,8 +78,9 @@ def prepare(folder: Path, cfg: Any, overwrite: bool) -> dict[Key, dict[str, Any]
     folder.mkdir(parents=True, exist_ok=True)
     if not os.access(folder, os.W_OK):
         raise UsageError(f"--out {folder} is not writable")
-    write_json(cfg_path, want)
-    return read_trials(folder)
+    done = read_trials(folder)  # a doctored log is refused before config.json is rewritten
+    write_json(cfg_path, {"format": FORMAT, **want})
+    return done
 
 
 class TrialLog:
@@ -87,6 +88,7 @@ class TrialLog:
 
     def __init__(self, folder: Path) -> None:
         self.path = folder / TRIALS
+        _cut_partial_line(self.path)
         self._fh = self.path.open("a", encoding="utf-8")
 
     def append(self, record: dict[str, Any]) -> None:
@@ -102,6 +104,24 @@ class TrialLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _cut_partial_line(path: Path) -> None:
+    """A last line without its newline: cut off when it is no JSON (a kill mid-write, which the
+    reader skips too), else ended, so that the next record starts a line of its own."""
+    if not path.is_file():
+        return
+    raw = path.read_bytes()
+    if raw and not raw.endswith(b"\n"):
+        start = raw.rfind(b"\n") + 1
+        try:
+            json.loads(raw[start:])
+        except ValueError:
+            with path.open("rb+") as fh:
+                fh.truncate(start)
+            return
+        with path.open("ab") as fh:
+            fh.write(b"\n")
 
 
 def _plain(value: Any) -> Any:

@@ -22,9 +22,10 @@ from typing import Any
 
 import torch
 
-from policies.critic import Critic, QCritic
+from policies.critic import ACTIVATIONS, Critic, QCritic
 from policies.set_critic import SetCritic
 from twin.errors import DataError, UsageError
+from twin.schema import Schema, dict_of, integer, list_of, number, optional, text
 
 FORMAT = "clutternav-critic/1"
 SHIPPED_DIR = Path(__file__).resolve().parent / "weights"
@@ -55,25 +56,22 @@ class CriticMeta:
         return data
 
     @staticmethod
-    def from_json(data: dict[str, Any], source: str) -> CriticMeta:
-        try:
-            return CriticMeta(
-                n_max=int(data["n_max"]),
-                n_features=int(data["n_features"]),
-                hidden=(int(data["hidden"][0]), int(data["hidden"][1])),
-                activation=str(data.get("activation", "relu")),
-                feature_names=tuple(str(n) for n in data.get("feature_names", ())),
-                command=str(data.get("command", "")),
-                seed=None if data.get("seed") is None else int(data["seed"]),
-                removal_mode=str(data.get("removal_mode", "unknown")),
-                gamma=float(data.get("gamma", 0.0)),
-                steps=int(data.get("steps", 0)),
-                extra=dict(data.get("extra", {})),
-                arch=str(data.get("arch", "mlp")),
-                arch_config=dict(data.get("arch_config", {})),
-            )
-        except (KeyError, IndexError, TypeError, ValueError) as exc:
-            raise DataError(f"critic weights {source}: metadata is incomplete ({exc!r})") from None
+    def from_json(data: Any, source: str) -> CriticMeta:
+        """The metadata of a weights file checked against `META_SCHEMA` (`DataError` naming the
+        file and the field)."""
+        fields = META_SCHEMA.read(data, f"critic weights {source}: metadata")
+        return CriticMeta(**fields)
+
+
+_count = integer(1, 100000)
+# The metadata's declared fields (the file's version is the blob's ``format``: `FORMAT`).
+META_SCHEMA = Schema("critic metadata", {
+    "n_max": _count, "n_features": _count, "hidden": list_of(_count, 2, 2),
+    "activation": text(tuple(ACTIVATIONS)), "feature_names": list_of(text(non_empty=True)), "command": text(),
+    "seed": optional(integer(0)), "removal_mode": text(("delete", "physical", "unknown")),
+    "gamma": number(0.0, 1.0), "steps": integer(0), "extra": dict_of(), "arch": text(non_empty=True),
+    "arch_config": dict_of(),
+}, required=frozenset({"n_max", "n_features", "hidden"}))
 
 
 def file_sha256(path: str | Path) -> str:
@@ -165,8 +163,9 @@ def load_critic(
         why = type(exc).__name__
         raise DataError(f"critic weights {path}: unreadable or truncated ({why})") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise DataError(f"critic weights {path}: not a {FORMAT} file")
-    meta = CriticMeta.from_json(blob.get("metadata", {}), str(path))
+        found = f" (format {str(blob.get('format'))[:40]!r})" if isinstance(blob, dict) and "format" in blob else ""
+        raise DataError(f"critic weights {path}: not a {FORMAT} file{found}")
+    meta = CriticMeta.from_json(blob.get("metadata"), str(path))
     if n_max is not None and meta.n_max != n_max:
         raise UsageError(
             f"critic weights {path}: trained for n_max={meta.n_max}, observations have {n_max}"

@@ -160,6 +160,39 @@ CASES: list[tuple[list[str], str]] = [
     ([*_E, "--lookahead-budget", "0"], "--lookahead-budget"),
     ([*_E, "--policies", "lookahead"], "needs --mode physical"),
     ([*_E, "--policies", "clutternav_exposure", "--weights", "{labels}/manifest.json"], "critic weights"),
+    # the evaluation folder's files (policies.eval_files): --report, resume and --reuse read them
+    (["eval", "--report", "{ev_notjson}"], "config.json: not JSON"),
+    (["eval", "--report", "{ev_list}"], "config.json: expected a JSON object (eval config), got a list"),
+    (["eval", "--report", "{ev_colour}"], "config.json: unknown field 'colour'"),
+    (["eval", "--report", "{ev_notrials}"], "config.json: field 'trials' of the eval config is missing"),
+    (["eval", "--report", "{ev_teleport}"], "config.json: field 'mode' is 'teleport'; allowed: delete, physical"),
+    (["eval", "--report", "{ev_version}"], "field 'format' is 'clutternav-eval/9'; allowed: clutternav-eval/1"),
+    (["eval", "--report", "{ev_trials_text}"], "field 'trials' must be an integer"),
+    (["eval", "--report", "{ev_latin}"], "config.json: not UTF-8 text (byte 0xe9"),
+    (["eval", "--report", "{ev_noscen}"], "trials.jsonl line 1: field 'scenario' of the trial record is missing"),
+    (["eval", "--report", "{ev_listline}"], "trials.jsonl line 2: expected a JSON object (trial record), got a list"),
+    (["eval", "--report", "{ev_trialx}"], "field 'trial' must be an integer, got a string 'x'"),
+    (["eval", "--report", "{ev_latinrec}"], "trials.jsonl line 1: not UTF-8 text"),
+    (["eval", "--report", "{ev_negrem}"], "field 'removals' must be in 0..inf, got -3"),
+    (["eval", "--report", "{ev_nandist}"], "field 'disturbance_m' must be a finite number, got nan"),
+    (["eval", "--report", "{ev_nosuccess}"], "field 'success' of the trial record is missing"),
+    (["eval", "--report", "{ev_midgarbage}"], "trials.jsonl line 2: not JSON"),
+    ([*_E, "--out", "{ev_nandist}"], "field 'disturbance_m' must be a finite number"),  # a resumed run
+    ([*_E, "--out", "{ev_colour}"], "unknown field 'colour'"),
+    ([*_E, "--reuse", "{ev_colour}"], "unknown field 'colour'"),
+    ([*_E, "--reuse", "{ev_negrem}"], "field 'removals' must be in 0..inf"),
+    # critic validation tables (policies.validation_file)
+    (["critic-eval", "--table", "{tab_garbage}"], "a_delete.json: not JSON"),
+    (["critic-eval", "--table", "{tab_empty}"], "field 'judged_mode' of the critic validation is missing"),
+    (["critic-eval", "--table", "{tab_list}"], "expected a JSON object (critic validation), got a list"),
+    (["critic-eval", "--table", "{tab_nores}"], "field 'results' of the critic validation is missing"),
+    (["critic-eval", "--table", "{tab_rho}"], "field 'results' item 0: field 'spearman_mean' must be a number"),
+    # critic weights: metadata checked (policies.weights.META_SCHEMA), parameters finite
+    (["score", "--scenario", "stack", "--weights", "{w_meta_text}"], "field 'n_max' must be an integer"),
+    (["score", "--scenario", "stack", "--weights", "{w_meta_key}"], "unknown field 'colour'"),
+    (["score", "--scenario", "stack", "--weights", "{w_meta_list}"], "expected a JSON object (critic metadata)"),
+    (["score", "--scenario", "stack", "--weights", "{w_meta_gamma}"], "field 'gamma' must be a finite number"),
+    (["score", "--scenario", "stack", "--weights", "{w_version}"], "not a clutternav-critic/1 file"),
 ]
 
 
@@ -206,7 +239,10 @@ def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         man = json.loads((root / name / "manifest.json").read_text())
         (root / name / "manifest.json").write_text(json.dumps({**man, **change}))
     shutil.rmtree(root / "labels_none" / "shards")
-    return out
+    from tests.bad_files import make_all
+
+    (root / "doctored").mkdir()
+    return {**out, **make_all(root / "doctored")}
 
 
 def _listing(folder: Path) -> set[str]:

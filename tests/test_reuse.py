@@ -54,7 +54,8 @@ def test_a_record_this_code_does_not_reproduce_refuses_the_reuse(earlier, tmp_pa
     lines = [json.loads(line) for line in (doctored / "trials.jsonl").read_text().splitlines()]
     for r in lines:
         if (r["policy"], r["trial"]) == ("random", 0):
-            r["removals"] += 1
+            r["removals"] += 1  # a consistent record (removals <= attempts), just not this code's
+            r["attempts"] += 1
     (doctored / "trials.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
     out = tmp_path / "now"
     capsys.readouterr()

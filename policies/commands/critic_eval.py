@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from tqdm import tqdm
 
     from policies.validation import summarise, validate_critics
+    from policies.validation_file import FORMAT as VALIDATION_FORMAT
     from policies.weights import load_critic, shipped_weights
     from twin.errors import UsageError
     from twin.io import check_dir, check_out_dir
@@ -108,6 +109,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                     f"{r['spearman_min']:.2f} | {r['best_in_top3']:.0%} |"
                 )
         results.append({
+            "format": VALIDATION_FORMAT,
             "weights": path,
             "features": critic.feature_set,
             "trained_mode": meta.removal_mode,
@@ -189,14 +191,13 @@ def markdown(results: list[dict[str, Any]]) -> str:
 
 
 def table(folder: Path, as_json: bool) -> dict[str, Any]:
-    import json
-
+    from policies.validation_file import read_validation
     from twin.errors import UsageError
 
-    files = sorted(folder.glob("*.json"))
+    files = sorted(f for f in folder.glob("*.json") if not f.name.endswith("_labels.json"))  # --labels: another format
     if not files:
         raise UsageError(f"{folder} holds no critic validation (*.json from critic-eval --out)")
-    results = [json.loads(f.read_text()) for f in files]
+    results = [read_validation(f) for f in files]
     text = markdown(results)
     if not as_json:
         print(text)

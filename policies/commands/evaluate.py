@@ -197,14 +197,14 @@ def _report(folder: Path, as_json: bool) -> dict[str, Any]:
     """Regenerate results.* from ``folder``'s config.json and trials.jsonl."""
     import json
 
-    from policies.evaluation import EvalConfig, aggregate, tasks
+    from policies.eval_files import load_config
+    from policies.evaluation import aggregate, tasks
     from policies.trial_log import CONFIG, read_trials
     from twin.errors import UsageError
 
     if not (folder / CONFIG).is_file():
         raise UsageError(f"{folder} holds no evaluation run ({CONFIG} missing)")
-    raw: dict[str, Any] = json.loads((folder / CONFIG).read_text())
-    cfg = EvalConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})  # type: ignore[arg-type]
+    cfg = load_config(folder / CONFIG)
     done = read_trials(folder)
     order = {(t.scenario, t.policy, t.trial): i for i, t in enumerate(tasks(cfg))}
     records = sorted((r for k, r in done.items() if k in order), key=lambda r: order[(r["scenario"], r["policy"],

@@ -1,0 +1,92 @@
+"""The evaluation folder's two files, declared once: ``config.json`` and ``trials.jsonl``.
+
+Every command that reads them (``eval --report``, a resumed ``eval``, ``eval --reuse``) reads
+through `read_config` and `read_records`, so a doctored or foreign file is one line naming the
+file and the field (`twin.schema`), never a traceback or a report of nonsense.
+
+* ``config.json`` — an `EvalConfig` as JSON plus ``format`` (`FORMAT`; files written before
+  the field existed are version 1). ``scenarios``, ``policies`` and ``trials`` are required; a
+  key newer than the file is absent and takes its `EvalConfig` default (the run behaved so).
+* ``trials.jsonl`` — one record per trial: the trial's key (``scenario``, ``policy``,
+  ``trial``, ``scenario_seed``) and ``error`` always; a trial that ran (``error`` empty) also
+  carries what it measured (`MEASURED_REQUIRED`: counts >= 0, distances and times finite >= 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, fields
+from pathlib import Path
+from typing import Any
+
+from policies.evaluation import EvalConfig
+from twin.args import SEED_MAX
+from twin.errors import DataError
+from twin.rl.episode import ENDS
+from twin.schema import Schema, boolean, dict_of, integer, list_of, number, optional, read_json, read_jsonl, text
+
+FORMAT = "clutternav-eval/1"
+FORMATS = (FORMAT,)  # versions this code reads
+
+_name = text(non_empty=True)
+_count = integer(0)
+CONFIG_SCHEMA = Schema("eval config", {
+    "format": text(FORMATS),
+    "scenarios": list_of(_name, min_len=1), "policies": list_of(_name, min_len=1),
+    "trials": integer(1, 10000), "mode": text(("delete", "physical")), "source": text(("truth", "perception")),
+    "seed0": integer(0, SEED_MAX), "max_steps": integer(1, 1000), "weights": optional(_name),
+    "objects": optional(integer(1, 1000)), "ycb_dir": optional(_name), "feasibility": boolean,
+    "predict": integer(0, 1000), "predict_mode": text(("snapshot", "shadow")), "push": boolean,
+    "push_length": number(0.0, 1.0), "contact_force": number(0.0, 1000.0),
+    "lookahead_budget": integer(1, 100000), "weights_sha256": text(), "fault_kill_once": text(),
+}, required=frozenset({"scenarios", "policies", "trials"}))
+
+MEASURED_REQUIRED = ("success", "removals", "attempts", "failures", "disturbance_m", "sim_time_s", "wall_time_s")
+RECORD_SCHEMA = Schema("trial record", {
+    "scenario": _name, "policy": _name, "trial": integer(0, 10000), "scenario_seed": integer(0, SEED_MAX),
+    "error": text(), "traceback": text(), "starts": integer(1), "reused_from": text(), "reuse_checked": boolean,
+    "mode": text(("delete", "physical")), "source": text(("truth", "perception")), "target": text(),
+    "success": boolean, "removals": _count, "attempts": _count, "failures": dict_of(_count),
+    "disturbance_m": number(0.0), "moved": _count, "sim_time_s": number(0.0), "wall_time_s": number(0.0),
+    "end": text((*ENDS, "")), "stuck_reason": text(), "stuck_objects": dict_of(text()), "moved_far": _count,
+    "pushes": _count, "predictions": _count, "prediction_matches": _count,
+}, required=frozenset({"scenario", "policy", "trial", "error"}))
+
+
+def _defaults() -> dict[str, Any]:
+    out = {}
+    for f in fields(EvalConfig):
+        if f.default is not MISSING:
+            out[f.name] = f.default
+    return out
+
+
+def read_config(path: Path) -> dict[str, Any]:
+    """``config.json`` checked, without ``format``, absent keys at their defaults, lists as lists
+    (the form `policies.trial_log.config_dict` writes)."""
+    data = CONFIG_SCHEMA.read(read_json(path), str(path))
+    data.pop("format", None)
+    merged = {**_defaults(), **data}
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in merged.items()}
+
+
+def load_config(path: Path) -> EvalConfig:
+    """``config.json`` as the `EvalConfig` it records."""
+    data: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in read_config(path).items()}
+    return EvalConfig(**data)
+
+
+def check_record(rec: dict[str, Any], where: str) -> dict[str, Any]:
+    """A record that passed `RECORD_SCHEMA` and, when it ran, carries what it measured."""
+    if not rec["error"]:
+        missing = [k for k in MEASURED_REQUIRED if k not in rec]
+        if missing:
+            raise DataError(f"{where}: field {missing[0]!r} of the trial record is missing (the trial ran: "
+                            f"error is empty)")
+        if rec["removals"] > rec["attempts"]:
+            raise DataError(f"{where}: field 'removals' ({rec['removals']}) exceeds 'attempts' ({rec['attempts']})")
+    return rec
+
+
+def read_records(path: Path) -> list[dict[str, Any]]:
+    """Every record of ``trials.jsonl`` checked (a last line cut off by a kill is skipped)."""
+    return [check_record(rec, where) for where, rec in read_jsonl(path, RECORD_SCHEMA)]

@@ -1,0 +1,113 @@
+"""Doctored copies of the project's own files for the bad-input table (`tests/test_cli_bad_input.py`):
+evaluation folders (``config.json`` + ``trials.jsonl``), critic validation tables and critic
+weights whose metadata or parameters are broken. `make_all(root)` writes them and returns
+``placeholder -> path``."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from policies.evaluation import EvalConfig
+from policies.trial_log import config_dict
+
+# A trial that ran, as `policies.evaluation.run_task` records it.
+RECORD: dict[str, Any] = {
+    "scenario": "stack", "scenario_seed": 1000, "policy": "random", "mode": "delete", "source": "truth",
+    "target": "box_00", "success": True, "removals": 3, "attempts": 3, "failures": {}, "disturbance_m": 0.02,
+    "moved": 0, "sim_time_s": 1.0, "wall_time_s": 0.5, "error": "", "end": "target", "stuck_reason": "",
+    "moved_far": 0, "pushes": 0, "predictions": 0, "prediction_matches": 0, "trial": 0}
+# The configuration `_E` of the table runs (so a folder with it resumes rather than being refused).
+CONFIG = {"format": "clutternav-eval/1", **config_dict(EvalConfig(("stack",), ("random",), 1))}
+
+
+def _lines(*recs: Any) -> bytes:
+    return "".join((r if isinstance(r, str) else json.dumps(r)) + "\n" for r in recs).encode()
+
+
+def _latin(d: dict[str, Any]) -> bytes:
+    """``d`` as JSON encoded in Latin-1 (not UTF-8: the readers must refuse it)."""
+    return json.dumps(d, ensure_ascii=False).encode("latin-1")
+
+
+def _without(d: dict[str, Any], key: str) -> dict[str, Any]:
+    return {k: v for k, v in d.items() if k != key}
+
+
+# name -> (config.json bytes, trials.jsonl bytes)
+EVAL_FOLDERS: dict[str, tuple[bytes, bytes]] = {
+    "ev_notjson": (b"{oops", _lines(RECORD)),
+    "ev_list": (b"[1, 2]", _lines(RECORD)),
+    "ev_colour": (json.dumps({**CONFIG, "colour": "red"}).encode(), _lines(RECORD)),
+    "ev_notrials": (json.dumps(_without(CONFIG, "trials")).encode(), _lines(RECORD)),
+    "ev_teleport": (json.dumps({**CONFIG, "mode": "teleport"}).encode(), _lines(RECORD)),
+    "ev_version": (json.dumps({**CONFIG, "format": "clutternav-eval/9"}).encode(), _lines(RECORD)),
+    "ev_trials_text": (json.dumps({**CONFIG, "trials": "10"}).encode(), _lines(RECORD)),
+    "ev_latin": (_latin({**CONFIG, "ycb_dir": "/d\u00e9p\u00f4t"}), _lines(RECORD)),
+    "ev_noscen": (json.dumps(CONFIG).encode(), _lines(_without(RECORD, "scenario"))),
+    "ev_listline": (json.dumps(CONFIG).encode(), _lines(RECORD, "[1, 2]")),
+    "ev_trialx": (json.dumps(CONFIG).encode(), _lines({**RECORD, "trial": "x"})),
+    "ev_latinrec": (json.dumps(CONFIG).encode(), _latin({**RECORD, "target": "b\u00f6x"}) + b"\n"),
+    "ev_negrem": (json.dumps(CONFIG).encode(), _lines({**RECORD, "removals": -3})),
+    "ev_nandist": (json.dumps(CONFIG).encode(), _lines({**RECORD, "disturbance_m": float("nan")})),
+    "ev_nosuccess": (json.dumps(CONFIG).encode(), _lines(_without(RECORD, "success"))),
+    "ev_midgarbage": (json.dumps(CONFIG).encode(), _lines(RECORD, "{oops", {**RECORD, "trial": 1})),
+}
+
+# name -> a critic validation file's JSON text (critic-eval --table)
+TABLES: dict[str, str] = {
+    "tab_garbage": "garbage",
+    "tab_empty": "{}",
+    "tab_list": "[1]",
+    "tab_nores": json.dumps({"weights": "c.pt", "judged_mode": "delete"}),
+    "tab_rho": json.dumps({"weights": "c.pt", "judged_mode": "delete", "results": [
+        {"scenario": "stack", "spearman_mean": "high", "spearman_ties_mean": 0.1, "best_in_top3": 0.5}]}),
+}
+
+
+def _weights(root: Path) -> dict[str, Path]:
+    """Copies of the shipped delete critic with doctored metadata or parameters."""
+    import torch
+
+    from policies.weights import shipped_weights
+
+    blob = torch.load(shipped_weights("delete"), weights_only=True)
+    meta = blob["metadata"]
+    changes: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
+        "w_nan": lambda b: {**b, "state_dict": {k: torch.full_like(v, math.nan) for k, v in b["state_dict"].items()}},
+        "w_inf": lambda b: {**b, "state_dict": {k: torch.full_like(v, math.inf) for k, v in b["state_dict"].items()}},
+        "w_meta_text": lambda b: {**b, "metadata": {**meta, "n_max": "40"}},
+        "w_meta_key": lambda b: {**b, "metadata": {**meta, "colour": "red"}},
+        "w_meta_list": lambda b: {**b, "metadata": [meta]},
+        "w_meta_gamma": lambda b: {**b, "metadata": {**meta, "gamma": float("nan")}},
+        "w_version": lambda b: {**b, "format": "clutternav-critic/9"},
+    }
+    out = {}
+    for name, change in changes.items():
+        out[name] = root / f"{name}.pt"
+        torch.save(change(blob), out[name])
+    out["w_garbage"] = root / "w_garbage.pt"
+    out["w_garbage"].write_bytes(b"garbage, not a torch file\n")
+    return out
+
+
+def make_all(root: Path) -> dict[str, Path]:
+    """Write every doctored file under ``root``; returns ``placeholder -> path``."""
+    out: dict[str, Path] = {}
+    for name, (cfg, trials) in EVAL_FOLDERS.items():
+        folder = root / name
+        folder.mkdir()
+        (folder / "config.json").write_bytes(cfg)
+        (folder / "trials.jsonl").write_bytes(trials)
+        out[name] = folder
+    for name, body in TABLES.items():
+        folder = root / name
+        folder.mkdir()
+        (folder / "a_delete.json").write_text(body)
+        out[name] = folder
+    weights = root / "weights"
+    weights.mkdir()
+    return {**out, **_weights(weights)}

@@ -1,0 +1,71 @@
+"""The evaluation folder's readers (`policies.eval_files`) and the trial log's partial line.
+
+* every committed results folder reads through the declared schemas (the readers accept what
+  this project wrote, including files from before ``format`` and ``lookahead_budget`` existed);
+* a run's ``config.json`` carries its format version and reads back as the same configuration;
+* a last line cut off by a kill is skipped on reading and removed before the next append, so the
+  next record starts its own line (a torn line in the middle is refused as corruption).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from policies.eval_files import FORMAT, load_config, read_config, read_records
+from policies.evaluation import EvalConfig
+from policies.trial_log import TrialLog, config_dict, prepare, read_trials
+from tests.bad_files import RECORD
+from twin.errors import DataError
+
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+
+
+@pytest.mark.parametrize("folder", sorted(p.parent for p in RESULTS.rglob("config.json")), ids=lambda p: p.name)
+def test_committed_results_read_through_the_schemas(folder: Path):
+    cfg = load_config(folder / "config.json")
+    records = read_records(folder / "trials.jsonl")
+    assert records and {r["scenario"] for r in records} <= set(cfg.scenarios)
+    assert {r["policy"] for r in records} <= set(cfg.policies)
+
+
+def test_config_records_its_format_and_reads_back_as_the_same_configuration(tmp_path: Path):
+    cfg = EvalConfig(("stack",), ("random",), 2, seed0=7, lookahead_budget=5)
+    prepare(tmp_path, cfg, overwrite=False)
+    assert json.loads((tmp_path / "config.json").read_text())["format"] == FORMAT
+    assert load_config(tmp_path / "config.json") == cfg
+    assert prepare(tmp_path, cfg, overwrite=False) == {}  # the same configuration resumes
+
+
+def test_a_config_from_before_the_format_field_takes_the_defaults(tmp_path: Path):
+    old = {k: v for k, v in config_dict(EvalConfig(("stack",), ("random",), 1)).items()
+           if k not in ("lookahead_budget", "weights_sha256")}
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    assert read_config(tmp_path / "config.json")["lookahead_budget"] == 24
+
+
+def test_a_torn_last_line_is_skipped_and_cut_before_the_next_append(tmp_path: Path):
+    log = tmp_path / "trials.jsonl"
+    log.write_text(json.dumps(RECORD) + "\n" + json.dumps({**RECORD, "trial": 1})[:40])  # killed mid-line
+    assert list(read_trials(tmp_path)) == [("stack", "random", 0)]
+    with TrialLog(tmp_path) as t:
+        t.append({**RECORD, "trial": 1})
+    assert [r["trial"] for r in read_records(log)] == [0, 1]
+
+
+def test_a_complete_last_record_without_newline_is_kept_when_appending(tmp_path: Path):
+    log = tmp_path / "trials.jsonl"
+    log.write_text(json.dumps(RECORD))
+    with TrialLog(tmp_path) as t:
+        t.append({**RECORD, "trial": 1})
+    assert [r["trial"] for r in read_records(log)] == [0, 1]
+
+
+def test_a_torn_line_in_the_middle_is_refused_with_its_line_number(tmp_path: Path):
+    log = tmp_path / "trials.jsonl"
+    torn = json.dumps(RECORD)[:30]
+    log.write_text(json.dumps(RECORD) + "\n" + torn + "\n" + json.dumps({**RECORD, "trial": 1}) + "\n")
+    with pytest.raises(DataError, match=r"trials.jsonl line 2: not JSON"):
+        read_records(log)
