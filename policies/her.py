@@ -208,6 +208,9 @@ def load_her_actor(path: str | Path, n_max: int | None = None, n_cols: int | Non
         policy.actor.load_state_dict(blob["state_dict"])
     except (KeyError, RuntimeError) as exc:
         raise UsageError(f"SAC+HER weights {path}: tensors do not match the metadata ({exc})") from None
+    bad = [k for k, v in blob["state_dict"].items() if not bool(torch.isfinite(v).all())]
+    if bad:
+        raise UsageError(f"SAC+HER weights {path}: parameter {bad[0]} holds NaN or infinite values (unusable)")
     actor = policy.actor
     assert isinstance(actor, GoalSlotActor)
     return actor.eval(), meta

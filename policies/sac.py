@@ -51,7 +51,7 @@ from tqdm import tqdm
 
 from policies.critic import Critic
 from policies.weights import CriticMeta, code_commit, save_critic
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 
 
 def straight_through_onehot(scores: torch.Tensor, mask: torch.Tensor, tau: float) -> torch.Tensor:
@@ -213,11 +213,32 @@ def resume(checkpoint: str | Path, vec: VecEnv) -> tuple[RemovalSAC, str]:
     checkpoint = Path(checkpoint)
     if not checkpoint.is_file():
         raise UsageError(f"checkpoint {checkpoint} not found")
-    model = RemovalSAC.load(checkpoint, env=vec, device="cpu")
+    check_checkpoint(checkpoint)
+    try:
+        model = RemovalSAC.load(checkpoint, env=vec, device="cpu")
+    except Exception as exc:  # SB3 raises what its unzip and unpickle raise
+        raise DataError(f"checkpoint {checkpoint}: not a checkpoint of this trainer ({type(exc).__name__}: "
+                        f"{str(exc).splitlines()[0][:120] if str(exc) else ''})") from None
     replay = replay_path_for(checkpoint)
     if replay.is_file():
         model.load_replay_buffer(replay)
     return model, f"progress_from_{model.num_timesteps}.csv"
+
+
+def check_checkpoint(checkpoint: Path) -> None:
+    """``checkpoint`` looks like an SB3 checkpoint (a zip holding ``data`` and ``policy.pth``),
+    checked before anything is built or written: `DataError` otherwise."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(checkpoint) as z:
+            names = set(z.namelist())
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise DataError(f"checkpoint {checkpoint}: not an SB3 checkpoint (.zip from a train run's "
+                        f"checkpoints folder): {exc}") from None
+    missing = sorted({"data", "policy.pth"} - names)
+    if missing:
+        raise DataError(f"checkpoint {checkpoint}: not an SB3 checkpoint ({missing[0]} missing in the zip)")
 
 
 def replay_path_for(checkpoint: Path) -> Path:
@@ -261,8 +282,7 @@ def train(
     t0, commit = time.perf_counter(), code_commit()  # the code this run starts from
     torch.set_num_threads(torch_threads)
     log_dir = Path(log_dir)
-    ckpt_dir = log_dir / "checkpoints"
-    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_dir = log_dir / "checkpoints"  # created once the model stands (a bad file leaves no folder)
     vec = make_vec_env(env_fn, n_envs, start_method, backend)
     space = vec.observation_space
     if not isinstance(space, gym.spaces.Box) or space.shape is None or len(space.shape) != 2:
@@ -285,6 +305,7 @@ def train(
             state = start.state_dict()
             for net in (*model.critic.q_networks, *model.critic_target.q_networks):
                 net.load_state_dict(state)
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
     model.set_logger(Logger(str(log_dir), [CSVOutputFormat(str(log_dir / csv_name))]))
     callbacks = CallbackList([
         CheckpointCallback(max(checkpoint_every // n_envs, 1), str(ckpt_dir), name_prefix="sac",

@@ -89,6 +89,9 @@ def _weights(root: Path) -> dict[str, Path]:
     for name, change in changes.items():
         out[name] = root / f"{name}.pt"
         torch.save(change(blob), out[name])
+    paper = torch.load(shipped_weights("delete").with_name("critic_delete_paper.pt"), weights_only=True)
+    out["w_nan_paper"] = root / "w_nan_paper.pt"  # the features `train` uses by default
+    torch.save(changes["w_nan"](paper), out["w_nan_paper"])
     out["w_garbage"] = root / "w_garbage.pt"
     out["w_garbage"].write_bytes(b"garbage, not a torch file\n")
     return out

@@ -193,6 +193,19 @@ CASES: list[tuple[list[str], str]] = [
     (["score", "--scenario", "stack", "--weights", "{w_meta_list}"], "expected a JSON object (critic metadata)"),
     (["score", "--scenario", "stack", "--weights", "{w_meta_gamma}"], "field 'gamma' must be a finite number"),
     (["score", "--scenario", "stack", "--weights", "{w_version}"], "not a clutternav-critic/1 file"),
+    (["score", "--scenario", "stack", "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
+    (["score", "--scenario", "stack", "--weights", "{w_inf}"], "holds NaN or infinite values (unusable)"),
+    (["critic-eval", "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
+    (["critic-eval", "--weights", "{w_garbage}"], "unreadable or truncated"),
+    ([*_E, "--weights", "{w_garbage}"], "w_garbage.pt: unreadable or truncated"),  # random reads no critic
+    ([*_E, "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
+    ([*_E, "--policies", "clutternav", "--weights", "{w_inf}"], "holds NaN or infinite values (unusable)"),
+    ([*_T, "--init-critic", "{w_nan_paper}"], "holds NaN or infinite values (unusable)"),
+    ([*_T, "--init-critic", "{w_garbage}"], "unreadable or truncated"),
+    ([*_T, "--resume", "{file}"], "not an SB3 checkpoint"),
+    ([*_T, "--resume", "{w_nan}"], "not an SB3 checkpoint (data missing in the zip)"),  # a torch file is a zip too
+    ([*_LB, "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
+    (["demo", "--rrd", "{tmp}/d.rrd", "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
 ]
 
 

@@ -171,6 +171,13 @@ def test_bad_weights_files_give_clear_errors(tiny: Path, tmp_path: Path) -> None
     torch.save(blob, bad)
     with pytest.raises(UsageError, match=r"bad\.pt: tensors do not match"):
         load_her_policy(env, bad)
+    blob = torch.load(tiny, weights_only=True)
+    blob["state_dict"] = {k: torch.full_like(v, float("nan")) if v.is_floating_point() else v
+                          for k, v in blob["state_dict"].items()}
+    nan = tmp_path / "nan.pt"
+    torch.save(blob, nan)
+    with pytest.raises(UsageError, match=r"nan\.pt: parameter .* holds NaN or infinite values"):
+        load_her_policy(env, nan)
     small = RemovalEnv(n_max=20, objects=(5, 8))
     with pytest.raises(UsageError, match=r"her\.pt: trained for n_max=40, observations have 20"):
         load_her_policy(small, tiny)

@@ -91,8 +91,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             check_reachable(args.address, 10.0)
     if args.init_critic:
         check_file(args.init_critic, "--init-critic")
+        from policies.weights import load_critic
+
+        load_critic(args.init_critic)  # readable, its metadata and parameters sound: before any folder exists
     if args.resume:
-        check_file(args.resume, "checkpoint")
+        from policies.sac import check_checkpoint
+
+        check_checkpoint(check_file(args.resume, "checkpoint"))
     log_dir = check_out_dir(args.log_dir or f"runs/train_{args.mode}", what="--log-dir")
     scenarios = tuple(args.scenarios)
     RemovalEnv(mode=args.mode, source=args.source, scenarios=scenarios)  # validates the names now
