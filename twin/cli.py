@@ -11,20 +11,22 @@ Exit codes are decided here and only here (`EXIT_CODES`): every kind of the libr
 family (`twin.errors`: a bad argument, a rejected motion, a protocol or link failure, a data or
 format error, a hardware fault — all `ClutterNavError`) and `OSError` (a file, a folder or a peer
 that failed) become one line on stderr and exit code 2. SIGINT and SIGTERM end a command the same
-way (temporary files removed on the way out): one line, exit code 130.
+way (temporary files removed on the way out): one line, exit code 130. The ``--json`` record is
+printed by `twin.stdout.write_record`: a closed pipe ends the command quietly with exit code 0,
+a full device is one line and exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import signal
 import sys
 from importlib.metadata import distributions
 from typing import Any
 
+from twin import stdout
 from twin.args import OneLineParser
 from twin.errors import ClutterNavError, DataError, LinkError, MotionRejected, UsageError
 
@@ -110,7 +112,8 @@ def _quiet_libraries() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    code = _main(argv)
+    with stdout.guarded():  # every print: a closed pipe exits 0 quietly, a full device is one line
+        code = _main(argv)
     from twin.io import exit_now_if_wedged
 
     exit_now_if_wedged(code)  # a writer a full disk stopped (Rerun) would hang the exit: end now
@@ -133,9 +136,15 @@ def _main(argv: list[str] | None) -> int:
         except SystemExit as exc:  # argparse exits 2 on bad usage already (one line: OneLineParser)
             return int(exc.code or 0)
         result = args._run(args)
+        if getattr(args, "json", False) and result is not None:
+            stdout.write_record(result)  # a closed pipe: StdoutClosed; a full device: UsageError
+        stdout.flush()  # the human-readable output too, under the same rules
+    except stdout.StdoutClosed:
+        return 0  # the reader went away after the work was done: quiet, as Unix tools are
     except (ClutterNavError, OSError) as exc:  # LinkError is both: the family's message, on one line
         text = " ".join(str(exc).split()) if isinstance(exc, ClutterNavError) else _os_error(exc)
         print(f"clutternav {command}: error: {text}", file=sys.stderr)
+        _flush_or_silence()
         return exit_code(exc)
     except KeyboardInterrupt as exc:
         print(f"clutternav {command}: interrupted", file=sys.stderr)
@@ -143,9 +152,16 @@ def _main(argv: list[str] | None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
-    if getattr(args, "json", False) and result is not None:
-        print(json.dumps(result, indent=2))
     return 0
+
+
+def _flush_or_silence() -> None:
+    """A stdout that cannot take what is buffered (a full device) goes to /dev/null, so that the
+    exit's flush adds no second line."""
+    try:
+        sys.stdout.flush()
+    except (OSError, ClutterNavError, stdout.StdoutClosed):  # raw, or as the guard reports it
+        stdout.silence()
 
 
 if __name__ == "__main__":

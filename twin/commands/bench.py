@@ -146,8 +146,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         _pin()
     result = (bench_scene(args.seeds, args.steps) if args.which == "scene"
               else bench_removal(args.seeds, args.predict))
-    if not args.json:
-        import json
+    if not args.json:  # the human form is the record too (`--json` prints it through the CLI)
+        from twin.stdout import write_record
 
-        print(json.dumps(result, indent=2))
+        write_record(result)
     return result

@@ -1,0 +1,113 @@
+"""Standard output that can fail: one writer for the ``--json`` records, and the rules for a
+stdout that stopped taking bytes.
+
+* A closed pipe (``clutternav eval --json … | head -1``: the reader went away) ends the command
+  quietly with exit code 0, as Unix tools do: the work is done, the files are written, only the
+  reader stopped listening (`StdoutClosed`, raised by `write_record` and, inside `guarded`,
+  by every print).
+* Any other write error (a full device, e.g. stdout redirected to ``/dev/full``) is one line
+  on stderr and exit code 2 (`UsageError`), saying that the files already written are complete
+  (they were renamed into place before the record was printed).
+
+Either way stdout is then pointed at ``/dev/null`` (`silence`), so the interpreter's final flush
+does not add "Exception ignored" lines to stderr.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from twin.errors import UsageError
+
+
+class StdoutClosed(Exception):  # a condition, not an error: the CLI exits 0
+    """The reader of stdout went away (a closed pipe)."""
+
+
+def silence() -> None:
+    """Point file descriptor 1 at /dev/null: later writes and the exit's flush go nowhere."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):  # stdout replaced (tests) or already closed
+        pass
+
+
+def failure(exc: OSError) -> UsageError:
+    """The one line for a stdout write that failed other than by a closed pipe."""
+    reason = "no space left on the device" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else (
+        exc.strerror or type(exc).__name__)
+    return UsageError(f"cannot write the result record to stdout: {reason} (the files already written are "
+                      "complete)")
+
+
+def write_record(data: Any) -> None:
+    """Print ``data`` as indented JSON on stdout and flush it (the ``--json`` record).
+
+    :param data: a JSON-able value.
+    :raises StdoutClosed: the reader of stdout went away.
+    :raises UsageError: any other write error (a full device).
+    """
+    _write(json.dumps(data, indent=2) + "\n")
+
+
+def flush() -> None:
+    """Flush what the command printed for people, with `write_record`'s rules (a pipe or file is
+    block-buffered: without this, its error would surface in the interpreter's exit)."""
+    _write("")
+
+
+def _write(text: str) -> None:
+    out = sys.stdout if isinstance(sys.stdout, _Guarded) else _Guarded(sys.stdout)
+    if text:
+        out.write(text)
+    out.flush()
+
+
+class _Guarded:
+    """``sys.stdout`` while a command runs: every print (a table, a summary) follows the rules
+    of `write_record` — a closed pipe is `StdoutClosed`, another write error a `UsageError`."""
+
+    def __init__(self, inner: Any) -> None:
+        self._inner = inner
+
+    def write(self, text: str) -> int:
+        try:
+            return int(self._inner.write(text))
+        except BrokenPipeError:
+            silence()
+            raise StdoutClosed from None
+        except OSError as exc:
+            silence()
+            raise failure(exc) from None
+
+    def flush(self) -> None:
+        try:
+            self._inner.flush()
+        except BrokenPipeError:
+            silence()
+            raise StdoutClosed from None
+        except OSError as exc:
+            silence()
+            raise failure(exc) from None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+
+@contextmanager
+def guarded() -> Iterator[None]:
+    """Run the block with ``sys.stdout`` under the rules above (restored afterwards)."""
+    inner = sys.stdout
+    sys.stdout = _Guarded(inner)  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        sys.stdout = inner
