@@ -42,6 +42,20 @@ def exit_code(exc: BaseException) -> int:
     return next((code for kind, code in EXIT_CODES if isinstance(exc, kind)), 1)
 
 
+DIST = "clutternav-twin"  # the distribution whose version `--version` prints
+
+
+def version() -> str:
+    """``clutternav <version>`` of the installed distribution (``unknown`` when it is not installed)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return f"clutternav {dist_version(DIST)}"
+    except PackageNotFoundError:
+        return "clutternav (version unknown: the project is not installed; pip install -e .)"
+
+
 def commands() -> dict[str, str]:
     """Registered sub-commands, ``name -> module``, sorted by name. Every installed distribution
     is asked (not only the first of each name on ``sys.path``: a stale ``*.egg-info`` in the
@@ -59,6 +73,7 @@ def build_parser(names: list[str] | None = None, registered: dict[str, str] | No
     """The parser of ``names`` (default: every registered command); ``registered`` as `commands`
     returns it (read again when not given)."""
     parser = OneLineParser(prog="clutternav", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=version())
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     registered = commands() if registered is None else registered
     if not registered:
@@ -124,6 +139,9 @@ def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     _quiet_libraries()
+    if argv == ["--version"]:  # fast: no command module imported
+        print(version())
+        return 0
     previous = _terminate_as_interrupt()  # before the (slow) imports: SIGTERM is Ctrl-C from now on
     known = commands()
     command = argv[0] if argv and argv[0] in known else "clutternav"
