@@ -22,7 +22,7 @@ import pytest
 L = "a" * 300
 _R = ["run", "--robot", "127.0.55.1", "--gripper", "127.0.55.1", "--camera", "twin", "--dry-run"]
 _E = ["eval", "--trials", "1", "--scenarios", "stack", "--policies", "random", "--out", "{tmp}/e"]
-_T = ["train", "--steps", "10", "--out", "{tmp}/c.pt"]
+_T = ["train", "--steps", "200", "--out", "{tmp}/c.pt"]
 _TL = ["train", "--out", "{tmp}/c.pt", "--features", "extended", "--from-labels"]
 _LB = ["labels", "--scenarios", "covered", "--out", "{tmp}/l"]
 
@@ -193,6 +193,25 @@ CASES: list[tuple[list[str], str]] = [
     (["score", "--scenario", "stack", "--weights", "{w_meta_list}"], "expected a JSON object (critic metadata)"),
     (["score", "--scenario", "stack", "--weights", "{w_meta_gamma}"], "field 'gamma' must be a finite number"),
     (["score", "--scenario", "stack", "--weights", "{w_version}"], "not a clutternav-critic/1 file"),
+    # values that parse but make no physical sense, and options that contradict each other
+    (["remove", "--scenario", "stack", "--top", "--moved-threshold", "inf"], "--moved-threshold"),
+    (["remove", "--scenario", "stack", "--top", "--moved-threshold", "1e-300"], ">= 0.001 and <= 0.5 m"),
+    (["remove", "--scenario", "stack", "--top", "--contact-force", "1e9"], "contact force must be in (0, 60] N"),
+    ([*_E, "--mode", "physical", "--contact-force", "1e9"], "--contact-force"),
+    ([*_E, "--mode", "physical", "--contact-force", "nan"], "--contact-force"),
+    ([*_R, "--contact-force", "1e9"], "--contact-force"),
+    ([*_R, "--max-tcp-speed", "inf"], "--max-tcp-speed"),
+    ([*_R, "--max-tcp-speed", "1e9"], "<= 1 m/s"),
+    ([*_R, "--max-tcp-speed", "0"], "--max-tcp-speed"),
+    (["emulate", "--servo-bandwidth", "1,,2,3,4,5,6"], "has an empty item"),
+    (["emulate", "--servo-bandwidth", "1,2,3,4,5,6,"], "has an empty item"),
+    ([*_E, "--predict", "2"], "--mode delete removes without grasping"),  # eval's default mode is delete
+    (["remove", "--scenario", "stack", "--top", "--mode", "delete", "--predict", "1"], "--predict"),
+    ([*_R, "--rtde-log", "{tmp}/r.csv"], "--dry-run sends nothing"),
+    (["train", "--steps", "10", "--out", "{tmp}/c.pt"], "--learning-starts 100 must be below --steps 10"),
+    (["train", "--steps", "50", "--learning-starts", "50", "--out", "{tmp}/c.pt"], "--learning-starts 50"),
+    (["train", "--algo", "her", "--steps", "30", "--learning-starts", "0", "--out", "{tmp}/c.pt"],
+     "--max-episode-steps + 1"),
     (["score", "--scenario", "stack", "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
     (["score", "--scenario", "stack", "--weights", "{w_inf}"], "holds NaN or infinite values (unusable)"),
     (["critic-eval", "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),

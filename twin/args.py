@@ -67,7 +67,9 @@ def float_list(n: int, lo: float, hi: float, unit: str = "") -> Callable[[str], 
     one = float_range(lo, hi, unit=unit)
 
     def parse(text: str) -> tuple[float, ...]:
-        parts = [t for t in text.split(",") if t.strip()]
+        parts = [t.strip() for t in text.split(",")]
+        if "" in parts and len(parts) > 1:
+            raise argparse.ArgumentTypeError(f"has an empty item in {text!r} (a stray comma?); give {n} numbers")
         if len(parts) != n:
             raise argparse.ArgumentTypeError(f"must be {n} comma-separated numbers, got {text!r}")
         return tuple(one(t) for t in parts)

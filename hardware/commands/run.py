@@ -48,7 +48,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default=None, help="critic file (default: the shipped physical critic)")
     p.add_argument("--max-steps", type=types.int_range(1, 1000), default=40)
     p.add_argument("--recover", action="store_true", help="unlock protective stops and go on")
-    p.add_argument("--max-tcp-speed", type=float, default=0.5, help="m/s; the safety envelope's TCP speed cap")
+    from hardware.drivers.envelope import UR5E_TCP_SPEED
+
+    p.add_argument("--max-tcp-speed", type=types.float_range(0, UR5E_TCP_SPEED, lo_open=True, unit="m/s"), default=0.5,
+                   help=f"m/s; the safety envelope's TCP speed cap (0 < v <= {UR5E_TCP_SPEED:g}, the UR5e's TCP speed)")
     p.add_argument("--dry-run", action="store_true", help="plan and log every motion, send nothing")
     p.add_argument("--rrd", default=None, help="Rerun recording: real/ and twin/ side by side")
     p.add_argument("--timeout", type=types.float_range(0.1, 60, unit="s"), default=3.0,
@@ -143,6 +146,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--timeout must be in [0.1, 60] s, got {args.timeout}")
     if not args.max_tcp_speed > 0:
         raise UsageError(f"--max-tcp-speed must be > 0 m/s, got {args.max_tcp_speed}")
+    if args.rtde_log is not None and args.dry_run:
+        raise UsageError("--rtde-log records the controller's stream of a real run; --dry-run sends nothing and "
+                         "has none to record (drop one of them)")
     from twin.commands.skill_args import skill_from_args
 
     skill_params, predict = skill_from_args(args)

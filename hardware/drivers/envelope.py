@@ -41,6 +41,11 @@ def _vec(value: object, n: int, name: str) -> FloatArray:
     return arr
 
 
+# m/s: the UR5e's TCP speed (datasheet "TCP speed up to 1 m/s", third-party copies: /work/shared/FACTS.md).
+# `clutternav run --max-tcp-speed` accepts no cap above it (ur_rtde itself accepts up to 3 m/s).
+UR5E_TCP_SPEED = 1.0
+
+
 @dataclass(frozen=True)
 class SafetyEnvelope:
     """Workspace box (base frame, m), TCP height above the table, speed/accel caps, joint

@@ -76,6 +76,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         return run_from_labels(args, out, command)
     if args.steps is None:
         raise UsageError("--steps is required (environment steps of SAC), or --from-labels DIR")
+    starts = args.learning_starts if args.algo != "her" else max(args.learning_starts, args.max_episode_steps + 1)
+    if starts >= args.steps:
+        her = " (--algo her starts after one episode: --max-episode-steps + 1)" if args.algo == "her" else ""
+        raise UsageError(f"--learning-starts {starts} must be below --steps {args.steps}{her}: no update would run "
+                         "and an untrained critic would be written as if trained")
     cores = os.cpu_count() or 1
     if args.backend == "local" and not 1 <= args.envs <= cores:
         raise UsageError(f"--envs must be within 1..{cores} (the cores of this machine), got {args.envs}")

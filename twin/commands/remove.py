@@ -28,7 +28,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     which.add_argument("--top", action="store_true", help="the highest object")
     which.add_argument("--target", action="store_true", help="the scenario's target")
     p.add_argument("--mode", choices=MODES, default="physical")
-    p.add_argument("--moved-threshold", type=float, default=0.01, help="m; displacement that counts as moved")
+    p.add_argument("--moved-threshold", type=types.float_range(1e-3, 0.5, unit="m"), default=0.01,
+                   help="m; displacement that counts as moved (1 mm, the settled pile's drift, .. 0.5 m)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--rrd", default=None, help="Rerun recording of the whole motion")
     from twin.commands.scene import add_ycb_args

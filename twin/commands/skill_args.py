@@ -9,9 +9,10 @@ work starts (a `UsageError` names the option and the accepted range).
 from __future__ import annotations
 
 import argparse
+import math
 
 from twin.errors import UsageError
-from twin.robot.interface import DEFAULT_CONTACT_FORCE
+from twin.robot.interface import DEFAULT_CONTACT_FORCE, MAX_CONTACT_FORCE
 from twin.skill.predict import MODES, PredictParams
 from twin.skill.push import MAX_LENGTH, PushParams
 from twin.skill.skill import SkillParams
@@ -21,7 +22,8 @@ from twin.skill.tip import TipParams
 def add_skill_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("physical removal skill")
     g.add_argument("--contact-force", type=float, default=DEFAULT_CONTACT_FORCE,
-                   help=f"N of resisting force that stops the guarded descent (> 0; default {DEFAULT_CONTACT_FORCE:g})")
+                   help=f"N of resisting force that stops the guarded descent (0 < F <= {MAX_CONTACT_FORCE:g}; default "
+                        f"{DEFAULT_CONTACT_FORCE:g})")
     g.add_argument("--no-push", action="store_true", help="never push or tip when nothing is graspable")
     g.add_argument("--push-length", type=float, default=PushParams().length,
                    help=f"m the push travels (0.008 < L <= {MAX_LENGTH}; default {PushParams().length})")
@@ -32,6 +34,15 @@ def add_skill_args(p: argparse.ArgumentParser) -> None:
 
 
 def skill_from_args(args: argparse.Namespace) -> tuple[SkillParams, PredictParams | None]:
+    """The skill's and the predictor's parameters from the options, every one checked (and
+    their combination with ``--mode`` where the command has one): `UsageError` naming it."""
+    force = args.contact_force
+    if not (math.isfinite(force) and 0 < force <= MAX_CONTACT_FORCE):
+        raise UsageError(f"--contact-force: contact force must be in (0, {MAX_CONTACT_FORCE:g}] N (the 3F's "
+                         f"strongest grip), got {force!r}")
+    if getattr(args, "mode", "physical") == "delete" and args.predict > 0:
+        raise UsageError("--predict tries grasps on a twin before a physical removal; --mode delete removes "
+                         "without grasping: drop --predict or use --mode physical")
     try:
         push = None if args.no_push else PushParams(length=args.push_length)
         skill = SkillParams(contact_force=args.contact_force, push=push,  # --no-push: no tip either

@@ -42,6 +42,9 @@ MAX_JOINT_ACCEL = 40.0  # rad/s^2 (ur_rtde's accepted maximum; UR publishes none
 MAX_TOOL_SPEED = 3.0  # m/s (ur_rtde's accepted maximum for moveL)
 MAX_TOOL_ACCEL = 80.0  # m/s^2 (ur_rtde's accepted maximum for moveL)
 DEFAULT_CONTACT_FORCE = 15.0  # N, resisting force that ends a guarded move (ours; UR's tool_contact has its own)
+# N: the largest threshold the command line accepts: the Robotiq 3F's strongest grip (force 255 ≈ 60 N,
+# /work/shared/FACTS.md). A descent that presses harder than the gripper can hold only crushes the pile.
+MAX_CONTACT_FORCE = 60.0
 
 JOINT_NAMES: tuple[str, ...] = (
     "shoulder_pan_joint",
