@@ -29,7 +29,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     which.add_argument("--target", action="store_true", help="the scenario's target")
     p.add_argument("--mode", choices=MODES, default="physical")
     p.add_argument("--moved-threshold", type=types.float_range(1e-3, 0.5, unit="m"), default=0.01,
-                   help="m; displacement that counts as moved (1 mm, the settled pile's drift, .. 0.5 m)")
+                   help="m; displacement that counts as moved (0.001..0.5; below 1 mm settling drift would count)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--rrd", default=None, help="Rerun recording of the whole motion")
     from twin.commands.scene import add_ycb_args
