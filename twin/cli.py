@@ -128,7 +128,11 @@ def _quiet_libraries() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     with stdout.guarded():  # every print: a closed pipe exits 0 quietly, a full device is one line
-        code = _main(argv)
+        try:
+            code = _main(argv)
+        except KeyboardInterrupt:  # the few lines outside _main's own handler (its set-up and clean-up)
+            print("clutternav: interrupted", file=sys.stderr)
+            code = 130
     from twin.io import exit_now_if_wedged
 
     exit_now_if_wedged(code)  # a writer a full disk stopped (Rerun) would hang the exit: end now
@@ -137,15 +141,19 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    _quiet_libraries()
     if argv == ["--version"]:  # fast: no command module imported
         print(version())
         return 0
-    previous = _terminate_as_interrupt()  # before the (slow) imports: SIGTERM is Ctrl-C from now on
-    known = commands()
-    command = argv[0] if argv and argv[0] in known else "clutternav"
-    try:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    command, previous = "clutternav", None
+    try:  # from the first import on: Ctrl-C, SIGTERM and a bad environment end in one line
+        previous = _terminate_as_interrupt()  # before the (slow) imports: SIGTERM is Ctrl-C from now on
+        known = commands()
+        command = argv[0] if argv and argv[0] in known else "clutternav"
+        from twin.environ import check_environment
+
+        check_environment()  # MUJOCO_GL, CLUTTERNAV_MIN_FREE_BYTES: before anything imports MuJoCo
+        _quiet_libraries()
         # Build only the requested sub-command's parser when it is known (fast start-up).
         names = [argv[0]] if argv and argv[0] in known else None
         parser = build_parser(names, known)
@@ -161,16 +169,38 @@ def _main(argv: list[str] | None) -> int:
         return 0  # the reader went away after the work was done: quiet, as Unix tools are
     except (ClutterNavError, OSError) as exc:  # LinkError is both: the family's message, on one line
         text = " ".join(str(exc).split()) if isinstance(exc, ClutterNavError) else _os_error(exc)
-        print(f"clutternav {command}: error: {text}", file=sys.stderr)
+        print(f"{_label(command)}: error: {text}", file=sys.stderr)
         _flush_or_silence()
         return exit_code(exc)
     except KeyboardInterrupt as exc:
-        print(f"clutternav {command}: interrupted", file=sys.stderr)
+        print(f"{_label(command)}: interrupted", file=sys.stderr)
         return exit_code(exc)
+    except ImportError as exc:  # Ctrl-C inside a C extension's initialisation arrives as an ImportError
+        if not _interrupted(exc):
+            raise
+        print(f"{_label(command)}: interrupted", file=sys.stderr)
+        return exit_code(KeyboardInterrupt())
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def _label(command: str) -> str:
+    """``clutternav <command>`` starting the one line (``clutternav`` before a command is known)."""
+    return "clutternav" if command == "clutternav" else f"clutternav {command}"
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` was caused by a KeyboardInterrupt (the chain of causes and contexts)."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
 
 
 def _flush_or_silence() -> None:

@@ -26,8 +26,25 @@ from typing import Any
 from twin.errors import UsageError
 
 # An output folder with less room than this is reported before the work ($CLUTTERNAV_MIN_FREE_BYTES).
-MIN_FREE_BYTES = int(os.environ.get("CLUTTERNAV_MIN_FREE_BYTES", 1 << 20))
+MIN_FREE_BYTES = 1 << 20
+MIN_FREE_ENV = "CLUTTERNAV_MIN_FREE_BYTES"
 TEMP_EXTRA = 16  # bytes a temporary name adds to the target's (".name.XXXXXXXX.tmp")
+
+
+def min_free_bytes() -> int:
+    """The room an output folder must have: ``$CLUTTERNAV_MIN_FREE_BYTES`` (a non-negative
+    integer of bytes; 0 turns the check off) or `MIN_FREE_BYTES`; `UsageError` when malformed."""
+    text = os.environ.get(MIN_FREE_ENV)
+    if text is None:
+        return MIN_FREE_BYTES
+    try:
+        value = int(text.strip())
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise UsageError(f"environment variable {MIN_FREE_ENV} must be a non-negative integer of bytes "
+                         f"(0: no check), got {text[:40]!r}")
+    return value
 
 
 def _label(what: str | None) -> str:
@@ -69,8 +86,10 @@ def _check_names(new: list[str], full: Path, base: Path, what: str | None, extra
                          f"{path_max - extra} allowed")
 
 
-def _probe(folder: Path, target: Path, what: str | None, min_free: int) -> None:
-    """``folder`` (which exists) takes a new file and has ``min_free`` bytes of room."""
+def _probe(folder: Path, target: Path, what: str | None, min_free: int | None) -> None:
+    """``folder`` (which exists) takes a new file and has ``min_free`` bytes of room (default:
+    `min_free_bytes`)."""
+    min_free = min_free_bytes() if min_free is None else min_free
     if not os.access(folder, os.W_OK | os.X_OK):
         raise UsageError(f"{_label(what)}cannot write {target}: folder {folder} is not writable")
     try:
@@ -88,7 +107,7 @@ def _probe(folder: Path, target: Path, what: str | None, min_free: int) -> None:
 
 
 def check_writable(path: str | os.PathLike[str], suffix: str | None = None, *, what: str | None = None,
-                   min_free: int = MIN_FREE_BYTES) -> Path:
+                   min_free: int | None = None) -> Path:
     """Fail early (UsageError) when the file ``path`` cannot be written: missing parent folder
     (or a file in its place), a folder in its place, no permission, a read-only or full file
     system, a name too long, or the wrong extension. ``what`` (e.g. ``"--rrd"``) starts the
@@ -132,7 +151,7 @@ def output_file(path: str | os.PathLike[str], suffix: str | None = None, *, what
 
 
 def check_out_dir(path: str | os.PathLike[str], *, what: str | None = "--out",
-                  min_free: int = MIN_FREE_BYTES) -> Path:
+                  min_free: int | None = None) -> Path:
     """Fail early (UsageError) when ``path`` cannot serve as an output folder: a file in its
     place (or in place of a parent), not writable, read-only or full, names too long. The
     folder itself need not exist (it is created later)."""
