@@ -68,6 +68,29 @@ TABLES: dict[str, str] = {
 }
 
 
+# A ClutterNav step as `clutternav demo --json` records it, and doctored copies (clutternav figures).
+STEP: dict[str, Any] = {"slot": 1, "object": "box_01", "target_slot": 0, "decision": {
+    "q": [0.2, 0.5], "influence": [0.1, 0.0], "score": [0.3, 0.6], "choice": 1, "names": ["box_00", "box_01"]}}
+
+
+def _decision(**change: Any) -> dict[str, Any]:
+    return {**STEP, "decision": {**STEP["decision"], **change}}
+
+
+EPISODES: dict[str, Any] = {
+    "ep_good": STEP,
+    "ep_decision_text": {**STEP, "decision": "q"},
+    "ep_decision_list": {**STEP, "decision": [0.2, 0.5]},
+    "ep_q_text": _decision(q=["0.2", "0.5"]),
+    "ep_choice_text": _decision(choice="box_01"),
+    "ep_choice_float": _decision(choice=9.7),
+    "ep_names_int": _decision(names=[0, 1]),
+    "ep_q_nan": _decision(q=[math.nan, math.nan]),
+    "ep_q_inf": _decision(q=[math.inf, -math.inf]),
+    "ep_step_list": [STEP],
+}
+
+
 def _weights(root: Path) -> dict[str, Path]:
     """Copies of the shipped delete critic with doctored metadata or parameters."""
     import torch
@@ -111,6 +134,9 @@ def make_all(root: Path) -> dict[str, Path]:
         folder.mkdir()
         (folder / "a_delete.json").write_text(body)
         out[name] = folder
+    for name, step in EPISODES.items():
+        out[name] = root / f"{name}.json"
+        out[name].write_text(json.dumps({"scenario": "stack", "seed": 1, "steps": [step]}))
     weights = root / "weights"
     weights.mkdir()
     return {**out, **_weights(weights)}

@@ -193,6 +193,17 @@ CASES: list[tuple[list[str], str]] = [
     (["score", "--scenario", "stack", "--weights", "{w_meta_list}"], "expected a JSON object (critic metadata)"),
     (["score", "--scenario", "stack", "--weights", "{w_meta_gamma}"], "field 'gamma' must be a finite number"),
     (["score", "--scenario", "stack", "--weights", "{w_version}"], "not a clutternav-critic/1 file"),
+    # episode JSON for the figures (twin.viz.decision.STEP_SCHEMA)
+    (["figures", "{ep_decision_text}", "--out", "{tmp}/f"], "step 0: field 'decision' expected a JSON object"),
+    (["figures", "{ep_decision_list}", "--out", "{tmp}/f"], "got a list"),
+    (["figures", "{ep_q_text}", "--out", "{tmp}/f"], "field 'q' item 0: must be a number, got a string '0.2'"),
+    (["figures", "{ep_choice_text}", "--out", "{tmp}/f"], "field 'choice' must be an integer"),
+    (["figures", "{ep_choice_float}", "--out", "{tmp}/f"], "field 'choice' must be an integer, got a number 9.7"),
+    (["figures", "{ep_names_int}", "--out", "{tmp}/f"], "field 'names' item 0: must be a string"),
+    (["figures", "{ep_q_nan}", "--out", "{tmp}/f"], "must be a finite number, got nan"),
+    (["figures", "{ep_q_inf}", "--out", "{tmp}/f"], "must be a finite number, got inf"),
+    (["figures", "{ep_step_list}", "--out", "{tmp}/f"], "step 0: expected a JSON object (step record), got a list"),
+    (["figures", "{ep_good}", "--out", ""], "output folder is empty"),
     # values that parse but make no physical sense, and options that contradict each other
     (["remove", "--scenario", "stack", "--top", "--moved-threshold", "inf"], "--moved-threshold"),
     (["remove", "--scenario", "stack", "--top", "--moved-threshold", "1e-300"], ">= 0.001 and <= 0.5 m"),

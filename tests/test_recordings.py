@@ -249,7 +249,7 @@ def test_figures_refuses_a_recording_without_decisions_and_a_file_as_out(tmp_pat
     (tmp_path / "file").write_text("x")
     src = episode_json(tmp_path / "ep.json", 1)
     assert main(["figures", str(src), "--out", str(tmp_path / "file")]) == 2
-    assert "is a file; give a folder" in capsys.readouterr().err
+    assert "is a file, expected a folder" in capsys.readouterr().err  # checked before reading (twin.io)
 
 
 def test_scene_command_recording_is_framed_and_stays_in_the_cell(tmp_path: Path):

@@ -132,13 +132,14 @@ class Schema:
     name: str  # what the object is, for messages ("eval config", "trial record")
     fields: Mapping[str, Check]
     required: frozenset[str] = frozenset()
+    open: bool = False  # other fields allowed (and passed through unchecked): a record read only in part
 
     def check(self, data: Any) -> dict[str, Any]:
         """``data`` checked field by field (values as the checks return them); `Bad` at the
         first problem, naming the field (so a schema is also the check of a nested object)."""
         if not isinstance(data, dict):
             raise Bad(f"expected a JSON object ({self.name}), got {_kind(data)}")
-        unknown = sorted(set(data) - set(self.fields))
+        unknown = [] if self.open else sorted(set(data) - set(self.fields))
         if unknown:
             raise Bad(f"unknown field {unknown[0]!r} in the {self.name}; known: {', '.join(sorted(self.fields))}"[:400])
         missing = sorted(self.required - set(data))
@@ -146,6 +147,9 @@ class Schema:
             raise Bad(f"field {missing[0]!r} of the {self.name} is missing")
         out = {}
         for key, value in data.items():
+            if key not in self.fields:  # an open schema's other field
+                out[key] = value
+                continue
             try:
                 out[key] = self.fields[key](value)
             except Bad as exc:

@@ -39,20 +39,23 @@ def load_steps(path: Path) -> tuple[list[Any], str]:
     if path.suffix != ".json":
         raise UsageError(f"episode file {path} must end in .rrd or .json")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_bytes().decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise UsageError(f"{path} is not valid JSON: {exc}") from None
     records = data.get("steps") if isinstance(data, dict) else None
     if not isinstance(records, list) or not records:
         raise UsageError(f"{path} has no 'steps' list; save `clutternav demo --json` or `clutternav run --json`")
-    out = [DecisionStep.from_record(k, r) for k, r in enumerate(records) if isinstance(r, dict)]
+    checked = [DecisionStep.check_record(r, f"{path} step {k}") for k, r in enumerate(records)]
+    out = [DecisionStep.from_record(k, r) for k, r in enumerate(checked)]
     title = f"{data.get('scenario', '')} seed {data.get('scenario_seed', data.get('seed', ''))}".strip()
     return out, title
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from twin.io import check_out_dir
     from twin.viz.figures import write_figures
 
+    check_out_dir(args.out)  # an empty name, a file in its place, no room: before reading anything
     steps, title = load_steps(Path(args.episode))
     files = write_figures(steps, Path(args.out), title)
     if not args.json:

@@ -23,9 +23,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.errors import UsageError
+from twin.schema import Schema, integer, list_of, number, optional, text
 
 SCORES = ("g", "q", "s")  # the figures' order: influence, removability, combined (Figs. 7, 8, 9)
 SCORE_TITLES = {"g": "influence |G|", "q": "removability Q", "s": "combined score S"}
+
+
+_scores = list_of(optional(number()), max_len=10000)
+# The parts of a step record (``clutternav demo/run --json``) the figures read; the rest passes through.
+DECISION_SCHEMA = Schema("decision", {
+    "q": _scores, "influence": _scores, "score": _scores, "choice": optional(integer(0, 9999)),
+    "names": list_of(optional(text())),
+}, open=True)
+STEP_SCHEMA = Schema("step record", {
+    "decision": optional(DECISION_SCHEMA.check), "slot": integer(0, 9999), "object": optional(text()),
+    "target_slot": optional(integer(0, 9999)), "names": list_of(optional(text())),
+}, open=True)
 
 
 @dataclass(frozen=True)
@@ -60,19 +73,27 @@ class DecisionStep:
         return np.abs(v) if key == "g" else np.asarray(v, dtype=np.float64)
 
     @classmethod
+    def check_record(cls, record: Any, where: str) -> dict[str, Any]:
+        """An episode's step record as `from_record` reads it, checked (`STEP_SCHEMA`): the
+        planner's scores finite numbers (null for a slot without scores), slots and the choice
+        non-negative integers, names strings; `DataError` naming ``where`` and the field."""
+        return STEP_SCHEMA.read(record, where)
+
+    @classmethod
     def from_record(cls, step: int, record: dict[str, Any], names: list[str | None] | None = None,
                     time_s: float = 0.0) -> DecisionStep:
         """From one step record (see the module docstring). ``names`` (per slot) label the objects;
         without them (``clutternav run --json``) they are ``slot k``, the chosen one its name."""
         d = record.get("decision") or {}
-        if not all(isinstance(d.get(k), list) for k in ("q", "influence", "score")):
+        if not all(isinstance(d.get(k), list | tuple) for k in ("q", "influence", "score")):
             raise UsageError(f"step {step} has no planner scores (decision.q / influence / score); "
                              "only ClutterNav episodes carry them")
         q, g, s = d["q"], d["influence"], d["score"]
         if not len(q) == len(g) == len(s):
             raise UsageError(f"step {step}: decision.q / influence / score differ in length")
         slots = [k for k in range(len(q)) if q[k] is not None and s[k] is not None and g[k] is not None]
-        chosen_slot = int(d.get("choice", record.get("slot", -1)))
+        choice = d.get("choice")
+        chosen_slot = int(record.get("slot", -1) if choice is None else choice)
         if chosen_slot not in slots:
             raise UsageError(f"step {step}: the chosen slot {chosen_slot} has no scores")
         names = list(record.get("names") or d.get("names") or names or [])
