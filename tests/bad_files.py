@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -91,6 +92,18 @@ EPISODES: dict[str, Any] = {
 }
 
 
+# --robot-params files (hardware.episode.identify.PARAMS_SCHEMA), as `clutternav replay` writes them, doctored.
+PARAMS: dict[str, Any] = {"latency_s": 0.01, "bandwidth_hz": [20.0] * 6, "model": "first-order servo + latency"}
+ROBOT_PARAMS: dict[str, Any] = {
+    "rp_list": [PARAMS],
+    "rp_latency_text": {**PARAMS, "latency_s": "0.01"},
+    "rp_latency_nan": {**PARAMS, "latency_s": math.nan},
+    "rp_five": {**PARAMS, "bandwidth_hz": [20.0] * 5},
+    "rp_huge": {**PARAMS, "bandwidth_hz": [1e9] * 6},
+    "rp_colour": {**PARAMS, "colour": "red"},
+}
+
+
 def _weights(root: Path) -> dict[str, Path]:
     """Copies of the shipped delete critic with doctored metadata or parameters."""
     import torch
@@ -137,6 +150,14 @@ def make_all(root: Path) -> dict[str, Path]:
     for name, step in EPISODES.items():
         out[name] = root / f"{name}.json"
         out[name].write_text(json.dumps({"scenario": "stack", "seed": 1, "steps": [step]}))
+    for name, params in ROBOT_PARAMS.items():
+        out[name] = root / f"{name}.json"
+        out[name].write_text(json.dumps(params))
+    out["fifo_eval"] = root / "fifo_eval"  # an eval folder whose config.json is a FIFO
+    out["fifo_eval"].mkdir()
+    os.mkfifo(out["fifo_eval"] / "config.json")
+    out["fifo"] = root / "fifo.json"
+    os.mkfifo(out["fifo"])  # nobody ever writes it: a reader that opens it waits for ever
     weights = root / "weights"
     weights.mkdir()
     return {**out, **_weights(weights)}

@@ -204,6 +204,15 @@ CASES: list[tuple[list[str], str]] = [
     (["figures", "{ep_q_inf}", "--out", "{tmp}/f"], "must be a finite number, got inf"),
     (["figures", "{ep_step_list}", "--out", "{tmp}/f"], "step 0: expected a JSON object (step record), got a list"),
     (["figures", "{ep_good}", "--out", ""], "output folder is empty"),
+    # --robot-params (hardware.episode.identify.PARAMS_SCHEMA), read before anything connects
+    ([*_R, "--robot-params", "{fifo}"], "not a regular file"),
+    ([*_R, "--robot-params", "{rp_list}"], "expected a JSON object (robot params), got a list"),
+    ([*_R, "--robot-params", "{rp_latency_text}"], "field 'latency_s' must be a number"),
+    ([*_R, "--robot-params", "{rp_latency_nan}"], "field 'latency_s' must be a finite number"),
+    ([*_R, "--robot-params", "{rp_five}"], "must hold 6 values (one per joint) or none, got 5"),
+    ([*_R, "--robot-params", "{rp_huge}"], "field 'bandwidth_hz' item 0: must be in [0.1, 200.0]"),
+    ([*_R, "--robot-params", "{rp_colour}"], "unknown field 'colour'"),
+    (["eval", "--report", "{fifo_eval}"], "config.json: not a regular file"),
     # values that parse but make no physical sense, and options that contradict each other
     (["remove", "--scenario", "stack", "--top", "--moved-threshold", "inf"], "--moved-threshold"),
     (["remove", "--scenario", "stack", "--top", "--moved-threshold", "1e-300"], ">= 0.001 and <= 0.5 m"),

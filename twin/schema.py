@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -180,16 +181,27 @@ def _parse(body: str, where: str) -> Any:
         raise DataError(f"{where}: not JSON (nested too deeply)") from None
 
 
+def read_bytes(path: Path) -> bytes:
+    """The bytes of ``path``, which must be a regular file: a FIFO nobody writes (or a device)
+    would block the read for ever, so it is refused (`DataError`)."""
+    import stat
+
+    mode = os.stat(path).st_mode  # a missing file: FileNotFoundError (the CLI's one line)
+    if not stat.S_ISREG(mode):
+        raise DataError(f"{path}: not a regular file (a folder, a FIFO, a device or a socket); give the file itself")
+    return Path(path).read_bytes()
+
+
 def read_json(path: Path) -> Any:
-    """The JSON value in ``path`` (strict UTF-8); `DataError` naming the file otherwise."""
-    return _parse(_decode(Path(path).read_bytes(), str(path)), str(path))
+    """The JSON value in ``path`` (a regular file, strict UTF-8); `DataError` naming the file otherwise."""
+    return _parse(_decode(read_bytes(path), str(path)), str(path))
 
 
 def read_jsonl(path: Path, schema: Schema) -> Iterator[tuple[str, dict[str, Any]]]:
     """Each line of ``path`` through ``schema``, with its place (``"<path> line <n>"``) for
     further messages (blank lines skipped; a last line without its newline that is not JSON is
     the trace of a killed writer and skipped)."""
-    raw = Path(path).read_bytes()
+    raw = read_bytes(path)
     lines = raw.split(b"\n")
     for n, line in enumerate(lines, 1):
         if not line.strip():

@@ -156,6 +156,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("--predict on hardware runs on a shadow twin of the observed boxes: use --predict-mode shadow")
     if args.rtde_log is not None:
         check_writable(args.rtde_log, ".csv", what="--rtde-log")
+    if args.robot_params is not None:  # read now: a bad (or never-written FIFO) file stops nothing half-way
+        from hardware.episode.gripper_speed import load_gripper_speed
+        from hardware.episode.identify import load_params
+
+        load_params(args.robot_params)
+        load_gripper_speed(args.robot_params)
     policy = _policy(args)
     rrd = output_file(args.rrd, ".rrd", what="--rrd") if args.rrd else None  # its folder created, as demo does
     cleanup: list[Any] = []

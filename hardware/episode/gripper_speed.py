@@ -18,7 +18,6 @@ samples of every wait (``status_log``); the twin's gripper loads the result (``r
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from twin.errors import DataError
+from twin.schema import read_json
 from twin.viz.charts import log_scalar_table
 from twin.viz.readback import RecordingContents
 
@@ -102,7 +102,7 @@ def fit_speed(samples: Sequence[tuple[float, int, int, int]]) -> GripperSpeed:
 def load_gripper_speed(path: str | Path) -> GripperSpeed | None:
     """The gripper's identified finger rate in a ``--robot-params`` file, or None when it has none."""
     try:
-        g = json.loads(Path(path).read_text()).get("gripper")
+        g = read_json(Path(path)).get("gripper")
         if g is None:
             return None
         speed = GripperSpeed(float(g["rate_0_counts_s"]), float(g["rate_255_counts_s"]))

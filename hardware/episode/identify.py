@@ -20,7 +20,6 @@ of samples whose target moves). Deterministic: same log, same result.
 from __future__ import annotations
 
 import csv
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from hardware.episode.gripper_speed import GripperSpeed
 from twin.errors import DataError, UsageError
 from twin.robot.interface import FloatArray
 from twin.robot.servo import ServoParams
+from twin.schema import Schema, dict_of, list_of, number, optional, read_json, text
 from twin.viz.charts import log_scalar_table
 from twin.viz.readback import RecordingContents
 
@@ -225,13 +225,22 @@ def write_params(path: str | Path, params: ServoParams, report: dict[str, Any],
     write_json(path, data)
 
 
+# A ``--robot-params`` file as `write_params` writes it (``gripper`` is `gripper_speed`'s to read).
+PARAMS_SCHEMA = Schema("robot params", {
+    "latency_s": number(0.0, 0.5), "bandwidth_hz": list_of(number(*BANDWIDTH_HZ), max_len=6), "model": text(),
+    "report": dict_of(), "gripper": optional(dict_of()),
+}, required=frozenset({"latency_s", "bandwidth_hz"}))
+
+
 def load_params(path: str | Path) -> ServoParams:
-    """Read a ``--robot-params`` file; `UsageError` on anything else."""
-    try:
-        d = json.loads(Path(path).read_text())
-        return ServoParams(float(d["latency_s"]), tuple(float(f) for f in d["bandwidth_hz"]))
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise DataError(f"robot params {path}: {exc}") from None
+    """Read a ``--robot-params`` file (`PARAMS_SCHEMA`; no bandwidths: an ideal servo with the
+    latency); `DataError` naming the file and the field on anything else."""
+    d = PARAMS_SCHEMA.read(read_json(Path(path)), f"robot params {path}")
+    bandwidth = d["bandwidth_hz"]
+    if len(bandwidth) not in (0, 6):
+        raise DataError(f"robot params {path}: field 'bandwidth_hz' must hold 6 values (one per joint) or none, "
+                        f"got {len(bandwidth)}")
+    return ServoParams(d["latency_s"], tuple(bandwidth) or None)
 
 
 def _delayed(log: JointLog, latency: float, t: FloatArray | None = None) -> FloatArray:

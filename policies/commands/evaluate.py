@@ -202,7 +202,7 @@ def _report(folder: Path, as_json: bool) -> dict[str, Any]:
     from policies.trial_log import CONFIG, read_trials
     from twin.errors import UsageError
 
-    if not (folder / CONFIG).is_file():
+    if not (folder / CONFIG).exists():  # a FIFO or a folder in its place: the reader says so
         raise UsageError(f"{folder} holds no evaluation run ({CONFIG} missing)")
     cfg = load_config(folder / CONFIG)
     done = read_trials(folder)
