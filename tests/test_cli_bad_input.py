@@ -108,6 +108,8 @@ CASES: list[tuple[list[str], str]] = [
      "collision_vhacd.obj: 1 vertices are not finite"),
     (["scene", "--scenario", "ycb", "--ycb-dir", "{nomesh}"], "no YCB meshes"),
     (["scene", "--scenario", "ycb", "--ycb-dir", "{lib}", "--objects-list", "spoon"], "unknown YCB object 'spoon'"),
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{lib}", "--objects-list", "tee_shape,tee_shape"],
+     "--objects-list names tee_shape twice"),
     ([*_E, "--scenarios", "mixed:spoon", "--ycb-dir", "{lib}"], "tee_shape"),
     # meshes that cannot be decomposed: refused before CoACD runs, no cache file left beside them
     (["scene", "--scenario", "ycb", "--ycb-dir", "{flat}", "--objects-list", "flat", "--objects", "1"],

@@ -389,4 +389,7 @@ def object_list(objects: str | tuple[str, ...] | list[str] | None) -> tuple[str,
     if not names or any(not n for n in names):
         raise UsageError(f"--objects-list needs comma-separated YCB names or a preset ({', '.join(PRESETS)}), "
                          f"got {objects!r}")
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise UsageError(f"--objects-list names {', '.join(repeated)} twice; list each YCB object once")
     return names
