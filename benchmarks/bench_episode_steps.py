@@ -17,12 +17,13 @@ scenario's median step to the cuboid clutter's is the number the issue asks for 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import time
 from pathlib import Path
 from typing import Any
+
+from twin.stdout import print_record
 
 DEFAULT_SCENARIOS = "clutter,ycb:mustard_bottle,ycb:foam_brick,ycb:hammer"
 
@@ -137,7 +138,7 @@ def main() -> None:
             v["cpu_ratio_to_clutter"] = round(v["median"]["cpu_s"] / ref["median"]["cpu_s"], 2)
             v["wall_ratio_to_clutter"] = round(v["median"]["wall_s"] / ref["median"]["wall_s"], 2)
     if args.json:
-        print(json.dumps({**summary, "rows": rows}, indent=1))
+        print_record({**summary, "rows": rows}, indent=1)
         return
     for sc, v in summary["per_scenario"].items():
         m = v["median"]

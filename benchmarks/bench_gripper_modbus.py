@@ -16,7 +16,6 @@ Measured, each over ``--n`` samples (ms, median and p95):
 from __future__ import annotations
 
 import argparse
-import json
 import socket
 import sys
 import time
@@ -27,6 +26,7 @@ from hardware.drivers.robotiq3f import Robotiq3F, Robotiq3FConfig
 from hardware.drivers.robotiq_registers import RobotiqRequest, encode_request
 from hardware.emulate.kinematic_gripper import KinematicGripperConfig, KinematicGripperEmulator
 from hardware.emulate.modbus_gripper import ModbusGripperServer
+from twin.stdout import print_record
 
 
 def _free_port() -> int:
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     res = run(args.n)
     if args.json:
-        print(json.dumps(res, indent=2))
+        print_record(res, indent=2)
     else:
         for name, s in res.items():
             print(f"{name:18s} median {s['median_ms']:7.3f} ms   p95 {s['p95_ms']:7.3f} ms"

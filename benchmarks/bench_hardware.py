@@ -25,6 +25,8 @@ import time
 
 import numpy as np
 
+from twin.stdout import print_record
+
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
     ms = np.array(samples_s) * 1e3
@@ -114,7 +116,7 @@ def main() -> None:
     finally:
         os.dup2(stdout, 1)
     if args.json:
-        print(json.dumps(out, indent=2))
+        print_record(out, indent=2)
         return
     m = out["move_l_1cm"]
     print(f"real-time factor {args.factor}")

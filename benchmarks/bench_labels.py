@@ -15,7 +15,6 @@ Usage: ``python benchmarks/bench_labels.py [--scenarios clutter,pyramid,...] [--
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
@@ -24,6 +23,7 @@ from twin.errors import UsageError
 from twin.rl.env import RemovalEnv
 from twin.rl.episode import feasible_slots
 from twin.skill.label_removal import label_removal
+from twin.stdout import print_record
 
 SCENARIOS = "clutter,pyramid,stack,wall,hw_surface,hw_occluded,hw_perimeter"
 
@@ -90,7 +90,7 @@ def main() -> None:
             out[s], every = summary(rows), every + rows
     out["all"] = summary(every)
     if args.json:
-        print(json.dumps(out, indent=2))
+        print_record(out, indent=2)
         return
     print(f"{'scenario':<14}{'objects':>8}{'success':>9}{'O_d':>7}{'D mae mm':>10}{'D corr':>8}"
           f"{'full s':>8}{'label s':>9}{'speed-up':>10}")

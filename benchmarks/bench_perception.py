@@ -18,7 +18,6 @@ for the one-core figure (issue 14: ≤ 30 ms with noise on, goal ≤ 15 ms).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from typing import Any
@@ -35,6 +34,7 @@ from twin.perception.evaluate import evaluate, visibility
 from twin.perception.target import find_target
 from twin.rl.features import build_state
 from twin.sim.scenarios import make_scenario
+from twin.stdout import print_record
 
 STAGES = ("render", "cloud", "normals", "segment", "boxes", "features", "total")
 # CPU time of this process per frame (all its threads): on a machine whose other cores are busy
@@ -125,7 +125,7 @@ def main() -> None:
                             "total_p95_ms": float(np.percentile(tot, 95)),
                             **{f"{k}_median_ms": float(np.median(v)) for k, v in cpu.items()}})
     if args.json:
-        print(json.dumps({"rows": rows, "summary": summary}, indent=2))
+        print_record({"rows": rows, "summary": summary}, indent=2)
         return
     print("pipeline scenario seed noise step  det/obj  recall  prec  centroid  size (mm, medians)"
           " target | " + "  ".join(f"{s:>8s}" for s in STAGES) + "  (median ms)")

@@ -14,7 +14,6 @@ objects on one core.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
@@ -26,6 +25,7 @@ from policies.set_critic import SetCritic
 from policies.weights import load_critic
 from twin.geometry.box import Box
 from twin.rl.goal import GOAL_NAMES, goal_features
+from twin.stdout import print_record
 
 
 def percentiles(samples_s: list[float]) -> dict[str, float]:
@@ -84,7 +84,7 @@ def main() -> None:
         **({"exposure_planner": percentiles(expo_t)} if exposure else {}),
     }
     if args.json:
-        print(json.dumps(result, indent=2))
+        print_record(result, indent=2)
         return
     p, q = result["planner"], result["q_all"]
     print(f"{critic.arch} critic {n_max}x{f + 1} {result['config']}, {result['parameters']} parameters, "

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import os
 import tempfile
 import time
@@ -29,6 +28,7 @@ os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # embedded inst
 
 from policies.backends import LocalBackend, RayBackend
 from policies.evaluation import EvalConfig, run_all
+from twin.stdout import print_record
 
 
 def bench_eval(scenarios: tuple[str, ...], trials: int) -> dict[str, Any]:
@@ -94,7 +94,7 @@ def main() -> None:
     scenarios = tuple(s for s in args.scenarios.split(",") if s)
     result = {"eval": bench_eval(scenarios, args.trials), "train": bench_train(args.train_steps),
               "memory": bench_memory()}
-    print(json.dumps(result, indent=2) if args.json else json.dumps(result, indent=1))
+    print_record(result, indent=2 if args.json else 1)
 
 
 if __name__ == "__main__":

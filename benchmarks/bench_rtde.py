@@ -14,11 +14,12 @@ Usage: ``python benchmarks/bench_rtde.py [--host 127.0.33.1] [--n 50] [--json]``
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 
 import numpy as np
+
+from twin.stdout import print_record
 
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
@@ -94,7 +95,7 @@ def _measure(args: argparse.Namespace) -> dict[str, object]:
 
 def _report(out: dict[str, object], as_json: bool) -> None:
     if as_json:
-        print(json.dumps(out, indent=2))
+        print_record(out, indent=2)
         return
     m, a = out["moveL_round_trip"], out["urarm_move_l_round_trip"]
     assert isinstance(m, dict) and isinstance(a, dict)

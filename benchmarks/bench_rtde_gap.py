@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from twin.stdout import print_record
+
 
 def gaps_ms(timestamps: np.ndarray) -> np.ndarray:
     """Steps (ms) between consecutive distinct controller timestamps (s), in stream order."""
@@ -119,7 +121,7 @@ def main() -> None:
                 "median_gap_ms": float(np.median(g)) if len(g) else None,
                 "gaps_over_10ms": int(np.sum(g > 10.0))})
     if args.json:
-        print(json.dumps(out, indent=2))
+        print_record(out, indent=2)
         return
     print(f"episode ({args.source}, {args.steps} steps): exit {out['exit_code']} {out.get('outcomes', out['error'])}, "
           f"{out['episode_wall_s']:.1f} s wall")

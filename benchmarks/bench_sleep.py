@@ -9,7 +9,6 @@ agreement, and the wall time of each. Usage: ``python benchmarks/bench_sleep.py 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from twin.sim.scenarios import make_scenario
 from twin.skill.removal import remove_delete
+from twin.stdout import print_record
 
 
 def compare(name: str, seed: int, every: int) -> list[dict]:
@@ -55,7 +55,7 @@ def main() -> None:
         "wall_median_awake_s": statistics.median(r["awake"][2] for r in rows),
     }
     if a.json:
-        print(json.dumps({"summary": summary, "rows": rows}, indent=1))
+        print_record({"summary": summary, "rows": rows}, indent=1)
     else:
         for k, v in summary.items():
             print(f"{k:24s} {v:.4f}" if isinstance(v, float) else f"{k:24s} {v}")

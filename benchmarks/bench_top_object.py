@@ -15,7 +15,6 @@ project never tuned on).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import time
@@ -30,6 +29,7 @@ from twin.sim.scenarios import DATA_SCENARIOS, layout, make_scenario
 from twin.sim.ycb import ENV_DIR
 from twin.skill.predict import PredictParams
 from twin.skill.rig import Rig
+from twin.stdout import print_record
 
 
 def seed_range(text: str) -> list[int]:
@@ -83,7 +83,7 @@ def main() -> None:
                "outcomes": dict(Counter(r["outcome"] for r in rows)),
                "median_wall_s": statistics.median(r["wall_s"] for r in rows), "runs": rows}
     if args.json:
-        print(json.dumps(summary, indent=1))
+        print_record(summary, indent=1)
     else:
         print(f"{ok} of {len(rows)} removed; outcomes {summary['outcomes']}; median wall {summary['median_wall_s']} s")
 

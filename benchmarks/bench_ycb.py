@@ -14,7 +14,6 @@ seeds 0 .. ``--alone-seeds`` − 1) and counts the successes.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ from twin.errors import UsageError
 from twin.sim.scenarios import make_scenario
 from twin.sim.ycb import ENV_DIR, find_objects, resolve_dir, short_name
 from twin.skill.rig import Rig
+from twin.stdout import print_record
 
 
 def main() -> None:
@@ -83,7 +83,7 @@ def main() -> None:
     out["warnings"] = scene.warnings()
     out["alone"] = [_alone(kind, s, args.ycb_dir) for kind in kinds for s in range(args.alone_seeds)]
     if args.json:
-        print(json.dumps(out, indent=2))
+        print_record(out, indent=2)
         return
     print(f"ycb seed {args.seed}: {args.objects} objects, {out['ngeom']} geoms, built and settled in "
           f"{build_s:.1f} s (settled: {sc.settled})")

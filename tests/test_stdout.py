@@ -6,7 +6,8 @@ writes nothing): its ``--json`` record and its human-readable table both go to s
 * a pipe whose reader closed before the command wrote: exit code 0 and nothing on stderr, as
   Unix tools do (``… | head -1``);
 * stdout on ``/dev/full`` (ENOSPC on every write): exit code 2 and one stderr line saying the
-  record could not be written and that the files already written are complete.
+  record could not be written and that the files already written are complete;
+* the benchmarks' records (`twin.stdout.print_record`) follow the same rules.
 """
 
 from __future__ import annotations
@@ -57,3 +58,23 @@ def test_the_record_reaches_an_open_pipe_whole():
     proc = _run(["--json"], subprocess.PIPE)
     assert proc.returncode == 0, proc.stderr
     assert len(json.loads(proc.stdout)["files"]) == len(list((ROOT / "results" / "critic").glob("*.json")))
+
+
+SCRIPT = "from twin.stdout import print_record; print_record({'ratio': 1.5})"  # as a benchmark ends
+
+
+def test_a_benchmark_record_follows_the_same_rules():
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        closed = subprocess.run([sys.executable, "-c", SCRIPT], stdout=w, stderr=subprocess.PIPE, text=True,
+                                timeout=60, cwd=ROOT)
+    finally:
+        os.close(w)
+    assert (closed.returncode, closed.stderr) == (0, "")
+    if Path("/dev/full").exists():
+        with open("/dev/full", "w") as full:
+            proc = subprocess.run([sys.executable, "-c", SCRIPT], stdout=full, stderr=subprocess.PIPE, text=True,
+                                  timeout=60, cwd=ROOT)
+        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert "no space left on the device" in proc.stderr

@@ -21,6 +21,7 @@ import os
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from twin.errors import UsageError
@@ -48,14 +49,26 @@ def failure(exc: OSError) -> UsageError:
                       "complete)")
 
 
-def write_record(data: Any) -> None:
+def write_record(data: Any, indent: int = 2) -> None:
     """Print ``data`` as indented JSON on stdout and flush it (the ``--json`` record).
 
-    :param data: a JSON-able value.
+    :param data: a JSON-able value; ``indent`` the JSON's indentation.
     :raises StdoutClosed: the reader of stdout went away.
     :raises UsageError: any other write error (a full device).
     """
-    _write(json.dumps(data, indent=2) + "\n")
+    _write(json.dumps(data, indent=indent) + "\n")
+
+
+def print_record(data: Any, indent: int = 2) -> None:
+    """`write_record` for a script that is not a `clutternav` command (the benchmarks): a closed
+    pipe exits 0 quietly, a failed write prints its one line and exits 2."""
+    try:
+        write_record(data, indent)
+    except StdoutClosed:
+        raise SystemExit(0) from None
+    except UsageError as exc:
+        print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 def flush() -> None:
