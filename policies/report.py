@@ -69,10 +69,12 @@ def _weights_line(cfg: EvalConfig) -> str:
 
     def trained(path: Path, sha: str = "") -> str:
         digest = f", SHA-256 {sha[:12]}…" if sha else ""
-        try:
-            meta = _json.loads(path.with_suffix(".json").read_text())
-        except (OSError, ValueError):
+        try:  # the sidecar is for people: a missing or doctored one only shortens the line
+            return described(path, _json.loads(path.with_suffix(".json").read_text()), digest)
+        except (OSError, ValueError, TypeError, AttributeError, KeyError):
             return f"`{path.name}`" + (f" ({digest[2:]})" if sha else "")
+
+    def described(path: Path, meta: dict[str, Any], digest: str) -> str:
         n = len(meta.get("feature_names") or []) or meta.get("n_features")
         feats = f", {n} features" if n else ""
         mode, steps = meta.get("removal_mode", "?"), meta.get("steps", "?")

@@ -69,3 +69,17 @@ def test_a_torn_line_in_the_middle_is_refused_with_its_line_number(tmp_path: Pat
     log.write_text(json.dumps(RECORD) + "\n" + torn + "\n" + json.dumps({**RECORD, "trial": 1}) + "\n")
     with pytest.raises(DataError, match=r"trials.jsonl line 2: not JSON"):
         read_records(log)
+
+
+@pytest.mark.parametrize("sidecar", ["[1, 2]", '{"feature_names": 7}', '{"extra": "x", "steps": 3}', "garbage"])
+def test_a_doctored_weights_sidecar_only_shortens_the_report_line(sidecar: str, tmp_path: Path, capsys):
+    from twin.cli import main
+
+    weights = tmp_path / "c.pt"
+    weights.write_bytes(b"not read by the report")
+    weights.with_suffix(".json").write_text(sidecar)  # the human-readable sidecar, doctored
+    cfg = {"format": FORMAT, **config_dict(EvalConfig(("stack",), ("clutternav",), 1, weights=str(weights)))}
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    (tmp_path / "trials.jsonl").write_text(json.dumps({**RECORD, "policy": "clutternav"}) + "\n")
+    assert main(["eval", "--report", str(tmp_path), "--json"]) == 0, capsys.readouterr().err
+    assert "Weights: critic `c.pt`" in (tmp_path / "results.md").read_text()
