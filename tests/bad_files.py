@@ -104,6 +104,32 @@ ROBOT_PARAMS: dict[str, Any] = {
 }
 
 
+def _rtde_csv(rows: int = 50, change: Callable[[list[list[str]]], None] | None = None) -> str:
+    """A ur_rtde file recording (timestamp, target_q_0..5, actual_q_0..5) at 500 Hz, changed by ``change``."""
+    head = ["timestamp"] + [f"{k}_{j}" for k in ("target_q", "actual_q") for j in range(6)]
+    body = [[f"{0.002 * i:.3f}"] + [f"{0.01 * i:.4f}"] * 12 for i in range(rows)]
+    if change is not None:
+        change(body)
+    return "\n".join(",".join(r) for r in [head, *body]) + "\n"
+
+
+def _set(row: int, col: int, value: str) -> Callable[[list[list[str]]], None]:
+    def change(body: list[list[str]]) -> None:
+        body[row][col] = value
+    return change
+
+
+# replay logs (hardware.episode.identify.read_rtde_csv): name -> file bytes
+RTDE_LOGS: dict[str, bytes] = {
+    "csv_latin": _rtde_csv().replace("timestamp", "timestamp_\u00e9t\u00e9", 1).encode("latin-1"),
+    "csv_binary": bytes(range(256)) * 8,
+    "csv_bigfield": _rtde_csv(change=_set(3, 1, "1" * 200_000)).encode(),
+    "csv_nan": _rtde_csv(change=_set(5, 4, "nan")).encode(),
+    "csv_back": _rtde_csv(change=_set(20, 0, "0.001")).encode(),
+    "csv_gap": _rtde_csv(change=lambda b: [r.__setitem__(0, f"{float(r[0]) + 100:.3f}") for r in b[30:]]).encode(),
+}
+
+
 def _weights(root: Path) -> dict[str, Path]:
     """Copies of the shipped delete critic with doctored metadata or parameters."""
     import torch
@@ -153,6 +179,9 @@ def make_all(root: Path) -> dict[str, Path]:
     for name, params in ROBOT_PARAMS.items():
         out[name] = root / f"{name}.json"
         out[name].write_text(json.dumps(params))
+    for name, body in RTDE_LOGS.items():
+        out[name] = root / f"{name}.csv"
+        out[name].write_bytes(body)
     out["fifo_eval"] = root / "fifo_eval"  # an eval folder whose config.json is a FIFO
     out["fifo_eval"].mkdir()
     os.mkfifo(out["fifo_eval"] / "config.json")

@@ -215,6 +215,14 @@ CASES: list[tuple[list[str], str]] = [
     ([*_R, "--robot-params", "{rp_huge}"], "field 'bandwidth_hz' item 0: must be in [0.1, 200.0]"),
     ([*_R, "--robot-params", "{rp_colour}"], "unknown field 'colour'"),
     (["eval", "--report", "{fifo_eval}"], "config.json: not a regular file"),
+    # ur_rtde recordings for replay (hardware.episode.identify.read_rtde_csv)
+    (["replay", "{csv_latin}"], "not UTF-8 text (byte 0xe9"),
+    (["replay", "{csv_binary}"], "csv_binary.csv: not UTF-8 text"),
+    (["replay", "{csv_bigfield}"], "not a CSV recording (field larger than field limit"),
+    (["replay", "{csv_nan}"], "row 7 column target_q_3 is nan (every value must be finite)"),
+    (["replay", "{csv_back}"], "timestamp goes back at row 22"),
+    (["replay", "{csv_gap}"], "timestamps jump by 100.002 s at row 32"),
+    (["replay", "{fifo}"], "not a regular file"),
     # values that parse but make no physical sense, and options that contradict each other
     (["remove", "--scenario", "stack", "--top", "--moved-threshold", "inf"], "--moved-threshold"),
     (["remove", "--scenario", "stack", "--top", "--moved-threshold", "1e-300"], ">= 0.001 and <= 0.5 m"),

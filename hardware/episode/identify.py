@@ -20,6 +20,7 @@ of samples whose target moves). Deterministic: same log, same result.
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +33,7 @@ from hardware.episode.gripper_speed import GripperSpeed
 from twin.errors import DataError, UsageError
 from twin.robot.interface import FloatArray
 from twin.robot.servo import ServoParams
-from twin.schema import Schema, dict_of, list_of, number, optional, read_json, text
+from twin.schema import Schema, dict_of, list_of, number, optional, read_bytes, read_json, text
 from twin.viz.charts import log_scalar_table
 from twin.viz.readback import RecordingContents
 
@@ -51,12 +52,20 @@ class JointLog:
 
 
 def read_rtde_csv(path: str | Path) -> JointLog:
-    """Read a ur_rtde recording; duplicate timestamps are dropped. `UsageError` on bad input."""
+    """Read a ur_rtde recording (`DataError` on bad input): UTF-8 text (ur_rtde writes ASCII), CSV
+    fields within the csv module's limit (128 KiB), finite numbers, time that never runs
+    backwards and has no gap (`check_time`); duplicate timestamps are dropped."""
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise UsageError(f"log {p} does not exist")
-    with p.open(newline="") as f:
-        rows = list(csv.reader(f))
+    raw = read_bytes(p)
+    try:
+        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
+    except UnicodeDecodeError as exc:
+        raise DataError(f"log {p}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); ur_rtde "
+                        "writes ASCII CSV") from None
+    except csv.Error as exc:
+        raise DataError(f"log {p}: not a CSV recording ({exc})") from None
     if not rows:
         raise DataError(f"log {p} is empty")
     head = [h.strip() for h in rows[0]]
@@ -67,8 +76,32 @@ def read_rtde_csv(path: str | Path) -> JointLog:
     try:
         data = np.array([[float(r[head.index(n)]) for n in need] for r in rows[1:] if r], dtype=np.float64)
     except (ValueError, IndexError) as exc:
-        raise DataError(f"log {p}: not a numeric ur_rtde recording ({exc})") from None
+        raise DataError(f"log {p}: not a numeric ur_rtde recording ({str(exc)[:120]})") from None
+    bad = np.argwhere(~np.isfinite(data))
+    if len(bad):
+        (i, j), = bad[:1]
+        raise DataError(f"log {p}: row {i + 2} column {need[j]} is {data[i, j]} (every value must be finite)")
+    check_time(data[:, 0], f"log {p}")
     return joint_log(data, str(p))
+
+
+MAX_GAP_S = 0.5  # s: ur_rtde records every controller cycle (2 ms at 500 Hz); a longer pause is a gap
+
+
+def check_time(t: NDArray[np.float64], where: str) -> None:
+    """Timestamps (s) of a recording that samples continuously: never decreasing (a row that goes
+    back in time is refused, not sorted into place) and no step longer than `MAX_GAP_S` (the
+    replay would interpolate the target across the gap); `DataError` naming the row."""
+    dt = np.diff(t)
+    back = np.flatnonzero(dt < 0)
+    if len(back):
+        k = int(back[0])
+        raise DataError(f"{where}: timestamp goes back at row {k + 3} ({t[k]:.6g} s -> {t[k + 1]:.6g} s)")
+    gap = np.flatnonzero(dt > MAX_GAP_S)
+    if len(gap):
+        k = int(gap[0])
+        raise DataError(f"{where}: timestamps jump by {dt[k]:.6g} s at row {k + 3} (at most {MAX_GAP_S} s "
+                        "between samples): replay one continuous recording")
 
 
 def joint_log(data: NDArray[np.float64], source: str) -> JointLog:
