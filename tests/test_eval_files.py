@@ -83,3 +83,16 @@ def test_a_doctored_weights_sidecar_only_shortens_the_report_line(sidecar: str, 
     (tmp_path / "trials.jsonl").write_text(json.dumps({**RECORD, "policy": "clutternav"}) + "\n")
     assert main(["eval", "--report", str(tmp_path), "--json"]) == 0, capsys.readouterr().err
     assert "Weights: critic `c.pt`" in (tmp_path / "results.md").read_text()
+
+
+def test_the_schemas_declare_every_field_the_writers_write():
+    """A field added to `EvalConfig` or to the episode record must be declared (else the readers
+    refuse the files this code writes): this test names the one missing."""
+    from dataclasses import fields
+
+    from policies.eval_files import CONFIG_SCHEMA, RECORD_SCHEMA
+    from twin.rl.episode import EpisodeResult
+
+    assert set(CONFIG_SCHEMA.fields) == {f.name for f in fields(EvalConfig)} | {"format"}
+    written = {f.name for f in fields(EpisodeResult)} - {"steps"}  # + the trial's bookkeeping (run_task, backends)
+    assert written | {"trial", "traceback", "starts", "reused_from", "reuse_checked"} == set(RECORD_SCHEMA.fields)
