@@ -38,12 +38,37 @@ def parse_address(address: str) -> tuple[str, int]:
     return host, int(port)
 
 
+# HTTP/2's client connection preface and an empty SETTINGS frame (RFC 9113 §3.4, §6.5): a Ray head's
+# GCS port is a gRPC server, which answers with a SETTINGS frame of its own.
+H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+H2_SETTINGS = 0x4  # frame type
+
+
 def check_reachable(address: str, timeout_s: float) -> None:
+    """The head at ``address`` accepts a TCP connection and answers as a gRPC server (the
+    HTTP/2 handshake: its first frame is SETTINGS on stream 0), each step within ``timeout_s``:
+    a port that accepts and stays silent, or answers something else, fails here (`UsageError`)
+    instead of leaving ``ray.init`` waiting for minutes."""
     host, port = parse_address(address)
     try:
-        socket.create_connection((host, port), timeout=timeout_s).close()
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            sock.settimeout(timeout_s)
+            sock.sendall(H2_PREFACE)
+            head = b""
+            while len(head) < 9:
+                chunk = sock.recv(9 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+    except TimeoutError:
+        raise UsageError(f"Ray cluster at {address}: the port accepted but sent nothing within {timeout_s:g} s "
+                         "(not a Ray head's GCS port?)") from None
     except OSError as exc:
         raise UsageError(f"Ray cluster at {address} unreachable within {timeout_s:g} s: {exc}") from None
+    stream = int.from_bytes(head[5:9], "big") & 0x7FFFFFFF if len(head) == 9 else -1
+    if len(head) < 9 or head[3] != H2_SETTINGS or stream != 0:
+        raise UsageError(f"Ray cluster at {address}: the port does not answer as a Ray head (gRPC); got "
+                         f"{head[:9]!r} (give HOST:PORT of `ray start --head`, default port 6379)")
 
 
 @dataclass

@@ -124,6 +124,57 @@ def test_an_unreachable_address_fails_fast_with_one_line(capsys, tmp_path):
     assert not (tmp_path / "x").exists()  # refused before anything was written
 
 
+class _Peer:
+    """A TCP peer on 127.0.0.1 that accepts and then sends ``reply`` (nothing: stays silent)."""
+
+    def __init__(self, reply: bytes) -> None:
+        import socket
+        import threading
+
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.address = f"127.0.0.1:{self.sock.getsockname()[1]}"
+        self.reply, self.held = reply, []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.held.append(conn)
+            if self.reply:
+                conn.sendall(self.reply)
+
+    def close(self) -> None:
+        self.sock.close()
+        for c in self.held:
+            c.close()
+
+
+def test_a_silent_or_foreign_peer_at_the_address_fails_within_the_timeout(capsys, tmp_path):
+    from policies.ray_cluster import check_reachable
+    from twin.errors import UsageError
+
+    silent = _Peer(b"")
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(UsageError, match=r"accepted but sent nothing within 0\.5 s"):
+            check_reachable(silent.address, 0.5)
+        assert time.perf_counter() - t0 < 5
+    finally:
+        silent.close()
+    foreign = _Peer(b"+OK redis-like greeting\r\n")  # answers, but not as a gRPC server
+    try:
+        code = main(["eval", "--scenarios", "stack", "--policies", "random", "--trials", "1", "--mode", "delete",
+                     "--backend", "ray", "--address", foreign.address, "--out", str(tmp_path / "x")])
+    finally:
+        foreign.close()
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "does not answer as a Ray head (gRPC)" in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "x").exists()
+
+
 def test_ray_vec_env_steps_like_the_local_vector_env_and_trains(cluster, tmp_path):
     from stable_baselines3.common.monitor import Monitor
 
