@@ -134,12 +134,14 @@ def save_critic(path: str | Path, critic: QCritic, meta: CriticMeta) -> Path:
                          f"{meta.arch_config or meta.hidden}) does not match the critic {_shape_of(critic)}")
     if not all(bool(torch.isfinite(p).all()) for p in critic.parameters()):
         raise UsageError(f"critic weights {path}: the critic has NaN or infinite parameters; not written")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from twin.io import atomic_files
+
     state = {k: v.detach().cpu().float().clone() for k, v in critic.state_dict().items()}  # type: ignore[attr-defined]
     blob = {"format": FORMAT, "metadata": meta.to_json(), "state_dict": state}
-    _atomic_write(path, lambda tmp: torch.save(blob, tmp))
     text = json.dumps({"format": FORMAT, **meta.to_json()}, indent=2) + "\n"
-    _atomic_write(path.with_suffix(".json"), lambda tmp: Path(tmp).write_text(text))
+    with atomic_files(path.parent) as stage:  # the pair as one set: a full disk leaves the old pair whole
+        _atomic_write(stage / path.name, lambda tmp: torch.save(blob, tmp))
+        _atomic_write(stage / path.with_suffix(".json").name, lambda tmp: Path(tmp).write_text(text))
     return path
 
 

@@ -3,6 +3,8 @@
 * SIGTERM during ``demo --rrd`` and during ``eval`` ends them like Ctrl-C (exit 130) with no
   ``*.tmp`` left and no partial result set.
 * A full disk: a Rerun recording onto a tiny tmpfs (root only) fails with one line, bounded;
+  the figures (three PNGs) and a critic (.pt + .json) are written as sets: a full disk leaves the
+  earlier set whole;
   the eval result set written through a ``/dev/full`` writer (injected at `twin.io`'s one
   temp-file entry point) leaves the earlier result set whole.
 * A TCP peer on 127.0.0.1 that accepts and never answers (world-state service, dashboard,
@@ -220,3 +222,46 @@ def test_a_full_disk_is_reported_before_the_work(tiny_fs, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--rrd" in err[0] and "no space left" in err[0], err
     assert sorted(p.name for p in tiny_fs.iterdir()) == ["filler"]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_full_disk_while_writing_figures_keeps_the_earlier_set_whole(tmp_path, monkeypatch, capsys):
+    from tests.bad_files import STEP
+
+    episode = tmp_path / "ep.json"
+    episode.write_text(json.dumps({"scenario": "stack", "seed": 1, "steps": [STEP, STEP]}))
+    out = tmp_path / "figs"
+    assert main(["figures", str(episode), "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    episode.write_text(json.dumps({"scenario": "stack", "seed": 1, "steps": [STEP]}))  # other figures now
+    _dev_full_for(monkeypatch, "fig9_score_S.png")  # the last of the three fails
+    capsys.readouterr()
+    assert main(["figures", str(episode), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("no space left on the device") and len(err.splitlines()) == 1, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no new fig7/fig8 beside an old fig9
+    fresh = tmp_path / "fresh"
+    assert main(["figures", str(episode), "--out", str(fresh)]) == 2
+    assert not fresh.exists()  # the folder this run made is gone again
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_full_disk_while_saving_a_critic_keeps_the_earlier_pair_whole(tmp_path, monkeypatch):
+    import torch
+
+    from policies.critic import Critic
+    from policies.weights import CriticMeta, load_critic, save_critic
+    from twin.errors import UsageError
+
+    critic = Critic(8, 3, (16, 16))
+    meta = CriticMeta(8, 3, (16, 16))
+    path = save_critic(tmp_path / "c.pt", critic, meta)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with torch.no_grad():
+        for p in critic.parameters():
+            p.add_(1.0)  # a different critic
+    _dev_full_for(monkeypatch, "c.json")  # the .pt is written, its sidecar is not
+    with pytest.raises(UsageError, match="no space left on the device"):
+        save_critic(path, critic, meta)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # the old pair, whole, and nothing else
+    load_critic(path)

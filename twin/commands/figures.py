@@ -52,12 +52,21 @@ def load_steps(path: Path) -> tuple[list[Any], str]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from twin.io import check_out_dir
+    from twin.io import atomic_files, check_out_dir
     from twin.viz.figures import write_figures
 
     check_out_dir(args.out)  # an empty name, a file in its place, no room: before reading anything
     steps, title = load_steps(Path(args.episode))
-    files = write_figures(steps, Path(args.out), title)
+    out = Path(args.out)
+    existed = out.exists()
+    try:  # the three PNGs as one set: staged, moved only when all are written (a full disk leaves none)
+        with atomic_files(out) as stage:
+            staged = write_figures(steps, stage, title)
+    except BaseException:
+        if not existed and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # the folder this run made, empty again
+        raise
+    files = {k: out / p.name for k, p in staged.items()}
     if not args.json:
         print(f"{len(steps)} steps -> " + ", ".join(str(p) for p in files.values()))
     return {"steps": len(steps), "figures": {k: str(p) for k, p in files.items()}}
