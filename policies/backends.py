@@ -50,9 +50,19 @@ class LocalBackend:
                 on_result(job.run(t))
             return
         ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
-        with ctx.Pool(self.workers, initializer=job.init, initargs=(cfg,)) as pool:
+        with ctx.Pool(self.workers, initializer=_worker_init, initargs=(job.init, cfg)) as pool:
             for r in pool.imap_unordered(job.run, todo, chunksize=1):
                 on_result(r)
+
+
+def _worker_init(init: Callable[[Any], None], cfg: Any) -> None:
+    """A pool worker ignores SIGINT: Ctrl-C at a terminal signals the whole process group, and
+    the parent alone answers it (one line; leaving the pool terminates the workers), so no
+    worker prints a KeyboardInterrupt traceback of its own."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    init(cfg)
 
 
 class _Ledger:

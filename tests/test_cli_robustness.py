@@ -1,7 +1,8 @@
 """Signals, full disks and silent peers: the CLI ends with one line and leaves no temporary file.
 
 * SIGTERM during ``demo --rrd`` and during ``eval`` ends them like Ctrl-C (exit 130) with no
-  ``*.tmp`` left and no partial result set.
+  ``*.tmp`` left and no partial result set; Ctrl-C to the process group of an ``eval --workers 2``
+  is one line (the pool's workers ignore SIGINT and print no traceback).
 * A full disk: a Rerun recording onto a tiny tmpfs (root only) fails with one line, bounded;
   the figures (three PNGs) and a critic (.pt + .json) are written as sets: a full disk leaves the
   earlier set whole;
@@ -265,3 +266,19 @@ def test_full_disk_while_saving_a_critic_keeps_the_earlier_pair_whole(tmp_path, 
         save_critic(path, critic, meta)
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # the old pair, whole, and nothing else
     load_critic(path)
+
+
+def test_ctrl_c_with_two_workers_is_one_line_and_no_worker_traceback(tmp_path):
+    """Ctrl-C at a terminal signals the whole process group: the pool's workers too."""
+    out = tmp_path / "e"
+    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "eval", "--scenarios", "stack", "--policies", "random",
+                             "--trials", "200", "--mode", "delete", "--workers", "2", "--out", str(out), "--json"],
+                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its own process group, as a shell job has
+    log = out / "trials.jsonl"
+    _wait_for(lambda: log.exists() and len(log.read_text().splitlines()) >= 2, proc)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["clutternav eval: interrupted"], err
+    assert _temps(tmp_path) == []
