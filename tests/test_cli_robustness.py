@@ -217,6 +217,45 @@ def test_a_peer_that_accepts_and_never_answers_fails_within_the_timeout(silent, 
     assert done - peer.accepted_at[-1] < timeout + 0.5  # bounded by --timeout, not by a hang
 
 
+_INFO = {"objects": ["box_00"], "target": "box_00", "realtime_factor": 1.0, "scenario": "stack", "seed": 0}
+
+
+def _answering(reply: bytes, drip_s: float = 0.0):
+    """A world-state service that answers every request with ``reply`` (a byte each ``drip_s``)."""
+    def serve(conn: socket.socket) -> None:
+        try:
+            with conn.makefile("rb") as f:
+                for _ in f:
+                    for k in range(len(reply)) if drip_s else [None]:
+                        conn.sendall(reply if k is None else reply[k:k + 1])
+                        if drip_s:
+                            time.sleep(drip_s)
+        except OSError:  # the client gave up and closed: what it should do
+            pass
+    return serve
+
+
+@pytest.mark.parametrize("reply, drip_s, names", [
+    ((json.dumps(_INFO) + "\n").encode(), 0.1, "no answer to 'info' within 1 s"),
+    ((json.dumps({**_INFO, "seed": -1}) + "\n").encode(), 0.0, "field 'seed' must be in 0..4294967295, got -1"),
+    ((json.dumps({**_INFO, "bytes": 10**12}) + "\n").encode(), 0.0, "a payload of 1000000000000 bytes announced"),
+    ((json.dumps({**_INFO, "objects": "box_00"}) + "\n").encode(), 0.0, "field 'objects' must be a list"),
+], ids=["drips a byte every 0.1 s", "seed -1", "a terabyte payload", "objects as text"])
+def test_a_state_service_that_drips_or_lies_is_one_line_within_the_timeout(reply, drip_s, names, capsys):
+    state = _Peer(_answering(reply, drip_s))
+    timeout = 1.0
+    try:
+        t0 = time.monotonic()
+        code = main(["run", "--robot", "127.0.0.1", "--gripper", "127.0.0.1", "--camera", "twin",
+                     "--state-port", str(state.port), "--policy", "random", "--timeout", str(timeout)])
+        elapsed = time.monotonic() - t0
+    finally:
+        state.close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and names in err[0], err
+    assert elapsed < timeout + 5  # the whole answer is bounded by --timeout (plus the command's start-up)
+
+
 def test_a_full_disk_is_reported_before_the_work(tiny_fs, capsys):
     (tiny_fs / "filler").write_bytes(b"\0" * (3 * 2**20 - 100 * 1024))
     assert main(["scene", "--scenario", "stack", "--rrd", str(tiny_fs / "s.rrd")]) == 2

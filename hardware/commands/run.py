@@ -301,15 +301,10 @@ def _state_client(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     except ConnectionError as exc:
         raise UsageError(str(exc)) from None
     try:
-        info = client.info()
-        _ = (str(info["scenario"]), int(info["seed"]), list(info["objects"]), str(info["target"]),
-             float(info["realtime_factor"]))
-    except (ConnectionError, KeyError, TypeError, ValueError) as exc:
+        info = client.info()  # checked against the protocol's INFO_SCHEMA (a seed of -1 is refused there)
+    except ConnectionError as exc:
         client.close()
-        if isinstance(exc, ConnectionError):
-            raise UsageError(" ".join(str(exc).split())) from None
-        raise UsageError(f"twin state service {args.robot}:{args.state_port}: unexpected answer "
-                         f"({type(exc).__name__}: {exc})") from None
+        raise UsageError(" ".join(str(exc).split())) from None
     return client, info
 
 

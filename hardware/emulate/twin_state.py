@@ -15,8 +15,10 @@ NaN = no return).
                                   optical frame), bytes; then the depth image
 
 Reads happen under the twin's lock, between physics steps. Errors reply ``{"error": text}``.
-`TwinStateClient` is the matching client (every call bounded by ``timeout_s``; a failure is a
-`twin.errors.LinkError`). ``boxes`` and ``pos`` are the emulated cell's ground truth: while the
+`TwinStateClient` is the matching client (every call bounded by ``timeout_s`` as a whole — a
+service that drips a byte at a time cannot stretch it —, a reply line of at most `MAX_LINE`
+bytes, a payload of at most `MAX_PAYLOAD`, an ``info`` answer checked against `INFO_SCHEMA`; a
+failure is a `twin.errors.LinkError`). ``boxes`` and ``pos`` are the emulated cell's ground truth: while the
 client's ``truth_forbidden`` is set they raise outside a `twin.truth.scoring` block.
 """
 
@@ -25,6 +27,7 @@ from __future__ import annotations
 import json
 import socket
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -35,8 +38,15 @@ from twin import truth
 from twin.errors import LinkError
 from twin.geometry.box import Box
 from twin.perception.camera import CameraModel
+from twin.schema import Bad, Schema, integer, list_of, number, text
 
 STATE_PORT = 30100
+MAX_LINE = 4 << 20  # bytes of one reply line (the boxes of a 1000-object pile are ~0.3 MB)
+MAX_PAYLOAD = 64 << 20  # bytes after a reply (a 4K depth frame in float32 is 33 MB)
+INFO_SCHEMA = Schema("info answer", {
+    "scenario": text(non_empty=True), "seed": integer(0, 2**32 - 1), "objects": list_of(text(non_empty=True), 1, 1000),
+    "target": text(), "realtime_factor": number(0.1, 10.0),
+}, required=frozenset({"scenario", "seed", "objects", "target", "realtime_factor"}), open=True)
 
 
 class TwinStateServer(TcpService):
@@ -89,18 +99,48 @@ class TwinStateClient:
         except OSError as exc:
             raise LinkError(f"twin state service {host}:{port} unreachable: {exc}") from exc
         self._sock.settimeout(timeout_s)
-        self._file = self._sock.makefile("rb")
+        self._buf = b""
         self._io = threading.Lock()
+
+    def _recv(self, deadline: float) -> None:
+        """More bytes into the buffer, waiting at most until ``deadline`` (monotonic s)."""
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        self._sock.settimeout(left)
+        chunk = self._sock.recv(1 << 16)
+        if not chunk:
+            raise LinkError(f"twin state service {self.host}:{self.port} closed the link")
+        self._buf += chunk
+
+    def _line(self, deadline: float) -> bytes:
+        while b"\n" not in self._buf:
+            if len(self._buf) > MAX_LINE:
+                raise LinkError(f"twin state service {self.host}:{self.port}: a reply line longer than "
+                                f"{MAX_LINE} bytes (not the twin state protocol)")
+            self._recv(deadline)
+        line, _, self._buf = self._buf.partition(b"\n")
+        return line
+
+    def _exact(self, n: int, deadline: float) -> bytes:
+        while len(self._buf) < n:
+            self._recv(deadline)
+        out, self._buf = self._buf[:n], self._buf[n:]
+        return out
 
     def request(self, op: str, **args: Any) -> tuple[dict[str, Any], bytes | None]:
         with self._io:
             try:
+                deadline = time.monotonic() + self.timeout_s  # the whole exchange, not each read
+                self._sock.settimeout(self.timeout_s)
                 self._sock.sendall((json.dumps({"op": op, **args}) + "\n").encode())
-                line = self._file.readline()
-                if not line:
-                    raise LinkError(f"twin state service {self.host}:{self.port} closed the link")
-                reply: dict[str, Any] = json.loads(line)
-                payload = self._file.read(int(reply["bytes"])) if "bytes" in reply else None
+                reply: dict[str, Any] = json.loads(self._line(deadline))
+                size = reply.get("bytes") if isinstance(reply, dict) else None
+                if size is not None and (isinstance(size, bool) or not isinstance(size, int)
+                                         or not 0 <= size <= MAX_PAYLOAD):
+                    raise LinkError(f"twin state service {self.host}:{self.port}: a payload of {str(size)[:40]} "
+                                    f"bytes announced; at most {MAX_PAYLOAD} allowed")
+                payload = self._exact(size, deadline) if size is not None else None
             except TimeoutError:
                 raise LinkError(f"twin state service {self.host}:{self.port}: no answer to {op!r} "
                                       f"within {self.timeout_s:g} s") from None
@@ -114,7 +154,11 @@ class TwinStateClient:
         return reply, payload
 
     def info(self) -> dict[str, Any]:
-        return self.request("info")[0]
+        """The cell's scenario, seed, objects, target, ... (checked against `INFO_SCHEMA`)."""
+        try:
+            return INFO_SCHEMA.check(self.request("info")[0])
+        except Bad as exc:
+            raise LinkError(f"twin state service {self.host}:{self.port}: the info answer's {exc}") from None
 
     def boxes(self) -> tuple[list[Box], set[str], bool]:
         """Present objects' true boxes, the removed names, and whether the pile is at rest."""
@@ -137,7 +181,6 @@ class TwinStateClient:
 
     def close(self) -> None:
         try:
-            self._file.close()
             self._sock.close()
         except OSError:
             pass
