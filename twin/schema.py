@@ -7,8 +7,11 @@ text that is not UTF-8, text that is not JSON, a JSON value of another kind than
 list, a number), a missing required field, an unknown field, and every value its check refuses
 (a mistyped value, NaN or infinity where a number must be finite, a negative count, a name
 outside its set). A format version is a field like any other (``text((...))``): a file of
-another version is refused by its check.
+another version is refused by its check. An *open* schema (``open=True``) checks the fields it
+names and passes the others through: a record of which a reader uses only a part (an episode's
+step record). A schema's `Schema.check` is itself a check, so objects nest.
 
+* `read_bytes` — a file's bytes; only a regular file (a FIFO nobody writes would block for ever).
 * `read_json` — a whole file as one JSON value (UTF-8, strict).
 * `read_jsonl` — a JSON-lines file: one object per line, each through the schema; a last line
   without its newline that is not JSON (a writer killed mid-line) is skipped, any other bad
