@@ -110,6 +110,12 @@ CASES: list[tuple[list[str], str]] = [
     (["scene", "--scenario", "ycb", "--ycb-dir", "{lib}", "--objects-list", "spoon"], "unknown YCB object 'spoon'"),
     (["scene", "--scenario", "ycb", "--ycb-dir", "{lib}", "--objects-list", "tee_shape,tee_shape"],
      "--objects-list names tee_shape twice"),
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{urdf_text}", "--objects-list", "tee_shape", "--objects", "1"],
+     "model.urdf: <mass value> must be a number of kg, got 'heavy'"),
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{urdf_inf}", "--objects-list", "tee_shape", "--objects", "1"],
+     "mass must be in (0, 50] kg, got 'inf'"),
+    (["scene", "--scenario", "ycb", "--ycb-dir", "{urdf_huge}", "--objects-list", "tee_shape", "--objects", "1"],
+     "mass must be in (0, 50] kg, got '1e9'"),
     ([*_E, "--scenarios", "mixed:spoon", "--ycb-dir", "{lib}"], "tee_shape"),
     # meshes that cannot be decomposed: refused before CoACD runs, no cache file left beside them
     (["scene", "--scenario", "ycb", "--ycb-dir", "{flat}", "--objects-list", "flat", "--objects", "1"],
@@ -289,8 +295,13 @@ def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     thin = root / "thin" / "098_sheet" / "google_16k"  # a closed box 1 mm thin
     thin.mkdir(parents=True)
     (thin / "textured.obj").write_text("\n".join([*_hull((0, 0, 0), (0.1, 0.1, 0.001)), *_faces(0)]) + "\n")
+    for name, mass in (("urdf_text", "heavy"), ("urdf_inf", "inf"), ("urdf_huge", "1e9")):
+        shutil.copytree(root / "lib", root / name)  # the tee with a model.urdf whose mass is wrong
+        (root / name / "YcbTeeShape" / "model.urdf").write_text(
+            f'<robot name="t"><link name="l"><inertial><mass value="{mass}"/></inertial></link></robot>')
     labels = Path(__file__).parent / "data" / "labels_small"
     out = {"file": root / "afile", "empty": root / "empty", "lib": root / "lib", "nan": root / "nan", "labels": labels,
+           **{n: root / n for n in ("urdf_text", "urdf_inf", "urdf_huge")},
            "nomesh": root / "nomesh", "flat": root / "flat", "thin": root / "thin"}
     for name in ("labels_doctored", "labels_v0", "labels_feat", "labels_none"):
         shutil.copytree(labels, root / name)

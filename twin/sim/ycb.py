@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import math
 import os
 import re
 import xml.etree.ElementTree as ET
@@ -41,6 +42,7 @@ from twin.sim.scene import Scene
 
 ENV_DIR = "CLUTTERNAV_YCB_DIR"
 ENV_CACHE = "CLUTTERNAV_CACHE_DIR"
+MAX_MASS_KG = 50.0  # a URDF mass above this is no tabletop object (ten times the UR5e's 5 kg payload)
 DEFAULT_DENSITY = 400.0  # kg/m^3, for objects without a known mass (roughly a filled package)
 MIN_HULL_VOLUME = 1e-9  # m^3 (1 mm^3): a hull below this has no volume
 MIN_THICKNESS = 0.002  # m: a raw mesh thinner than this (its tight box's smallest side) is not decomposed
@@ -253,9 +255,13 @@ def _urdf_mass(path: Path) -> float | None:
         raise DataError(f"{path}: not a readable URDF ({exc})") from None
     if node is None or "value" not in node.attrib:
         return None
-    mass = float(node.attrib["value"])
-    if not mass > 0:
-        raise DataError(f"{path}: mass must be > 0 kg, got {mass}")
+    text = node.attrib["value"]
+    try:
+        mass = float(text)
+    except ValueError:
+        raise DataError(f"{path}: <mass value> must be a number of kg, got {text[:40]!r}") from None
+    if not (math.isfinite(mass) and 0 < mass <= MAX_MASS_KG):
+        raise DataError(f"{path}: mass must be in (0, {MAX_MASS_KG:g}] kg, got {text[:40]!r}")
     return mass
 
 
