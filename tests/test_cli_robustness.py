@@ -321,3 +321,23 @@ def test_ctrl_c_with_two_workers_is_one_line_and_no_worker_traceback(tmp_path):
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["clutternav eval: interrupted"], err
     assert _temps(tmp_path) == []
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_full_disk_while_writing_critic_eval_results_keeps_the_earlier_set_whole(tmp_path, monkeypatch, capsys):
+    labels = Path(__file__).parent / "data" / "labels_small"
+    weights = Path(__file__).parent.parent / "policies" / "weights"
+    two = f"{weights / 'critic_delete_extended.pt'},{weights / 'critic_physical_set.pt'}"  # both read extended
+    out = tmp_path / "v"
+    argv = ["critic-eval", "--labels", str(labels), "--weights", two, "--out", str(out), "--json"]
+    assert main(argv) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(before) == ["critic_delete_extended_labels.json", "critic_physical_set_labels.json"]
+    (out / "critic_delete_extended_labels.json").write_text("{}")  # mark the earlier set
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    _dev_full_for(monkeypatch, "critic_physical_set_labels.json")  # the second file of the set fails
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("no space left on the device") and len(err.splitlines()) == 1, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the first file was not replaced alone

@@ -160,6 +160,9 @@ def test_critic_eval_judges_several_critics_on_one_set_of_true_costs(tmp_path: P
     a, b = (json.loads((tmp_path / "both" / f"{n}_delete.json").read_text())["scenes"][0]
             for n in ("critic_delete", "critic_delete_extended"))
     assert a["reward"] == b["reward"] and a["q"] != b["q"]  # one truth, two critics
+    assert main(["critic-eval", "--table", str(tmp_path / "both"), "--json"]) == 0  # what it writes, its reader reads
+    written = json.loads((tmp_path / "both" / "critic_delete_delete.json").read_text())
+    assert written["format"] == "clutternav-critic-eval/1"
     capsys.readouterr()
     assert main([*common, "--weights", "policies/weights/critic_delete.pt,policies/weights/nope.pt"]) == 2
     assert "nope.pt" in capsys.readouterr().err

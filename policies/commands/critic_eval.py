@@ -120,16 +120,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "scenes": [s.__dict__ for s in scenes],
         })
     if out_dir is not None:
-        from twin.io import atomic_path, write_json
+        from twin.io import atomic_files, atomic_path, write_json
 
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for result in results:
-            stem = out_dir / f"{Path(result['weights']).stem}_{args.mode}"
-            write_json(stem.with_suffix(".json"), result)
-            with atomic_path(stem.with_suffix(".md")) as tmp:
-                tmp.write_text(markdown([result]))
-            if not args.json:
-                print(f"written: {stem}.json, {stem}.md")
+        with atomic_files(out_dir) as stage:  # every critic's .json + .md as one set (a full disk: none)
+            for result in results:
+                name = f"{Path(result['weights']).stem}_{args.mode}"
+                write_json(stage / f"{name}.json", result)
+                with atomic_path(stage / f"{name}.md") as tmp:
+                    tmp.write_text(markdown([result]))
+        if not args.json:
+            print("written: " + ", ".join(f"{out_dir / Path(r['weights']).stem}_{args.mode}.{ext}"
+                                          for r in results for ext in ("json", "md")))
     return results[0] if len(results) == 1 else {"critics": results}
 
 
@@ -157,9 +158,11 @@ def _on_labels(args: argparse.Namespace, paths: list[str], loaded: list[Any], ou
                 print(f"| {s} | {_rho(r.get('all'))} | {_rho(r.get('graspable'))} | " + " | ".join(
                     _pct(h.get(k)) for k in ("paper", "influence", "exposure", "geometric", "chance")) + " |")
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for res in results:
-            write_json(out_dir / f"{Path(res['weights']).stem}_labels.json", res)
+        from twin.io import atomic_files
+
+        with atomic_files(out_dir) as stage:  # one set: a full disk leaves the earlier files whole
+            for res in results:
+                write_json(stage / f"{Path(res['weights']).stem}_labels.json", res)
     return results[0] if len(results) == 1 else {"critics": results}
 
 
