@@ -57,7 +57,9 @@ def read_trials(folder: Path) -> dict[Key, dict[str, Any]]:
 
 
 def prepare(folder: Path, cfg: Any, overwrite: bool) -> dict[Key, dict[str, Any]]:
-    """Check ``folder`` for this configuration and return the trials already done there."""
+    """Check ``folder`` for this configuration and return the trials already done there. A run
+    may be extended to more trials (the same settings otherwise): trial k's scenario seed is
+    ``seed0 + k``, so the trials already there are the first ones of the longer run."""
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"--out {folder} is a file, expected a folder")
     want = config_dict(cfg)
@@ -68,6 +70,8 @@ def prepare(folder: Path, cfg: Any, overwrite: bool) -> dict[Key, dict[str, Any]
     elif cfg_path.exists():
         have = {k: v for k, v in read_config(cfg_path).items() if k not in EXECUTION_KEYS}
         diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+        if diff == ["trials"] and isinstance(have.get("trials"), int) and want["trials"] > have["trials"]:
+            diff = []  # more trials: trial k keeps scenario seed seed0 + k, the run so far is its prefix
         if diff:
             shown = "; ".join(f"{k}: {have.get(k)!r} there, {want.get(k)!r} now" for k in diff[:4])
             raise UsageError(f"{folder} holds a run with a different configuration ({shown}); "

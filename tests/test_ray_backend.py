@@ -105,13 +105,26 @@ def test_an_interrupted_run_resumes_to_the_records_of_an_uninterrupted_one(tmp_p
 
 def test_a_different_configuration_in_the_same_folder_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["eval", "--scenarios", "stack", "--policies", "random", "--trials", "1", "--mode", "delete",
-                 "--out", str(out), "--json"]) == 0
+    base = ["eval", "--scenarios", "stack", "--policies", "random", "--mode", "delete", "--out", str(out)]
+    assert main([*base, "--trials", "2", "--json"]) == 0
     capsys.readouterr()
-    assert main(["eval", "--scenarios", "stack", "--policies", "random", "--trials", "2", "--mode", "delete",
-                 "--out", str(out)]) == 2
+    assert main([*base, "--trials", "1"]) == 2  # fewer trials than the folder holds
     err = capsys.readouterr().err
-    assert "different configuration" in err and "trials: 1 there, 2 now" in err and len(err.strip().splitlines()) == 1
+    assert "different configuration" in err and "trials: 2 there, 1 now" in err and len(err.strip().splitlines()) == 1
+    assert main([*base, "--trials", "2", "--seed", "5"]) == 2
+    assert "seed0: 1000 there, 5 now" in capsys.readouterr().err
+
+
+def test_a_run_extended_to_more_trials_equals_the_longer_run(tmp_path, capsys):
+    """Trial k is scenario seed seed0 + k: three trials after two are the run of three."""
+    args = ["eval", "--scenarios", "stack", "--policies", "random", "--mode", "delete", "--json"]
+    assert main([*args, "--trials", "2", "--out", str(tmp_path / "a")]) == 0
+    capsys.readouterr()
+    assert main([*args, "--trials", "3", "--out", str(tmp_path / "a")]) == 0
+    assert json.loads(capsys.readouterr().out)["resumed"] == 2
+    assert main([*args, "--trials", "3", "--out", str(tmp_path / "b")]) == 0
+    assert _stable(_trials(tmp_path / "a")) == _stable(_trials(tmp_path / "b"))
+    assert json.loads((tmp_path / "a" / "config.json").read_text())["trials"] == 3
 
 
 def test_an_unreachable_address_fails_fast_with_one_line(capsys, tmp_path):
