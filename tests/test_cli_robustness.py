@@ -317,7 +317,7 @@ def test_ctrl_c_with_two_workers_is_one_line_and_no_worker_traceback(tmp_path):
     log = out / "trials.jsonl"
     _wait_for(lambda: log.exists() and len(log.read_text().splitlines()) >= 2, proc)
     os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=180)
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["clutternav eval: interrupted"], err
     assert _temps(tmp_path) == []

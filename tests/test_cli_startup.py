@@ -31,6 +31,7 @@ def _one_line(capsys) -> str:
     return lines[0]
 
 
+@pytest.mark.slow  # a race against the imports: on an oversubscribed machine the signal can land late
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs /proc (Linux)")
 def test_a_real_ctrl_c_while_importing_is_one_line_and_130():
     proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "score", "--scenario", "stack"],

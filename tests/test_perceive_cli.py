@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 
@@ -18,15 +20,11 @@ from twin.viz import read_recording
 def stack_run(tmp_path_factory):
     """One run on the quick stack scenario, with --json and --rrd; returns (result, rrd)."""
     rrd = tmp_path_factory.mktemp("perceive") / "stack.rrd"
-    capture = pytest.MonkeyPatch()
-    lines: list[str] = []
-    capture.setattr("builtins.print", lambda *a, **k: lines.append(" ".join(map(str, a))))
-    try:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):  # the --json record goes through twin.stdout
         code = main(["perceive", "--scenario", "stack", "--seed", "0", "--json", "--rrd", str(rrd)])
-    finally:
-        capture.undo()
     assert code == 0
-    return json.loads("\n".join(lines)), rrd
+    return json.loads(out.getvalue()), rrd
 
 
 def test_json_has_detections_metrics_and_time(stack_run):
