@@ -100,7 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(tables(data))
+    from twin.stdout import print_text
+
+    print_text(tables(data))  # a closed pipe (| head) exits quietly
     return 0
 
 

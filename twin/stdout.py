@@ -71,6 +71,18 @@ def print_record(data: Any, indent: int = 2) -> None:
         raise SystemExit(2) from None
 
 
+def print_text(text: str) -> None:
+    """`print_record` for text a script prints (a table): a closed pipe exits 0 quietly, a failed
+    write prints its one line and exits 2."""
+    try:
+        _write(text if text.endswith("\n") else text + "\n")
+    except StdoutClosed:
+        raise SystemExit(0) from None
+    except UsageError as exc:
+        print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def flush() -> None:
     """Flush what the command printed for people, with `write_record`'s rules (a pipe or file is
     block-buffered: without this, its error would surface in the interpreter's exit)."""
