@@ -19,7 +19,7 @@ import errno
 import json
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -62,20 +62,19 @@ def write_record(data: Any, indent: int = 2) -> None:
 def print_record(data: Any, indent: int = 2) -> None:
     """`write_record` for a script that is not a `clutternav` command (the benchmarks): a closed
     pipe exits 0 quietly, a failed write prints its one line and exits 2."""
-    try:
-        write_record(data, indent)
-    except StdoutClosed:
-        raise SystemExit(0) from None
-    except UsageError as exc:
-        print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    _script_write(lambda: write_record(data, indent))
 
 
 def print_text(text: str) -> None:
     """`print_record` for text a script prints (a table): a closed pipe exits 0 quietly, a failed
     write prints its one line and exits 2."""
+    _script_write(lambda: _write(text if text.endswith("\n") else text + "\n"))
+
+
+def _script_write(write: Callable[[], None]) -> None:
+    """A script's write: a closed pipe exits 0 quietly, a failed write is one line and exit 2."""
     try:
-        _write(text if text.endswith("\n") else text + "\n")
+        write()
     except StdoutClosed:
         raise SystemExit(0) from None
     except UsageError as exc:
@@ -96,6 +95,19 @@ def _write(text: str) -> None:
     out.flush()
 
 
+def _checked(op: Callable[[], Any]) -> Any:
+    """Run one write or flush of the real stdout: a closed pipe is `StdoutClosed`, another write
+    error the one-line `UsageError` (stdout then points at /dev/null either way)."""
+    try:
+        return op()
+    except BrokenPipeError:
+        silence()
+        raise StdoutClosed from None
+    except OSError as exc:
+        silence()
+        raise failure(exc) from None
+
+
 class _Guarded:
     """``sys.stdout`` while a command runs: every print (a table, a summary) follows the rules
     of `write_record` — a closed pipe is `StdoutClosed`, another write error a `UsageError`."""
@@ -104,24 +116,10 @@ class _Guarded:
         self._inner = inner
 
     def write(self, text: str) -> int:
-        try:
-            return int(self._inner.write(text))
-        except BrokenPipeError:
-            silence()
-            raise StdoutClosed from None
-        except OSError as exc:
-            silence()
-            raise failure(exc) from None
+        return int(_checked(lambda: self._inner.write(text)))
 
     def flush(self) -> None:
-        try:
-            self._inner.flush()
-        except BrokenPipeError:
-            silence()
-            raise StdoutClosed from None
-        except OSError as exc:
-            silence()
-            raise failure(exc) from None
+        _checked(self._inner.flush)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._inner, name)
