@@ -36,8 +36,12 @@ def _cell(r: dict[str, Any], key: str, digits: int) -> str:
 RATIO_PAIRS = (("clutternav_exposure", "geometric"), ("clutternav", "conservative"))  # the first both present
 
 
+def _ratio_pair(pols: list[str]) -> tuple[str, str]:
+    return next((pair for pair in RATIO_PAIRS if set(pair) <= set(pols)), RATIO_PAIRS[-1])
+
+
 def _ratio(by: dict[tuple[str, str], dict[str, Any]], pols: list[str], s: str) -> str:
-    num, den = RATIO_PAIRS[0] if RATIO_PAIRS[0][0] in pols and RATIO_PAIRS[0][1] in pols else RATIO_PAIRS[1]
+    num, den = _ratio_pair(pols)
     if num not in pols or den not in pols:
         return "–"
     c, k = by[(s, num)], by[(s, den)]
@@ -68,7 +72,7 @@ def tables(data: dict[str, Any]) -> str:
         for s in scens:
             out.append(f"| {s} | " + " | ".join(_cell(by[(s, p)], key, digits) for p in pols) + " |")
     out.append("")
-    num, den = RATIO_PAIRS[0] if RATIO_PAIRS[0][0] in pols and RATIO_PAIRS[0][1] in pols else RATIO_PAIRS[1]
+    num, den = _ratio_pair(pols)
     out.append("| scenario | target reached | grasp success | stuck / capped | "
                f"{LABELS[num]} ÷ {LABELS[den]}: removals, disturbance |")
     out.append("|---|---|---|---|---|")

@@ -165,17 +165,19 @@ def _tilt(b: Box) -> float:
 
 
 def _path_free(fingers: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: float, pushed: str,
-               obbs: dict[str, OBB], clearance: float) -> bool:
-    """Fingers at the start free of every box (and of the column above it), and their sweep
-    along ``u`` free of every box but the pushed one."""
+               obbs: dict[str, OBB], clearance: float, lift: float = 0.2) -> bool:
+    """The fingers (or finger parts; TCP frame) at pose ``T``: their descent from ``lift`` m
+    above free of every box, their sweep ``length`` m along ``u`` free of every box but
+    ``pushed``. TCP z is vertical (down), so a finger grown along its own z is its descent."""
     R = T[:3, :3]
     names = list(obbs)
     B = stack([obbs[n] for n in names])
+    grow = np.array([0.0, 0.0, 0.5 * lift])
     sweep, column = [], []
     for f in fingers:
         c = R @ f.centre + T[:3, 3]
         sweep.append(OBB(c + 0.5 * length * u, R, f.half + np.array([0.5 * length, 0.0, 0.0]) + clearance))
-        column.append(OBB(c + np.array([0.0, 0.0, 0.1]), R, f.half + np.array([0.0, 0.0, 0.1]) + clearance))
+        column.append(OBB(c + grow, R, f.half + grow + clearance))
     if np.any(penetration(stack(column), B) > 0):
         return False
     hit = penetration(stack(sweep), B) > 0

@@ -50,7 +50,7 @@ from twin.robot.pinch_model import finger_parts, tip_lead, volumes_at
 from twin.skill.grasp import GraspParams
 from twin.skill.grasp_rank import rank_grasps, resting
 from twin.skill.mesh_support import box_like
-from twin.skill.push import Push, PushParams, _pose, _tilt, execute_push
+from twin.skill.push import Push, PushParams, _path_free, _pose, _tilt, execute_push
 
 Z = np.array([0.0, 0.0, 1.0])
 SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
@@ -192,27 +192,6 @@ def _on_top(landed: Box, obstacles: list[OBB], max_raise: float) -> Box | None:
     return replace(landed, pos=np.asarray(landed.pos, float) + up * Z) if up > 0 else landed
 
 
-def _parts_free(parts: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: float, pushed: str,
-                obbs: dict[str, OBB], clearance: float, lift: float) -> bool:
-    """The finger parts (TCP frame, `twin.robot.pinch_model.finger_parts`) at pose ``T``: their
-    descent from ``lift`` m above free of every box, their sweep ``length`` m along ``u`` free of
-    every box but ``pushed``."""
-    R = T[:3, :3]
-    names = list(obbs)
-    B = stack([obbs[n] for n in names])
-    column, sweep = [], []
-    for f in parts:
-        c = R @ f.centre + T[:3, 3]
-        # TCP z is vertical (down), so the part grown along its own z by ``lift`` is its descent
-        grow = np.array([0.0, 0.0, 0.5 * lift])
-        column.append(OBB(c + grow, R, f.half + grow + clearance))
-        sweep.append(OBB(c + 0.5 * length * u, R, f.half + np.array([0.5 * length, 0.0, 0.0]) + clearance))
-    if np.any(penetration(stack(column), B) > 0):
-        return False
-    hit = penetration(stack(sweep), B) > 0
-    return not np.any(hit[:, [i for i, n in enumerate(names) if n != pushed]])
-
-
 def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
              grasp: GraspParams | None = None) -> Tip | None:
     """The tip after which ``box`` is cheapest to grasp (module docstring), or None."""
@@ -249,7 +228,7 @@ def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
             x0, x1, y0, y1 = p.workspace
             if not (x0 <= end[0] <= x1 and y0 <= end[1] <= y1):
                 continue
-            if not _parts_free(parts, T, u, travel, b.name, obbs, gp.clearance, p.lift):
+            if not _path_free(parts, T, u, travel, b.name, obbs, gp.clearance, p.lift):
                 continue
             target = landed if b.name == box.name else box
             nb = [landed if o.name == b.name else o for o in others]
