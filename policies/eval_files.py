@@ -60,19 +60,34 @@ def _defaults() -> dict[str, Any]:
     return out
 
 
-def read_config(path: Path) -> dict[str, Any]:
-    """``config.json`` checked, without ``format``, absent keys at their defaults, lists as lists
-    (the form `policies.trial_log.config_dict` writes)."""
-    data = CONFIG_SCHEMA.read(read_json(path), str(path))
+def checked_config(raw: Any, where: str) -> dict[str, Any]:
+    """A configuration (``config.json``'s content, or the ``config`` of a ``results.json``)
+    checked, without ``format``, absent keys at their defaults, lists as lists (the form
+    `policies.trial_log.config_dict` writes).
+
+    :param raw: the parsed JSON value.
+    :param where: the file it came from, named in the error of a bad field.
+    """
+    data = CONFIG_SCHEMA.read(raw, where)
     data.pop("format", None)
     merged = {**_defaults(), **data}
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in merged.items()}
 
 
+def read_config(path: Path) -> dict[str, Any]:
+    """``config.json`` checked (`checked_config`)."""
+    return checked_config(read_json(path), str(path))
+
+
+def as_config(data: dict[str, Any]) -> EvalConfig:
+    """A checked configuration dict (`checked_config`) as the `EvalConfig` it records."""
+    fields_: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    return EvalConfig(**fields_)
+
+
 def load_config(path: Path) -> EvalConfig:
     """``config.json`` as the `EvalConfig` it records."""
-    data: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in read_config(path).items()}
-    return EvalConfig(**data)
+    return as_config(read_config(path))
 
 
 def check_record(rec: dict[str, Any], where: str) -> dict[str, Any]:

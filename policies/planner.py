@@ -120,7 +120,7 @@ def plan(
     return PlannerDecision(q, g, score, choice, int(target), alphas)
 
 
-EXPOSURE_WEIGHT = 2.0  # w in S_i = minmax(Q)_i + w·minmax(E)_i: progress first, Q among equals (validation, README)
+EXPOSURE_WEIGHT = 2.0  # w in S_i = minmax(Q)_i + w·minmax(E)_i: progress first, Q among equals (docs/critic.md)
 
 
 def plan_exposure(

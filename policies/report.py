@@ -113,6 +113,38 @@ def _reuse_line(records: list[dict[str, Any]]) -> str:
             + "; ".join(parts) + ".\n\n")
 
 
+def intervals(rows: list[dict[str, Any]]) -> str:
+    """The intervals table: per scenario and policy the means with their 95 % bootstrap
+    intervals and the paired Wilcoxon p-values against each reference policy present.
+
+    :param rows: `policies.evaluation.aggregate`'s rows (``removals_ci95``, ``vs_<reference>``).
+    :returns: markdown, a sentence and the table (no heading).
+    """
+    out = io.StringIO()
+    w = out.write
+    refs = [p for p in PAIRED_REFERENCES if any(r["policy"] == p for r in rows)] or ["clutternav"]
+    names = " and ".join(LABELS.get(p, p) for p in refs)
+    w("Means with 95 % bootstrap intervals (2 000 resamples, seeded); p: two-sided Wilcoxon signed-rank test "
+      f"of the policy against {names} on the same scenario seeds (removals where both reached the target, "
+      "disturbance on every seed), – below 6 pairs.\n\n")
+    head = "".join(f" p removals vs {LABELS.get(p, p)} |" for p in refs)
+    head_d = "".join(f" p disturbance vs {LABELS.get(p, p)} |" for p in refs)
+    w(f"| scenario | policy | removals [95 % CI] |{head} disturbance, m [95 % CI] |{head_d}\n")
+    w("|---|---|---|" + "---|" * len(refs) + "---|" + "---|" * len(refs) + "\n")
+    for r in rows:
+        def p_of(ref: str, k: str, r: dict[str, Any] = r) -> str:
+            vs = r.get(f"vs_{ref}", {})
+            v = vs.get(k, {}).get("p_value", math.nan)
+            return f"{v:.3g} ({vs[k]['pairs']} pairs)" if math.isfinite(v) else "–"
+
+        rc, dc = r.get("removals_ci95", (math.nan, math.nan)), r.get("disturbance_ci95", (math.nan, math.nan))
+        pr = "".join(f" {p_of(ref, 'removals')} |" for ref in refs)
+        pd = "".join(f" {p_of(ref, 'disturbance')} |" for ref in refs)
+        w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {_ci(r['removals_mean'], rc, 2)} |{pr} "
+          f"{_ci(r['disturbance_mean_m'], dc, 3)} |{pd}\n")
+    return out.getvalue()
+
+
 def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: int,
              records: list[dict[str, Any]] | None = None) -> str:
     out = io.StringIO()
@@ -165,26 +197,7 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
                   f"{pm:g} removals, {pf:g} moved |\n")
         w("\n")
     w("## Intervals and paired tests\n\n")
-    refs = [p for p in PAIRED_REFERENCES if any(r["policy"] == p for r in rows)] or ["clutternav"]
-    names = " and ".join(LABELS.get(p, p) for p in refs)
-    w("Means with 95 % bootstrap intervals (2 000 resamples, seeded); p: two-sided Wilcoxon signed-rank test "
-      f"of the policy against {names} on the same scenario seeds (removals where both reached the target, "
-      "disturbance on every seed), – below 6 pairs.\n\n")
-    head = "".join(f" p removals vs {LABELS.get(p, p)} |" for p in refs)
-    head_d = "".join(f" p disturbance vs {LABELS.get(p, p)} |" for p in refs)
-    w(f"| scenario | policy | removals [95 % CI] |{head} disturbance, m [95 % CI] |{head_d}\n")
-    w("|---|---|---|" + "---|" * len(refs) + "---|" + "---|" * len(refs) + "\n")
-    for r in rows:
-        def p_of(ref: str, k: str, r: dict[str, Any] = r) -> str:
-            vs = r.get(f"vs_{ref}", {})
-            v = vs.get(k, {}).get("p_value", math.nan)
-            return f"{v:.3g} ({vs[k]['pairs']} pairs)" if math.isfinite(v) else "–"
-
-        rc, dc = r.get("removals_ci95", (math.nan, math.nan)), r.get("disturbance_ci95", (math.nan, math.nan))
-        pr = "".join(f" {p_of(ref, 'removals')} |" for ref in refs)
-        pd = "".join(f" {p_of(ref, 'disturbance')} |" for ref in refs)
-        w(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | {_ci(r['removals_mean'], rc, 2)} |{pr} "
-          f"{_ci(r['disturbance_mean_m'], dc, 3)} |{pd}\n")
+    w(intervals(rows))
     w("\n")
     w("## Success, grasping and time\n\n")
     w("| scenario | policy | target reached | stuck / capped | grasp success | failures | pushes | prediction "
@@ -207,7 +220,27 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
     return out.getvalue()
 
 
-def plot(rows: list[dict[str, Any]], cfg: EvalConfig, png: Path) -> None:
+def _error_bars(rows: list[dict[str, Any]], key: str, ci: bool) -> Any:
+    """Error bars of one bar series: ± std, or the 95 % bootstrap interval about the mean
+    (``[[mean − lo], [hi − mean]]``, 0 where the interval is undefined)."""
+    mean_key, std_key, ci_key = {"removals": ("removals_mean", "removals_std", "removals_ci95"),
+                                 "disturbance": ("disturbance_mean_m", "disturbance_std_m", "disturbance_ci95")}[key]
+    if not ci:
+        return [r[std_key] for r in rows]
+    lo_hi = [r.get(ci_key, (math.nan, math.nan)) for r in rows]
+    return [[max(r[mean_key] - lo, 0.0) if math.isfinite(lo) else 0.0 for r, (lo, _) in zip(rows, lo_hi, strict=True)],
+            [max(hi - r[mean_key], 0.0) if math.isfinite(hi) else 0.0 for r, (_, hi) in zip(rows, lo_hi, strict=True)]]
+
+
+def plot(rows: list[dict[str, Any]], cfg: EvalConfig, png: Path, ci: bool = False) -> None:
+    """Bar charts of removals and disturbance per scenario (groups) and policy (bars).
+
+    :param rows: `policies.evaluation.aggregate`'s rows.
+    :param cfg: the run's configuration (scenarios, policies, mode, source, trials).
+    :param png: the file written (atomically); no time stamp or version in it, so the same rows
+        give the same bytes with the same matplotlib.
+    :param ci: error bars at the 95 % bootstrap intervals instead of ± std.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -218,22 +251,20 @@ def plot(rows: list[dict[str, Any]], cfg: EvalConfig, png: Path) -> None:
     x = np.arange(len(cfg.scenarios))
     for k, p in enumerate(cfg.policies):
         rs = [next(r for r in rows if r["scenario"] == s and r["policy"] == p) for s in cfg.scenarios]
-        for ax, m, sd in (
-            (axes[0], "removals_mean", "removals_std"),
-            (axes[1], "disturbance_mean_m", "disturbance_std_m"),
-        ):
-            ax.bar(
-                x + k * width, [r[m] for r in rs], width, yerr=[r[sd] for r in rs], label=LABELS.get(p, p), capsize=2
-            )
-    for ax, t in ((axes[0], "removals to reach the target"), (axes[1], "disturbance (m)")):
+        for ax, key, mean_key in ((axes[0], "removals", "removals_mean"),
+                                  (axes[1], "disturbance", "disturbance_mean_m")):
+            ax.bar(x + k * width, [r[mean_key] for r in rs], width, yerr=_error_bars(rs, key, ci),
+                   label=LABELS.get(p, p), capsize=2)
+    bars = "95 % bootstrap intervals" if ci else "± std"
+    for ax, t in ((axes[0], f"removals to reach the target ({bars})"), (axes[1], f"disturbance, m ({bars})")):
         ax.set_xticks(x + width * (len(cfg.policies) - 1) / 2, cfg.scenarios)
-        ax.set_title(t)
+        ax.set_title(t, fontsize=10)
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"{cfg.mode} removals, {cfg.source} observations, {cfg.trials} trials per cell")
     fig.tight_layout()
     with atomic_path(png) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+        fig.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
     plt.close(fig)
 
 

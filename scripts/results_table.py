@@ -1,4 +1,4 @@
-"""Print the compact README tables of one evaluation folder (`results.json` written by `clutternav eval`).
+"""Print the compact tables of one evaluation folder (`results.json` of `clutternav eval`), as in the README.
 
     python scripts/results_table.py results/physical
 

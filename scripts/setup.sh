@@ -25,5 +25,5 @@ if [ ! -x .venv/bin/python ]; then
 fi
 # The CPU build of torch first: a plain `torch` requirement would pull a multi-GB CUDA build.
 .venv/bin/python -c 'import torch' 2>/dev/null || .venv/bin/pip install -q torch==2.13.0
-.venv/bin/pip install -q -e '.[hardware,ycb,ray,dev]'
+.venv/bin/pip install -q -e '.[hardware,ycb,ray,dev,docs]'
 touch .venv/.installed

@@ -25,7 +25,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="judge on dense labels (clutternav labels) instead of measuring removals: Spearman "
                         "against the labelled costs and the target term's hit rate (policies.target_term)")
     p.add_argument("--table", default=None, metavar="DIR",
-                   help="only print the README table of every validation file in DIR")
+                   help="only print the table of every validation file in DIR (as in docs/results/critic.md)")
     p.add_argument("--json", action="store_true")
 
 
@@ -176,7 +176,7 @@ def _rho(v: float | None) -> str:
 
 
 def markdown(results: list[dict[str, Any]]) -> str:
-    """The README table: a row per (critic, judged mode), Spearman ρ / ρ with 1 cm ties / share of
+    """The validation table: a row per (critic, judged mode), Spearman ρ / ρ with 1 cm ties / share of
     scenes whose best object is among the three truly cheapest, per scenario."""
     scen = sorted({r["scenario"] for res in results for r in res["results"]},
                   key=lambda s: (s.startswith("hw_"), s))

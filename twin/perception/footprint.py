@@ -33,7 +33,7 @@ FloatArray = NDArray[np.float64]
 class Rect:
     """A planar rectangle: ``centre`` (3,), in-plane axes ``e1, e2`` and normal ``n`` (unit,
     right-handed), full ``extent`` (2,) along (e1, e2), and ``open_edges`` (2, 2) bool
-    indexed [axis][low side, high side]."""
+    indexed ``[axis][low side, high side]``."""
 
     centre: FloatArray
     e1: FloatArray

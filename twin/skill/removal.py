@@ -136,8 +136,9 @@ def remove_on(cell: Cell, arm: Any, gripper: Any, name: str | None, box: Box, ot
 
     :param name: the cell's name of the object (its scoring name; None: a detection the twin links
         to no true object), left out of the disturbance.
-    :param box: the estimate the skill plans with; ``others``: the other boxes the policy saw.
-    :param cloud, predictor, reobserve, candidates, on_phase: to `twin.skill.skill.remove_object`.
+    :param box: the estimate the skill plans with; ``others``: the other boxes the policy saw;
+        ``cloud``, ``predictor``, ``reobserve``, ``candidates`` and ``on_phase`` are passed on to
+        `twin.skill.skill.remove_object`.
     :param after_skill: called with the skill's result before the cell settles (fault checks of
         a real arm, the prediction twin's own bookkeeping).
     :param gone_m: m; what an object that vanished without being taken counts as moved.
