@@ -2,7 +2,6 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
-export NO_MKDOCS_2_WARNING ?= 1  # mkdocs-material's banner about MkDocs 2.0 (no effect on the build)
 export NO_MKDOCS_2_WARNING ?= 1  # mkdocs-material's banner about its successor, on every build
 WORKERS ?= 2  # pytest-xdist workers of `make test` (0: one process; each test server draws its own loopback address)
 
