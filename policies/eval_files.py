@@ -7,6 +7,9 @@ file and the field (`twin.schema`), never a traceback or a report of nonsense.
 * ``config.json`` — an `EvalConfig` as JSON plus ``format`` (`FORMAT`; files written before
   the field existed are version 1). ``scenarios``, ``policies`` and ``trials`` are required; a
   key newer than the file is absent and takes its `EvalConfig` default (the run behaved so).
+* ``results.json`` — what `policies.report.write_all` writes: the configuration (with the
+  execution keys), the command, a row per scenario and policy (`ROW_SCHEMA`: the fields the
+  tables read; means and rates finite or NaN where nothing was measured) and the trial records.
 * ``trials.jsonl`` — one record per trial: the trial's key (``scenario``, ``policy``,
   ``trial``, ``scenario_seed``) and ``error`` always; a trial that ran (``error`` empty) also
   carries what it measured (`MEASURED_REQUIRED`: counts >= 0, distances and times finite >= 0).
@@ -105,3 +108,24 @@ def check_record(rec: dict[str, Any], where: str) -> dict[str, Any]:
 def read_records(path: Path) -> list[dict[str, Any]]:
     """Every record of ``trials.jsonl`` checked (a last line cut off by a kill is skipped)."""
     return [check_record(rec, where) for where, rec in read_jsonl(path, RECORD_SCHEMA)]
+
+
+_mean = number(nan=True)
+ROW_SCHEMA = Schema("result row", {
+    "scenario": _name, "policy": _name, "trials": _count, "crashed": _count, "removals_mean": _mean,
+    "removals_std": _mean, "disturbance_mean_m": _mean, "disturbance_std_m": _mean,
+    "success_rate": number(0.0, 1.0, nan=True), "stuck": _count, "capped": _count,
+}, required=frozenset({"scenario", "policy", "trials", "removals_mean", "success_rate"}), open=True)
+RESULTS_SCHEMA = Schema("eval results", {
+    "config": Schema("eval config", CONFIG_SCHEMA.fields, CONFIG_SCHEMA.required, open=True).check,
+    "command": text(), "results": list_of(ROW_SCHEMA.check), "trials": list_of(RECORD_SCHEMA.check),
+}, required=frozenset({"config", "results"}))
+
+
+def read_results(path: Path) -> dict[str, Any]:
+    """``results.json`` checked (`RESULTS_SCHEMA`), lists as lists and rows as dicts."""
+    data = RESULTS_SCHEMA.read(read_json(path), str(path))
+    data["config"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in data["config"].items()}
+    data["results"] = [dict(r) for r in data["results"]]
+    data["trials"] = [dict(r) for r in data.get("trials", ())]
+    return data

@@ -10,11 +10,13 @@ ClutterNav's removals and disturbance as ratios of the conservative policy's (th
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
+
+from policies.eval_files import read_results
+from twin.errors import DataError
 
 LABELS = {"clutternav": "ClutterNav", "clutternav_exposure": "ClutterNav-E", "random": "Random",
           "conservative": "Conservative", "sac_her": "SAC+HER (deletion-trained)", "geometric": "Geometric",
@@ -98,7 +100,11 @@ def main(argv: list[str] | None = None) -> int:
         if not path.is_file():
             print(f"error: {path} does not exist (run clutternav eval --out {folder} first)", file=sys.stderr)
             return 2
-        datas.append(json.loads(path.read_text()))
+        try:
+            datas.append(read_results(path))  # policies.eval_files.RESULTS_SCHEMA: a doctored file is one line
+        except DataError as exc:
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
     try:
         data = merged(datas)
     except ValueError as exc:

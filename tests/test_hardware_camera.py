@@ -34,8 +34,8 @@ def test_calibration_round_trip(tmp_path):
     (lambda T: T * np.array([[1.01], [1], [1], [1]]), "not orthonormal"),
     (lambda T: T @ np.diag([1.0, 1.0, -1.0, 1.0]), "det -1"),
     (lambda T: np.vstack([T[:3], [[0, 0, 0.1, 1]]]), "last row must be 0 0 0 1"),
-    (lambda T: np.where(np.eye(4, dtype=bool), np.nan, T), "NaN"),
-    (lambda T: T[:3], "must be 4x4"),
+    (lambda T: np.where(np.eye(4, dtype=bool), np.nan, T), "field 'T_base_cam' item 0: item 0: must be a finite"),
+    (lambda T: T[:3], "field 'T_base_cam' must hold 4 items, got 3"),
     (lambda T: T + np.pad(np.array([[0, 0, 0, 9.0]]), ((0, 3), (0, 0))), "not a work cell"),
 ])
 def test_bad_transforms_are_refused_with_the_reason(tmp_path, change, message):
@@ -50,11 +50,17 @@ def test_bad_files_are_refused(tmp_path):
     with pytest.raises(UsageError, match="not found"):
         load_calibration(tmp_path / "missing.json")
     (tmp_path / "a.json").write_text("{not json")
-    with pytest.raises(DataError, match="not readable JSON"):
+    with pytest.raises(DataError, match=r"a\.json: not JSON"):
         load_calibration(tmp_path / "a.json")
     (tmp_path / "b.json").write_text(json.dumps({"T_base_cam": _rigid().tolist()}))
-    with pytest.raises(DataError, match="format"):
+    with pytest.raises(DataError, match="field 'format' of the camera calibration is missing"):
         load_calibration(tmp_path / "b.json")
+    (tmp_path / "c.json").write_text(json.dumps({"format": FORMAT, "T_base_cam": _rigid().tolist(), "colour": 1}))
+    with pytest.raises(DataError, match="unknown field 'colour'"):
+        load_calibration(tmp_path / "c.json")
+    (tmp_path / "d.json").write_text(json.dumps({"format": "clutternav-camera-calibration/9", "T_base_cam": []}))
+    with pytest.raises(DataError, match="field 'format' is 'clutternav-camera-calibration/9'"):
+        load_calibration(tmp_path / "d.json")
     with pytest.raises(DataError, match="4x4 array of numbers"):
         validate_transform([["a"] * 4] * 4)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 from twin.rl.env import RemovalEnv
 from twin.rl.features import FEATURE_SETS
 from twin.rl.label_store import check_manifest, done_keys, read_labels
@@ -110,7 +110,7 @@ def test_doctored_truncated_or_foreign_labels_are_refused(tmp_path: Path) -> Non
         read_labels([root], "extended")
     man["label_version"] = 0
     (root / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(UsageError, match="label version"):
+    with pytest.raises(DataError, match="field 'label_version' is '0': this code reads label version"):
         read_labels([root], "paper")
     with pytest.raises(UsageError, match="does not exist"):
         read_labels([tmp_path / "nowhere"], "paper")

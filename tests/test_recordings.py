@@ -227,7 +227,7 @@ def test_figures_command_writes_one_column_per_step_from_json_and_rrd(tmp_path: 
 @pytest.mark.parametrize("make, message", [
     (lambda d: d / "missing.json", "no file"),
     (lambda d: (d / "ep.txt").write_text("{}") and d / "ep.txt", "must end in .rrd or .json"),
-    (lambda d: (d / "bad.json").write_text("{nope") and d / "bad.json", "is not valid JSON"),
+    (lambda d: (d / "bad.json").write_text("{nope") and d / "bad.json", "bad.json: not JSON"),
     (lambda d: (d / "nosteps.json").write_text('{"steps": []}') and d / "nosteps.json", "has no 'steps' list"),
     (lambda d: (d / "del.json").write_text('{"steps": [{"slot": 0, "decision": {}}]}') and d / "del.json",
      "no planner scores"),

@@ -100,7 +100,8 @@ def list_of(inner: Check, min_len: int = 0, max_len: int | None = None) -> Check
         if not isinstance(v, list):
             raise Bad(f"must be a list, got {_kind(v)}")
         if len(v) < min_len or (max_len is not None and len(v) > max_len):
-            raise Bad(f"must hold {min_len}..{max_len if max_len is not None else ''} items, got {len(v)}")
+            span = f"{min_len}" if min_len == max_len else f"{min_len}..{max_len if max_len is not None else ''}"
+            raise Bad(f"must hold {span} items, got {len(v)}")
         out = []
         for i, item in enumerate(v):
             try:

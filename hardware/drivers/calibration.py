@@ -16,7 +16,7 @@ Format (JSON, UTF-8)::
 optical axis — RealSense's deprojection frame) to the UR base frame, metres. On load it must be
 a rigid transform: 16 finite numbers, last row ``0 0 0 1`` (±1e-9), rotation orthonormal
 (``‖RᵀR − I‖_max ≤ 1e-6``) with ``det R = +1`` (±1e-6), translation within 5 m of the base.
-Anything else is a `twin.errors.UsageError` naming the file and the defect.
+Anything else is a `twin.errors.DataError` naming the file and the field or the defect.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from twin.errors import DataError, UsageError
+from twin.schema import Schema, list_of, number, read_json, text
 
 FORMAT = "clutternav-camera-calibration/1"
 ORTHO_TOL = 1e-6
@@ -62,20 +63,22 @@ def validate_transform(T: Any, where: str = "T_base_cam") -> np.ndarray:
     return M
 
 
+# The file's fields (`twin.schema`): an unknown field, another version, a mistyped or non-finite
+# entry is one line naming the file and the field.
+CALIBRATION_SCHEMA = Schema("camera calibration", {
+    "format": text((FORMAT,)), "T_base_cam": list_of(list_of(number(), 4, 4), 4, 4), "camera_serial": text(),
+    "note": text(),
+}, required=frozenset({"format", "T_base_cam"}))
+
+
 def load_calibration(path: str | os.PathLike[str]) -> np.ndarray:
-    """``T_base_cam`` from a calibration file (see the module docstring)."""
+    """``T_base_cam`` from a calibration file (see the module docstring): `CALIBRATION_SCHEMA`,
+    then a rigid transform (`validate_transform`)."""
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise UsageError(f"calibration file {p}: not found")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DataError(f"calibration file {p}: not readable JSON ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise DataError(f"calibration file {p}: \"format\" must be {FORMAT!r}")
-    if "T_base_cam" not in data:
-        raise DataError(f"calibration file {p}: no \"T_base_cam\" (4x4 camera-to-base transform)")
-    return validate_transform(data["T_base_cam"], f"calibration file {p}: T_base_cam")
+    data = CALIBRATION_SCHEMA.read(read_json(p), f"calibration file {p}")
+    return validate_transform([list(row) for row in data["T_base_cam"]], f"calibration file {p}: T_base_cam")
 
 
 def save_calibration(path: str | os.PathLike[str], T_base_cam: Any, camera_serial: str = "",

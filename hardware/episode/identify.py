@@ -77,6 +77,9 @@ def read_rtde_csv(path: str | Path) -> JointLog:
         data = np.array([[float(r[head.index(n)]) for n in need] for r in rows[1:] if r], dtype=np.float64)
     except (ValueError, IndexError) as exc:
         raise DataError(f"log {p}: not a numeric ur_rtde recording ({str(exc)[:120]})") from None
+    data = data.reshape(-1, len(need))
+    if len(data) < 10:  # a header alone (the fuzz suite's find: an IndexError before)
+        raise DataError(f"log {p}: needs at least 10 samples, got {len(data)}")
     bad = np.argwhere(~np.isfinite(data))
     if len(bad):
         (i, j), = bad[:1]

@@ -195,12 +195,10 @@ def _write_results(out: Path, records: list[dict[str, Any]], rows: list[dict[str
 
 def _report(folder: Path, as_json: bool) -> dict[str, Any]:
     """Regenerate results.* from ``folder``'s config.json and trials.jsonl."""
-    import json
-
-    from policies.eval_files import load_config
+    from policies.eval_files import load_config, read_results
     from policies.evaluation import aggregate, tasks
     from policies.trial_log import CONFIG, read_trials
-    from twin.errors import UsageError
+    from twin.errors import DataError, UsageError
 
     if not (folder / CONFIG).exists():  # a FIFO or a folder in its place: the reader says so
         raise UsageError(f"{folder} holds no evaluation run ({CONFIG} missing)")
@@ -214,10 +212,12 @@ def _report(folder: Path, as_json: bool) -> dict[str, Any]:
     rows = aggregate(records, cfg)
     command = f"clutternav eval --report {folder}" + (
         f" ({len(records)} of {len(order)} trials)" if len(records) < len(order) else "")
-    try:  # keep the command of the run that made the trials, when an earlier report names it
-        before = str(json.loads((folder / "results.json").read_text()).get("command", ""))
-    except (OSError, ValueError, AttributeError):
-        before = ""
+    before = ""  # keep the command of the run that made the trials, when an earlier report names it
+    if (folder / "results.json").exists():
+        try:
+            before = str(read_results(folder / "results.json").get("command", ""))
+        except DataError:  # a doctored report: regenerating it from the trials is what --report is for
+            before = ""
     if before and "--report" not in before:
         command = before
     files = _write_results(folder, records, rows, cfg, command)

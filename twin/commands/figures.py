@@ -10,7 +10,6 @@ decision view always show the same numbers. Writes ``fig7_influence_G.png``,
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -32,21 +31,23 @@ def load_steps(path: Path) -> tuple[list[Any], str]:
     if path.suffix == ".rrd":
         from twin.viz import read_recording
 
-        steps = read_recording(path).decision_steps()
+        steps = read_recording(path, complete=True).decision_steps()  # truncated: refused
         if not steps:
             raise UsageError(f"{path} holds no decision records (/decision/record); record one with `clutternav demo`")
         return steps, path.stem
     if path.suffix != ".json":
         raise UsageError(f"episode file {path} must end in .rrd or .json")
-    try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UsageError(f"{path} is not valid JSON: {exc}") from None
+    from twin.schema import read_json
+
+    data = read_json(path)  # UTF-8, JSON, nesting bounded: one line naming the file otherwise
     records = data.get("steps") if isinstance(data, dict) else None
     if not isinstance(records, list) or not records:
         raise UsageError(f"{path} has no 'steps' list; save `clutternav demo --json` or `clutternav run --json`")
     checked = [DecisionStep.check_record(r, f"{path} step {k}") for k, r in enumerate(records)]
-    out = [DecisionStep.from_record(k, r) for k, r in enumerate(checked)]
+    try:
+        out = [DecisionStep.from_record(k, r) for k, r in enumerate(checked)]
+    except UsageError as exc:  # a step without scores, a choice without them: name the file too
+        raise UsageError(f"{path}: {exc}") from None
     title = f"{data.get('scenario', '')} seed {data.get('scenario_seed', data.get('seed', ''))}".strip()
     return out, title
 

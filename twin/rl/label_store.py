@@ -12,7 +12,8 @@ Layout (format `FORMAT`, label version `twin.rl.labels.LABEL_VERSION`)::
                                .npz does not hash to it, does not exist (an interrupted write)
 
 Every file is written to a temporary file and renamed. `read_labels` checks everything it reads
-and names the file and the field that is wrong (`UsageError`): the format and label version,
+and names the file and the field that is wrong (`UsageError`; the manifest's fields through
+`MANIFEST_SCHEMA`, a `DataError`): the format and label version,
 the feature set asked for, shapes against ``n_max``, finite numbers, reason codes, and each
 shard's hash (a truncated or doctored shard is refused, never half-read).
 """
@@ -29,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 from twin.io import atomic_path
 from twin.rl.features import FEATURE_SETS
 from twin.rl.labels import LABEL_VERSION, REASONS, SLOT_FIELDS, STATE_FIELDS, LabelTask
+from twin.schema import Bad, Schema, dict_of, integer, list_of, read_json, text
 
 FORMAT = "clutternav-labels/1"
 MANIFEST = "manifest.json"
@@ -47,14 +49,12 @@ def _sha256(path: Path) -> str:
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError(f"labels: {path} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"labels: {path} is not readable JSON ({type(exc).__name__})") from None
+    """A shard's sidecar: a JSON object (`twin.schema.read_json`: a regular file, UTF-8, JSON)."""
+    if not path.exists():
+        raise UsageError(f"labels: {path} does not exist")
+    data = read_json(path)
     if not isinstance(data, dict):
-        raise UsageError(f"labels: {path} must hold a JSON object, got {type(data).__name__}")
+        raise DataError(f"labels: {path} must hold a JSON object, got {type(data).__name__}")
     return data
 
 
@@ -86,21 +86,39 @@ def open_store(root: Path, config: dict[str, Any], n_max: int, code_commit: str)
     return manifest
 
 
+def _label_version(v: Any) -> int:
+    if isinstance(v, bool) or v != LABEL_VERSION:
+        raise Bad(f"is {str(v)[:40]!r}: this code reads label version {LABEL_VERSION} (regenerate the labels)")
+    return LABEL_VERSION
+
+
+def _reasons(v: Any) -> tuple[str, ...]:
+    got = list_of(text())(v)
+    if list(got) != list(REASONS):
+        raise Bad(f"holds reason codes {list(got)[:12]} that differ from this code's {list(REASONS)}"[:300])
+    return got
+
+
+# The manifest's fields (`twin.schema`): another format or label version, an unknown, missing or
+# mistyped field is one line naming the file and the field.
+MANIFEST_SCHEMA = Schema("labels manifest", {
+    "format": text((FORMAT,)), "label_version": _label_version, "n_max": integer(1, 1000),
+    "feature_sets": dict_of(list_of(text(non_empty=True))), "reasons": _reasons, "config": dict_of(),
+    "code_commit": text(),
+}, required=frozenset({"format", "label_version", "n_max", "feature_sets", "reasons", "config"}))
+
+
 def check_manifest(root: Path) -> dict[str, Any]:
-    """The manifest of ``root``, checked: format, label version, feature sets."""
+    """The manifest of ``root``, checked (`MANIFEST_SCHEMA`): format, label version, feature sets;
+    lists as lists."""
     if not root.is_dir():
         raise UsageError(f"labels: {root} is not a folder" if root.exists() else f"labels: {root} does not exist")
-    m = _read_json(root / MANIFEST)
-    if m.get("format") != FORMAT:
-        raise UsageError(f"labels: {root / MANIFEST}: format {m.get('format')!r}, expected {FORMAT!r}")
-    if m.get("label_version") != LABEL_VERSION:
-        raise UsageError(f"labels: {root / MANIFEST}: label version {m.get('label_version')!r}; this code reads "
-                         f"version {LABEL_VERSION} (regenerate the labels)")
-    for key, kind in (("n_max", int), ("feature_sets", dict), ("config", dict), ("reasons", list)):
-        if not isinstance(m.get(key), kind):
-            raise UsageError(f"labels: {root / MANIFEST}: field {key!r} missing or not a {kind.__name__}")
-    if list(m["reasons"]) != list(REASONS):
-        raise UsageError(f"labels: {root / MANIFEST}: reason codes {m['reasons']} differ from this code's")
+    path = root / MANIFEST
+    if not path.exists():
+        raise UsageError(f"labels: {path} does not exist")
+    m = MANIFEST_SCHEMA.read(read_json(path), f"labels: {path}")
+    m["feature_sets"] = {k: list(v) for k, v in m["feature_sets"].items()}
+    m["reasons"] = list(m["reasons"])
     return m
 
 

@@ -46,6 +46,10 @@ MAX_MASS_KG = 50.0  # a URDF mass above this is no tabletop object (ten times th
 DEFAULT_DENSITY = 400.0  # kg/m^3, for objects without a known mass (roughly a filled package)
 MIN_HULL_VOLUME = 1e-9  # m^3 (1 mm^3): a hull below this has no volume
 MIN_THICKNESS = 0.002  # m: a raw mesh thinner than this (its tight box's smallest side) is not decomposed
+# m: a mesh wider than this along any axis is no tabletop object (the largest YCB object is under 0.3 m; a
+# millimetre export read as metres is 1000x too big) and is refused before anything is built from it.
+MAX_EXTENT_M = 1.0
+MAX_OBJ_BYTES = 256 << 20  # an OBJ file larger than this is refused before it is read (google_16k: ~2 MB)
 OBTAIN = ("the ycb scenario needs YCB object models: download the YCB object set's google_16k meshes "
           "(https://www.ycbbenchmarks.com, e.g. 006_mustard_bottle/google_16k/textured.obj) or a "
           "convex-decomposition layout (YcbHammer/collision_vhacd.obj + model.urdf) and pass "
@@ -169,28 +173,70 @@ def _load(folder_s: str, key: str, density: float | None, cache_dir: str | None)
     return YcbModel(key, src, tuple(hulls), size, volume, mass, how, R, p, visual)
 
 
+def _obj_lines(path: Path) -> list[str]:
+    """The lines of an OBJ file of at most `MAX_OBJ_BYTES` (a regular file: a FIFO would block)."""
+    from twin.schema import read_bytes
+
+    size = path.stat().st_size
+    if size > MAX_OBJ_BYTES:
+        raise DataError(f"{path}: {size / 2**20:.0f} MiB; at most {MAX_OBJ_BYTES >> 20} MiB for an object mesh")
+    return read_bytes(path).decode("utf-8", errors="replace").splitlines()
+
+
+def _face(tok: list[str], n_v: int, path: Path, k: int) -> list[int]:
+    """0-based vertex indices of one ``f`` line (``i``, ``i/t``, ``i/t/n``; negative = relative to
+    the ``n_v`` vertices read so far); `DataError` for text or an index outside the file's vertices."""
+    out = []
+    for t in tok:
+        try:
+            i = int(t.split("/")[0])
+        except ValueError:
+            raise DataError(f"{path}: line {k} is not a face of vertex indices: {' '.join(tok)[:60]!r}") from None
+        j = i - 1 if i > 0 else n_v + i
+        if i == 0 or j < 0:
+            raise DataError(f"{path}: line {k}: face index {i} names no vertex ({n_v} read before it)")
+        out.append(j)
+    return out
+
+
+def check_extent(V: np.ndarray, path: Path) -> None:
+    """Refuse a mesh wider than `MAX_EXTENT_M` along an axis (before anything is sized from it)."""
+    if len(V):
+        ext = float(np.max(V.max(axis=0) - V.min(axis=0)))
+        if ext > MAX_EXTENT_M:
+            raise DataError(f"{path}: the mesh is {ext:.4g} m wide; at most {MAX_EXTENT_M:g} m for a tabletop "
+                            "object (vertices must be in metres)")
+
+
 def parse_obj(path: Path) -> list[tuple[str, np.ndarray]]:
     """(name, vertices (V, 3)) of every ``o``/``g`` block of an OBJ file that has faces (the
-    vertices its faces use; OBJ indices are global and 1-based, negative = relative)."""
+    vertices its faces use; OBJ indices are global and 1-based, negative = relative). Vertices
+    finite, faces naming existing vertices, the mesh at most `MAX_EXTENT_M` wide."""
     verts: list[list[float]] = []
     blocks: list[tuple[str, list[int]]] = []
-    for k, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+    for k, line in enumerate(_obj_lines(path), 1):
         tok = line.split()
         if not tok:
             continue
         if tok[0] == "v":
             try:
-                verts.append([float(t) for t in tok[1:4]])
+                xyz = [float(t) for t in tok[1:4]]
             except ValueError:
-                raise DataError(f"{path}: line {k} is not a vertex of three numbers: {line[:60]!r}") from None
+                xyz = []
+            if len(xyz) != 3:
+                raise DataError(f"{path}: line {k} is not a vertex of three numbers: {line[:60]!r}")
+            verts.append(xyz)
         elif tok[0] in ("o", "g") and (not blocks or blocks[-1][1]):
             blocks.append((" ".join(tok[1:]), []))
         elif tok[0] == "f":
             if not blocks:
                 blocks.append(("mesh", []))
-            idx = [int(t.split("/")[0]) for t in tok[1:]]
-            blocks[-1][1].extend(i - 1 if i > 0 else len(verts) + i for i in idx)
+            blocks[-1][1].extend(_face(tok[1:], len(verts), path, k))
     V = _finite(np.asarray(verts, float).reshape(-1, 3), path)
+    bad = [i for _, ix in blocks for i in ix if i >= len(V)]
+    if bad:
+        raise DataError(f"{path}: a face names vertex {bad[0] + 1}; the file has {len(V)}")
+    check_extent(V, path)
     out = [(n, V[np.unique(ix)]) for n, ix in blocks if ix]
     if not out:
         raise DataError(f"{path}: no faces found (an OBJ mesh needs 'v' and 'f' lines)")
@@ -278,13 +324,7 @@ def decompose(src: Path, cache_dir: Path | None, key: str, threshold: float = 0.
         out = base / f"{key}_{tag.split('=')[1][:12]}.obj"
     if out.is_file() and out.read_text(errors="replace").split("\n", 1)[0] == tag:
         return out
-    V, F = _all_vertices(src), _faces(src)
-    if not len(F):
-        raise UsageError(f"{src}: no faces to decompose (an OBJ mesh needs 'f' lines)")
-    thin = min(oriented_box(V, src)[2])  # raises for a mesh without volume (flat, a line, a point)
-    if thin < MIN_THICKNESS:
-        raise UsageError(f"{src}: the mesh is {thin * 1000:.2f} mm thin; at least {MIN_THICKNESS * 1000:.0f} mm "
-                         "is needed to decompose it into solid parts")
+    V, F = mesh_for_decomposition(src)  # every check before CoACD runs and before anything is cached
     try:
         import coacd
     except ImportError:
@@ -336,27 +376,35 @@ def _finite(V: np.ndarray, path: Path) -> np.ndarray:
     return V
 
 
-def _all_vertices(path: Path) -> np.ndarray:
-    rows = [ln.split()[1:4] for ln in path.read_text(errors="replace").splitlines() if ln.startswith("v ")]
+def mesh_for_decomposition(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) and triangles (T, 3, 0-based; polygons fanned) of a raw OBJ scan, checked
+    as CoACD needs them: finite vertices, faces naming existing vertices, at most `MAX_EXTENT_M`
+    wide, a volume and at least `MIN_THICKNESS` thick (`DataError` / `UsageError` naming the file)."""
+    n_v, rows, tris = 0, [], []
+    for k, ln in enumerate(_obj_lines(path), 1):
+        if ln.startswith("v "):
+            n_v += 1
+            rows.append(ln.split()[1:4])
+        elif ln.startswith("f "):
+            ix = _face(ln.split()[1:], n_v, path, k)
+            tris += [(ix[0], ix[j], ix[j + 1]) for j in range(1, len(ix) - 1)]
     try:
-        return _finite(np.asarray(rows, float).reshape(-1, 3), path)
+        V = _finite(np.asarray([[float(t) for t in r] for r in rows], float).reshape(-1, 3), path)
     except ValueError as exc:
         if isinstance(exc, DataError):
             raise
         raise DataError(f"{path}: a 'v' line does not hold three numbers ({exc})") from None
-
-
-def _faces(path: Path) -> np.ndarray:
-    """Triangles (0-based) of every face of an OBJ (polygons fanned)."""
-    n_v, tris = 0, []
-    for ln in path.read_text(errors="replace").splitlines():
-        if ln.startswith("v "):
-            n_v += 1
-        elif ln.startswith("f "):
-            ix = [int(t.split("/")[0]) for t in ln.split()[1:]]
-            ix = [i - 1 if i > 0 else n_v + i for i in ix]
-            tris += [(ix[0], ix[j], ix[j + 1]) for j in range(1, len(ix) - 1)]
-    return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    F = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    if len(F) and int(F.max()) >= len(V):
+        raise DataError(f"{path}: a face names vertex {int(F.max()) + 1}; the file has {len(V)}")
+    check_extent(V, path)
+    if not len(F):
+        raise UsageError(f"{path}: no faces to decompose (an OBJ mesh needs 'f' lines)")
+    thin = min(oriented_box(V, path)[2])  # raises for a mesh without volume (flat, a line, a point)
+    if thin < MIN_THICKNESS:
+        raise UsageError(f"{path}: the mesh is {thin * 1000:.2f} mm thin; at least {MIN_THICKNESS * 1000:.0f} mm "
+                         "is needed to decompose it into solid parts")
+    return V, F
 
 
 # ---- mesh scenes and object lists ---------------------------------------------------------

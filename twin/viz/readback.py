@@ -18,7 +18,7 @@ import pyarrow as pa
 from numpy.typing import NDArray
 from rerun.chunk import RrdReader
 
-from twin.errors import UsageError
+from twin.errors import DataError, UsageError
 from twin.viz.decision import DecisionStep
 from twin.viz.mujoco_log import SIM_TIME
 
@@ -160,9 +160,11 @@ def read_blueprint(path: str | os.PathLike[str]) -> list[BlueprintView]:
                           vec(v.get("eye_look_target"))) for v in views.values()]
 
 
-def read_recording(path: str | os.PathLike[str]) -> RecordingContents:
-    """Load the first recording store of the ``.rrd`` at ``path``."""
-    reader = _open(path)
+def read_recording(path: str | os.PathLike[str], complete: bool = False) -> RecordingContents:
+    """Load the first recording store of the ``.rrd`` at ``path``. ``complete``: refuse a file
+    without Rerun's footer (a writer stopped before it closed the file: the last chunks are
+    missing), `DataError`."""
+    reader = _open(path, complete)
     stores = reader.recordings()
     if not stores:
         raise UsageError(f"{os.fspath(path)!r} holds no recording (only blueprints?)")
@@ -180,12 +182,21 @@ def read_recording(path: str | os.PathLike[str]) -> RecordingContents:
     return out
 
 
-def _open(path: str | os.PathLike[str]) -> RrdReader:
-    """An `RrdReader` on ``path``, or a `UsageError` saying what is wrong with the file."""
+def _open(path: str | os.PathLike[str], complete: bool = False) -> RrdReader:
+    """An `RrdReader` on ``path``, or a `UsageError` saying what is wrong with the file (with
+    ``complete``, a `DataError` for a file without its footer: truncated)."""
+    import warnings
+
     if not os.path.isfile(path):
         raise UsageError(f"no recording at {os.fspath(path)!r}")
     try:
-        return RrdReader(os.fspath(path))
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            reader = RrdReader(os.fspath(path))
     except RuntimeError as exc:  # not an .rrd, truncated, or another Rerun version's encoding
         raise UsageError(f"{os.fspath(path)!r} is not a readable Rerun recording: "
                          f"{' '.join(str(exc).split())}") from None
+    if complete and any("no footer" in str(w.message) for w in seen):
+        raise DataError(f"{os.fspath(path)}: a truncated Rerun recording (no footer: its writer stopped before "
+                        "closing it); record it again")
+    return reader
