@@ -23,6 +23,7 @@ test: $(VENV)/.installed
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
+	HYPOTHESIS_PROFILE=large $(PY) -m pytest -q tests/test_fuzz.py  # the fuzz suite's large budget
 
 # The default suite while two CPU-bound processes keep both cores busy (RUNS=5 repeats it).
 test-loaded: $(VENV)/.installed

@@ -1,6 +1,7 @@
 """Doctored copies of the project's own files for the bad-input table (`tests/test_cli_bad_input.py`):
-evaluation folders (``config.json`` + ``trials.jsonl``), critic validation tables and critic
-weights whose metadata or parameters are broken. `make_all(root)` writes them and returns
+evaluation folders (``config.json`` + ``trials.jsonl``), critic validation tables, critic
+weights whose metadata or parameters are broken, episodes, robot params, calibration files,
+ur_rtde CSVs, YCB meshes and a truncated recording. `make_all(root)` writes them and returns
 ``placeholder -> path``."""
 
 from __future__ import annotations
@@ -130,6 +131,58 @@ RTDE_LOGS: dict[str, bytes] = {
 }
 
 
+RTDE_LOGS["csv_header"] = _rtde_csv(rows=0).encode()  # the fuzz suite's find: an IndexError before
+
+# --calibration files (hardware.drivers.calibration.CALIBRATION_SCHEMA) for `run --camera realsense`.
+CAL: dict[str, Any] = {"format": "clutternav-camera-calibration/1",
+                       "T_base_cam": [[1.0, 0, 0, 0.5], [0, -1.0, 0, 0], [0, 0, -1.0, 1.0], [0, 0, 0, 1.0]]}
+CALIBRATIONS: dict[str, Any] = {
+    "cal_colour": {**CAL, "colour": "red"},
+    "cal_version": {**CAL, "format": "clutternav-camera-calibration/9"},
+    "cal_nan": {**CAL, "T_base_cam": [[math.nan, 0, 0, 0.5], *CAL["T_base_cam"][1:]]},
+    "cal_text": {**CAL, "T_base_cam": "identity"},
+    "cal_missing": {"format": CAL["format"]},
+}
+
+
+def _box_obj(size: tuple[float, float, float], faces: str = "") -> str:
+    """A closed box mesh (OBJ) of ``size`` (m), and extra face lines."""
+    sx, sy, sz = size
+    v = [f"v {x} {y} {z}" for x in (0, sx) for y in (0, sy) for z in (0, sz)]
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    return "\n".join([*v, *(f"f {' '.join(str(i + 1) for i in q)}" for q in quads)]) + "\n" + faces
+
+
+# official-layout YCB folders (NNN_name/google_16k/textured.obj) with a mesh CoACD must never see
+MESHES: dict[str, str] = {
+    "mesh_km": _box_obj((1000.0, 1000.0, 1000.0)),  # 1 km wide: once a 931 GiB allocation
+    "mesh_face_text": _box_obj((0.1, 0.1, 0.1), "f 1 2 x\n"),  # a ValueError before
+    "mesh_face_range": _box_obj((0.1, 0.1, 0.1), "f 1 2 99\n"),  # an IndexError before
+}
+
+
+def _truncated_rrd(path: Path) -> None:
+    """A Rerun recording of 40 ClutterNav decisions (`twin.viz.log_decision`, as ``clutternav
+    demo`` logs them) cut off before its footer and its last third (a writer killed mid-run)."""
+    import rerun as rr
+
+    from twin.viz.decision import DecisionStep
+    from twin.viz.decision_log import log_decision
+    from twin.viz.mujoco_log import SIM_TIME
+
+    full = path.with_name("full.rrd.part")
+    rec = rr.RecordingStream("clutternav-bad-files")
+    rec.save(str(full))
+    for k in range(40):
+        rec.set_time(SIM_TIME, duration=0.5 * k)
+        log_decision(rec, DecisionStep.from_record(k, {**STEP, "names": ["box_00", "box_01"]}))
+    rec.flush()
+    rec.disconnect()
+    body = full.read_bytes()
+    full.unlink()
+    path.write_bytes(body[: len(body) * 2 // 3])
+
+
 def _weights(root: Path) -> dict[str, Path]:
     """Copies of the shipped delete critic with doctored metadata or parameters."""
     import torch
@@ -182,6 +235,16 @@ def make_all(root: Path) -> dict[str, Path]:
     for name, body in RTDE_LOGS.items():
         out[name] = root / f"{name}.csv"
         out[name].write_bytes(body)
+    for name, cal in CALIBRATIONS.items():
+        out[name] = root / f"{name}.json"
+        out[name].write_text(json.dumps(cal))
+    for k, (name, body) in enumerate(MESHES.items()):
+        mesh = root / name / f"09{k}_{name}" / "google_16k" / "textured.obj"
+        mesh.parent.mkdir(parents=True)
+        mesh.write_text(body)
+        out[name] = root / name
+    out["rrd_trunc"] = root / "rrd_trunc.rrd"
+    _truncated_rrd(out["rrd_trunc"])
     out["fifo_eval"] = root / "fifo_eval"  # an eval folder whose config.json is a FIFO
     out["fifo_eval"].mkdir()
     os.mkfifo(out["fifo_eval"] / "config.json")

@@ -25,6 +25,9 @@ _E = ["eval", "--trials", "1", "--scenarios", "stack", "--policies", "random", "
 _T = ["train", "--steps", "200", "--out", "{tmp}/c.pt"]
 _TL = ["train", "--out", "{tmp}/c.pt", "--features", "extended", "--from-labels"]
 _LB = ["labels", "--scenarios", "covered", "--out", "{tmp}/l"]
+_C = ["run", "--robot", "127.0.55.1", "--gripper", "127.0.55.1", "--camera", "realsense", "--policy", "random",
+      "--calibration"]
+_Y = ["scene", "--scenario", "ycb", "--objects", "1", "--ycb-dir"]
 
 # (argv, text the one stderr line must contain)
 CASES: list[tuple[list[str], str]] = [
@@ -261,6 +264,19 @@ CASES: list[tuple[list[str], str]] = [
     ([*_T, "--resume", "{w_nan}"], "not an SB3 checkpoint (data missing in the zip)"),  # a torch file is a zip too
     ([*_LB, "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
     (["demo", "--rrd", "{tmp}/d.rrd", "--weights", "{w_nan}"], "holds NaN or infinite values (unusable)"),
+    # found by the fuzz suite (tests/test_fuzz.py) or added with it: each failed before its fix
+    (["replay", "{csv_header}"], "csv_header.csv: needs at least 10 samples, got 0"),
+    (["figures", "{rrd_trunc}", "--out", "{tmp}/f"], "rrd_trunc.rrd: a truncated Rerun recording"),
+    ([*_C, "{cal_colour}"], "cal_colour.json: unknown field 'colour'"),
+    ([*_C, "{cal_version}"], "field 'format' is 'clutternav-camera-calibration/9'"),
+    ([*_C, "{cal_nan}"], "field 'T_base_cam' item 0: item 0: must be a finite number, got nan"),
+    ([*_C, "{cal_text}"], "field 'T_base_cam' must be a list, got a string"),
+    ([*_C, "{cal_missing}"], "field 'T_base_cam' of the camera calibration is missing"),
+    ([*_TL, "{labels_nmax}"], "manifest.json: field 'n_max' must be an integer, got a string '40'"),
+    ([*_TL, "{labels_colour}"], "manifest.json: unknown field 'colour'"),
+    ([*_Y, "{mesh_km}", "--objects-list", "mesh_km"], "textured.obj: the mesh is 1000 m wide; at most 1 m"),
+    ([*_Y, "{mesh_face_text}", "--objects-list", "mesh_face_text"], "line 15 is not a face of vertex indices"),
+    ([*_Y, "{mesh_face_range}", "--objects-list", "mesh_face_range"], "face names vertex 99; the file has 8"),
 ]
 
 
@@ -303,12 +319,13 @@ def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = {"file": root / "afile", "empty": root / "empty", "lib": root / "lib", "nan": root / "nan", "labels": labels,
            **{n: root / n for n in ("urdf_text", "urdf_inf", "urdf_huge")},
            "nomesh": root / "nomesh", "flat": root / "flat", "thin": root / "thin"}
-    for name in ("labels_doctored", "labels_v0", "labels_feat", "labels_none"):
+    for name in ("labels_doctored", "labels_v0", "labels_feat", "labels_none", "labels_nmax", "labels_colour"):
         shutil.copytree(labels, root / name)
         out[name] = root / name
     shard = sorted((root / "labels_doctored" / "shards").glob("*.npz"))[0]
     shard.write_bytes(shard.read_bytes()[:-100])
-    for name, change in (("labels_v0", {"label_version": 0}), ("labels_feat", {"feature_sets": {"extended": ["x"]}})):
+    for name, change in (("labels_v0", {"label_version": 0}), ("labels_feat", {"feature_sets": {"extended": ["x"]}}),
+                         ("labels_nmax", {"n_max": "40"}), ("labels_colour", {"colour": 1})):
         man = json.loads((root / name / "manifest.json").read_text())
         (root / name / "manifest.json").write_text(json.dumps({**man, **change}))
     shutil.rmtree(root / "labels_none" / "shards")

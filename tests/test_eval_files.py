@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from policies.eval_files import FORMAT, load_config, read_config, read_records
+from policies.eval_files import FORMAT, load_config, read_config, read_records, read_results
 from policies.evaluation import EvalConfig
 from policies.trial_log import TrialLog, config_dict, prepare, read_trials
 from tests.bad_files import RECORD
@@ -96,3 +96,31 @@ def test_the_schemas_declare_every_field_the_writers_write():
     assert set(CONFIG_SCHEMA.fields) == {f.name for f in fields(EvalConfig)} | {"format"}
     written = {f.name for f in fields(EpisodeResult)} - {"steps"}  # + the trial's bookkeeping (run_task, backends)
     assert written | {"trial", "traceback", "starts", "reused_from", "reuse_checked"} == set(RECORD_SCHEMA.fields)
+
+
+@pytest.mark.parametrize("path", sorted(RESULTS.rglob("results.json")), ids=lambda p: p.parent.name)
+def test_committed_results_json_reads_through_its_schema(path: Path):
+    data = read_results(path)
+    assert data["results"] and {r["scenario"] for r in data["results"]} <= set(data["config"]["scenarios"])
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda d: {**d, "results": "many"}, "field 'results' must be a list, got a string"),
+    (lambda d: {**d, "results": [{**d["results"][0], "success_rate": 1.5}]},
+     "field 'results' item 0: field 'success_rate' must be in [0.0, 1.0], got 1.5"),
+    (lambda d: {k: v for k, v in d.items() if k != "config"}, "field 'config' of the eval results is missing"),
+    (lambda d: [d], "expected a JSON object (eval results), got a list"),
+])
+def test_results_table_refuses_a_doctored_results_json_in_one_line(tmp_path: Path, capsys, change, message):
+    """scripts/results_table.py reads results.json through `RESULTS_SCHEMA` (a KeyError / TypeError before)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("results_table", RESULTS.parent / "scripts" / "results_table.py")
+    assert spec is not None and spec.loader is not None
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+    data = json.loads((RESULTS / "delete" / "results.json").read_text())
+    (tmp_path / "results.json").write_text(json.dumps(change(data)))
+    assert table.main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
