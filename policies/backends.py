@@ -6,8 +6,8 @@ raises (an error becomes a record) — for evaluation `policies.evaluation.JOB`.
 the same functions on the same tasks, so the same configuration gives the same records
 whichever runs it; they differ only in who calls it:
 
-* `LocalBackend` — a ``multiprocessing`` pool of ``workers`` processes (forkserver), or this
-  process when ``workers == 1``;
+* `LocalBackend` — ``workers`` processes (forkserver; `policies.worker_pool`, which a Ctrl-C
+  always stops), or this process when ``workers == 1``;
 * `RayBackend` — one Ray task per trial (``num_cpus=1``), on an embedded local instance or a
   cluster (`policies.ray_cluster`). A worker process that dies mid-trial is retried by Ray
   (``max_retries``); every start of a trial is counted by a small Ray actor, and the record
@@ -19,8 +19,6 @@ it, the progress bar advances).
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -49,20 +47,9 @@ class LocalBackend:
             for t in todo:
                 on_result(job.run(t))
             return
-        ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
-        with ctx.Pool(self.workers, initializer=_worker_init, initargs=(job.init, cfg)) as pool:
-            for r in pool.imap_unordered(job.run, todo, chunksize=1):
-                on_result(r)
+        from policies.worker_pool import run_pool  # one pipe per worker: Ctrl-C always ends it
 
-
-def _worker_init(init: Callable[[Any], None], cfg: Any) -> None:
-    """A pool worker ignores SIGINT: Ctrl-C at a terminal signals the whole process group, and
-    the parent alone answers it (one line; leaving the pool terminates the workers), so no
-    worker prints a KeyboardInterrupt traceback of its own."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    init(cfg)
+        run_pool(self.workers, job.init, cfg, job.run, todo, on_result)
 
 
 class _Ledger:

@@ -307,9 +307,10 @@ def test_full_disk_while_saving_a_critic_keeps_the_earlier_pair_whole(tmp_path, 
     load_critic(path)
 
 
-@pytest.mark.slow  # KNOWN BUG: on a loaded machine the run did not exit within 180 s of the Ctrl-C
 def test_ctrl_c_with_two_workers_is_one_line_and_no_worker_traceback(tmp_path):
-    """Ctrl-C at a terminal signals the whole process group: the pool's workers too."""
+    """Ctrl-C at a terminal signals the whole process group: the pool's workers too. The run
+    ends within 60 s of it (`policies.worker_pool`; with multiprocessing.Pool it once did not end
+    within 180 s on a loaded machine: its terminate waits on a lock and a pipe the workers share)."""
     out = tmp_path / "e"
     proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "eval", "--scenarios", "stack", "--policies", "random",
                              "--trials", "200", "--mode", "delete", "--workers", "2", "--out", str(out), "--json"],
@@ -318,7 +319,9 @@ def test_ctrl_c_with_two_workers_is_one_line_and_no_worker_traceback(tmp_path):
     log = out / "trials.jsonl"
     _wait_for(lambda: log.exists() and len(log.read_text().splitlines()) >= 2, proc)
     os.killpg(proc.pid, signal.SIGINT)
+    t0 = time.monotonic()
     _, err = proc.communicate(timeout=180)
+    assert time.monotonic() - t0 < 60, f"{time.monotonic() - t0:.0f} s from the Ctrl-C to the exit"
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["clutternav eval: interrupted"], err
     assert _temps(tmp_path) == []
