@@ -83,6 +83,7 @@ class _Session:
     streaming: threading.Event = field(default_factory=threading.Event)
     closed: threading.Event = field(default_factory=threading.Event)
     send_lock: threading.Lock = field(default_factory=threading.Lock)
+    stalled: bool = False  # `RTDEServer.stall_after` reached: nothing more is answered
     sent_packages: int = 0
 
     def send(self, ptype: int, payload: bytes) -> None:
@@ -104,6 +105,7 @@ class RTDEServer(TcpService):
         self._owners: dict[str, _Session] = {}
         self._threads: list[threading.Thread] = []  # streaming threads
         self.accepted_versions: tuple[int, ...] = (1, 2)  # RTDE protocol versions answered "accepted"
+        self.stall_after = ""  # fault injection: after answering this package type, a session answers nothing
 
     # lifecycle --------------------------------------------------------------------------
     def close(self) -> None:
@@ -144,7 +146,10 @@ class RTDEServer(TcpService):
                 header = _recv_exact(s.sock, HEADER.size)
                 size, ptype = HEADER.unpack(header)
                 payload = _recv_exact(s.sock, size - HEADER.size)
-                self._handle(s, ptype, payload)
+                if s.stalled:
+                    continue  # a hung controller: reads, never answers, never streams
+                s.stalled = bool(self.stall_after) and ptype == ord(self.stall_after[0])
+                self._handle(s, ptype, payload)  # its answer still goes out
         except (ConnectionError, OSError):
             pass
         finally:
@@ -174,7 +179,7 @@ class RTDEServer(TcpService):
         elif ptype == ord("S"):
             ok = bool(s.outputs) or bool(s.inputs)
             s.send(ptype, struct.pack(">B", int(ok)))  # the reply goes before any data
-            if ok and not s.streaming.is_set():
+            if ok and not s.streaming.is_set() and not s.stalled:
                 s.streaming.set()
                 self._spawn(self._stream, "rtde-stream", s)
         elif ptype == ord("P"):

@@ -60,6 +60,9 @@ class ControllerConfig:
     state_rate_hz: float = 500.0
     powered: bool = True  # start in RUNNING (powered, brakes released) rather than POWER_OFF
     unlock_delay_s: float = 0.0  # the real controller refuses unlocking for 5 s
+    # fault injection: after answering this RTDE package type ("V", "v", "O", "S") every session
+    # goes silent (a controller that hangs mid-handshake); "" never
+    rtde_stall_after: str = ""
 
 
 class URControllerEmulator:
@@ -85,6 +88,7 @@ class URControllerEmulator:
         self._stop = threading.Event()
         self.program: ControlScript | None = None
         self.rtde = RTDEServer(self, cfg.host, cfg.rtde_port)
+        self.rtde.stall_after = cfg.rtde_stall_after
         self.dashboard = DashboardServer(self, cfg.host, cfg.dashboard_port)
         self.script = ScriptServer(self, cfg.host, cfg.script_port)
         self._sampler = threading.Thread(target=self._sample_loop, name="ur-state", daemon=True)
