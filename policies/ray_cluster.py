@@ -102,8 +102,36 @@ def connect(address: str | None, num_cpus: int, connect_timeout_s: float = 10.0)
         os.environ.setdefault("RAY_worker_niceness", "0")
     ray = import_ray()
     kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
-    if address:
-        ray.init(address=address, **kwargs)
-    else:
-        ray.init(num_cpus=num_cpus, **kwargs)
+    handlers = _python_handlers()
+    try:
+        if address:
+            ray.init(address=address, **kwargs)
+        else:  # "local": a new instance even when another one runs on this machine (ray.init() would join it)
+            ray.init(address="local", num_cpus=num_cpus, **kwargs)
+    finally:
+        _restore(handlers)
     return RayConnection(ray, embedded=not address, address=address)
+
+
+_SIGNALS = ("SIGINT", "SIGTERM")
+
+
+def _python_handlers() -> dict[int, Any]:
+    """This process's SIGINT / SIGTERM handlers (in the main thread; {} elsewhere)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {int(getattr(signal, n)): signal.getsignal(getattr(signal, n)) for n in _SIGNALS}
+
+
+def _restore(handlers: dict[int, Any]) -> None:
+    """Put ``handlers`` back: ``ray.init`` installs its core worker's native handler for SIGTERM,
+    which prints a native stack dump and aborts (exit -6) instead of the CLI's clean interrupt
+    (temporary files removed, one line, exit 130)."""
+    import signal
+
+    for signum, handler in handlers.items():
+        if handler is not None:
+            signal.signal(signum, handler)

@@ -103,6 +103,28 @@ def test_an_interrupted_run_resumes_to_the_records_of_an_uninterrupted_one(tmp_p
     assert len(log.read_text().splitlines()) == 6  # every trial once
 
 
+def test_sigterm_during_an_embedded_ray_eval_is_one_line_and_exit_130(cluster, tmp_path):
+    """``ray.init`` installs the core worker's native SIGTERM handler (a native stack dump and
+    exit -6 before); the CLI's handlers are put back after it. The embedded instance is a new
+    one even while another cluster runs on this machine (`cluster`: ``ray.init()`` joined it
+    and refused ``num_cpus``, a ValueError traceback)."""
+    out = tmp_path / "e"
+    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "eval", "--backend", "ray", "--workers", "2",
+                             "--scenarios", "stack", "--policies", "random", "--trials", "40", "--mode", "delete",
+                             "--out", str(out), "--json"], env={**os.environ, "MUJOCO_GL": "egl"},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    log = out / "trials.jsonl"
+    for _ in range(6000):  # until two trials are in the log (bounded: 6000 polls of 0.05 s)
+        if (log.exists() and len(log.read_text().splitlines()) >= 2) or proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["clutternav eval: interrupted"], err
+    assert not (out / "results.json").exists()
+
+
 def test_a_different_configuration_in_the_same_folder_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     base = ["eval", "--scenarios", "stack", "--policies", "random", "--mode", "delete", "--out", str(out)]
