@@ -19,7 +19,7 @@ import math
 import os
 from typing import Any
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 # Examples per generator in each profile: the default suite's whole fuzz file stays under 30 s.
@@ -188,18 +188,19 @@ option_values = st.one_of(
 
 
 def collect(strategy: st.SearchStrategy[Any], n: int, seed: int = 0) -> list[Any]:
-    """``n`` fixed examples of ``strategy`` (the same ones every run: derandomized, ``seed``
-    chooses another fixed set), for scripts that want generated cases without a test runner."""
+    """Up to ``n`` examples of ``strategy``, the same ones for the same ``seed`` (for scripts that
+    want generated cases without a test runner: `scripts/hostile_run.py`)."""
+    from hypothesis import seed as fixed_seed
+
     out: list[Any] = []
 
-    @settings(max_examples=n, database=None, derandomize=True, deadline=None,
+    @fixed_seed(seed)
+    @settings(max_examples=n, database=None, derandomize=False, deadline=None, phases=[Phase.generate],
               suppress_health_check=list(HealthCheck))
     @given(strategy)
     def draw(x: Any) -> None:
         if len(out) < n:
             out.append(x)
 
-    draw._hypothesis_internal_use_seed = seed  # type: ignore[attr-defined]
     draw()
     return out
-

@@ -290,9 +290,8 @@ def _faces(base: int) -> list[str]:
     return [f"f {' '.join(str(base + i + 1) for i in q)}" for q in quads]
 
 
-@pytest.fixture(scope="module")
-def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("inputs")
+def make_fixtures(root: Path) -> dict[str, Path]:
+    """Every placeholder's file or folder, written under ``root`` (also `scripts/hostile_run.py`'s)."""
     (root / "afile").write_text("x")
     (root / "empty").mkdir()
     tee = root / "lib" / "YcbTeeShape"
@@ -333,6 +332,11 @@ def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
     (root / "doctored").mkdir()
     return {**out, **make_all(root / "doctored")}
+
+
+@pytest.fixture(scope="module")
+def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    return make_fixtures(tmp_path_factory.mktemp("inputs"))
 
 
 def _listing(folder: Path) -> set[str]:
