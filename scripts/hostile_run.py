@@ -165,9 +165,9 @@ def generated(root: Path, n: int, seed: int, fixtures: dict[str, Path]) -> list[
                 cases.append(Case(kind, argv))
 
     def eval_dir(config: bytes, trials: bytes) -> Callable[[Path, Any], tuple[Path, list[str]]]:
-        def make(d: Path, body: bytes) -> tuple[Path, list[str]]:
+        def make(d: Path, body: bytes) -> tuple[Path, list[str]]:  # the generated file is the one left empty
             folder = _json_dir(d, {"config.json": config or body, "trials.jsonl": trials or body})
-            return folder, ["eval", "--report", str(folder)]
+            return folder / ("trials.jsonl" if config else "config.json"), ["eval", "--report", str(folder)]
         return make
 
     def one(name: str, argv: Callable[[Path], list[str]]) -> Callable[[Path, Any], tuple[Path, list[str]]]:
