@@ -90,6 +90,7 @@ EPISODES: dict[str, Any] = {
     "ep_q_nan": _decision(q=[math.nan, math.nan]),
     "ep_q_inf": _decision(q=[math.inf, -math.inf]),
     "ep_step_list": [STEP],
+    "ep_noscores": {**STEP, "decision": None},  # the fuzz suite's find: one line, but without the file's name
 }
 
 

@@ -267,6 +267,7 @@ CASES: list[tuple[list[str], str]] = [
     # found by the fuzz suite (tests/test_fuzz.py) or added with it: each failed before its fix
     (["replay", "{csv_header}"], "csv_header.csv: needs at least 10 samples, got 0"),
     (["figures", "{rrd_trunc}", "--out", "{tmp}/f"], "rrd_trunc.rrd: a truncated Rerun recording"),
+    (["figures", "{ep_noscores}", "--out", "{tmp}/f"], "ep_noscores.json: step 0 has no planner scores"),
     ([*_C, "{cal_colour}"], "cal_colour.json: unknown field 'colour'"),
     ([*_C, "{cal_version}"], "field 'format' is 'clutternav-camera-calibration/9'"),
     ([*_C, "{cal_nan}"], "field 'T_base_cam' item 0: item 0: must be a finite number, got nan"),
