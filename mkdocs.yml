@@ -72,6 +72,7 @@ nav:
       - YCB objects: ycb.md
       - Scale-out on Ray: ray.md
       - Robustness: robustness.md
+      - Fuzzing and the hostile run: fuzzing.md
   - Results:
       - results/index.md
       - The physical headline: results/headline.md
