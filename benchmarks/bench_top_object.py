@@ -4,6 +4,9 @@ For every seed of a range, the scenario (default: the 30-cuboid clutter) is buil
 and its highest object is removed by the physical skill (`twin.skill.rig.Rig.remove_top`, ground-truth
 boxes). Prints successes, failure reasons, the tilt of the object (degrees from level) and of
 the approach used, disturbance and wall time per seed, and the totals; ``--json`` for scripts.
+For a removal that ended ``infeasible`` (no pinch, and no push or tip made one), ``push_refusals``
+counts why the push planner refused each candidate (`twin.skill.push.plan_push`'s ``refusals``),
+judged on the pile as it stood before the removal.
 
 Usage: ``python benchmarks/bench_top_object.py [--scenario clutter] [--seeds 0-19] [--predict K]
 [--objects N] [--ycb-dir DIR] [--json]`` (``--scenario ycb --objects 12``: the top of a 12-object
@@ -28,6 +31,7 @@ from twin.geometry.transforms import quat_to_matrix
 from twin.sim.scenarios import DATA_SCENARIOS, layout, make_scenario
 from twin.sim.ycb import ENV_DIR
 from twin.skill.predict import PredictParams
+from twin.skill.push import PushParams, plan_push
 from twin.skill.rig import Rig
 from twin.stdout import print_record
 
@@ -66,6 +70,7 @@ def main() -> None:
         name = rig.top_object()
         R = quat_to_matrix(rig.scene.quat(name))
         tilt = float(np.degrees(np.arccos(min(1.0, float(np.max(np.abs(R[2, :])))))))
+        before = rig.scene.true_boxes()
         t = time.perf_counter()
         out = rig.remove(name, "physical", predict=predict)
         g = rig.last_skill.grasp if rig.last_skill else None
@@ -74,13 +79,22 @@ def main() -> None:
                      "approach_tilt_deg": round(float(np.degrees(g.tilt)), 1) if g else None,
                      "attempts": out.attempts, "disturbance_m": round(out.disturbance_m, 4),
                      "wall_s": round(time.perf_counter() - t, 2)})
+        if out.outcome == "infeasible":
+            refusals: Counter[str] = Counter()
+            box = next(b for b in before if b.name == name)
+            plan_push(box, [b for b in before if b.name != name], PushParams(), refusals=refusals)
+            rows[-1]["push_refusals"] = dict(sorted(refusals.items()))
         if not args.json:
             print(f"seed {seed}: {name} tilted {tilt:4.1f}° -> {out.outcome}"
                   f" (approach {rows[-1]['approach_tilt_deg']}°, D {out.disturbance_m * 100:.2f} cm)", flush=True)
     ok = sum(r["outcome"] == "success" for r in rows)
+    refused: Counter[str] = Counter()
+    for r in rows:
+        refused.update(r.get("push_refusals", {}))
     summary = {"scenario": args.scenario, "objects": args.objects, "seeds": args.seeds, "successes": ok,
                "trials": len(rows),
                "outcomes": dict(Counter(r["outcome"] for r in rows)),
+               "push_refusals_when_infeasible": dict(sorted(refused.items())),
                "median_wall_s": statistics.median(r["wall_s"] for r in rows), "runs": rows}
     if args.json:
         print_record(summary, indent=1)

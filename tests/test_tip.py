@@ -4,6 +4,8 @@ tip planner's geometry (landing pose, push direction away from the prop) on its 
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pytest
 
@@ -92,3 +94,18 @@ def test_a_level_box_and_a_loaded_leaning_box_are_not_tipped():
     assert plan_tip(lean, []) is not None  # alone on the table: it can go either way
     on_it = Box("c", np.array([0.5, 0.0, T + S * np.sqrt(2) + 0.03]), np.array([0.06, 0.06, 0.06]))
     assert plan_tip(lean, [on_it]) is None  # something rests on it: turning it would throw that off
+
+
+def test_push_refusals_say_why_no_push_was_planned():
+    """`plan_push(refusals=...)` counts the reason of every refused pusher: a box something rests
+    on is ``loaded``, a box leaning beyond 25° is ``leaning`` (a tip's case)."""
+    b = Box("b", np.array([0.5, 0.0, T + S / 2]), np.full(3, S))
+    on_it = Box("c", np.array([0.5, 0.0, T + 1.5 * S + 0.001]), np.full(3, S))
+    refusals: Counter[str] = Counter()
+    assert plan_push(b, [on_it], refusals=refusals) is None
+    assert refusals["loaded"] == 1  # b carries c
+    q = matrix_to_quat(rotvec_to_matrix([0, np.radians(45), 0]))
+    lean = Box("l", np.array([0.5, 0.0, T + S * np.sqrt(2) / 2]), np.full(3, S), q)
+    refusals.clear()
+    assert plan_push(lean, [], refusals=refusals) is None
+    assert refusals == Counter({"leaning": 1})

@@ -23,6 +23,7 @@ line (``stall_force``: a jammed box stops the arm instead of being crushed), ris
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -93,11 +94,15 @@ def _pose(face_point: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
-              grasp: GraspParams | None = None, explore: bool = False) -> Push | None:
+              grasp: GraspParams | None = None, explore: bool = False,
+              refusals: Counter[str] | None = None) -> Push | None:
     """The push that makes ``box`` graspable with the cheapest grasp (module docstring), or None.
     With ``explore`` and no such push: the admissible push of ``box`` itself after which it stands
     farthest from its nearest neighbour (centre to centre) — a push that changes the pile when
-    nothing else can, valued `EXPLORE_COST` (the pile is observed and planned again after it)."""
+    nothing else can, valued `EXPLORE_COST` (the pile is observed and planned again after it).
+    ``refusals``, when given, counts why each candidate pusher or push was refused (``loaded``,
+    ``leaning``, ``steep_face``, ``path_blocked``, ``workspace``, ``lands_on_neighbour``,
+    ``no_grasp_after``) and the admissible ones that make the object graspable (``admissible``)."""
     p, gp = params or PushParams(), grasp or GraspParams()
     vol = volumes_at(255)
     lead = max(f.centre[0] + f.half[0] for f in vol.fingers)  # front of the closed pinch along +x
@@ -109,7 +114,16 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     index = {b.name: i for i, b in enumerate(everyone)}
     # nothing rests on it, and it stands on a face: a leaning box turns instead of sliding (`twin.skill.tip`)
     free = [b for b in pool if not rests[index[b.name]].any() and _tilt(b) < p.max_tilt]
+    if refusals is not None:
+        carries = [bool(rests[index[b.name]].any()) for b in pool]
+        refusals["loaded"] += sum(carries)
+        refusals["leaning"] += sum(not c and bool(_tilt(b) >= p.max_tilt) for b, c in zip(pool, carries, strict=True))
     obbs = {b.name: box_obb(b) for b in everyone}
+
+    def refuse(why: str) -> None:
+        if refusals is not None:
+            refusals[why] += 1
+
     best: Push | None = None
     roomiest: tuple[float, Push] | None = None
     for b in free:
@@ -123,6 +137,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 n = s * R[:, k].copy()
                 n[2] = 0.0
                 if np.linalg.norm(n) < 0.5:
+                    refuse("steep_face")
                     continue
                 n /= np.linalg.norm(n)
                 u = -n
@@ -135,10 +150,12 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                           if _path_free(vol.fingers, _pose(np.array([*contact[:2], z + tip]), u),
                                         u, p.length, b.name, obbs, gp.clearance)), None)
                 if T is None:
+                    refuse("path_blocked")
                     continue
                 end = T[:3, 3] + p.length * u
                 x0, x1, y0, y1 = p.workspace
                 if not (x0 <= end[0] <= x1 and y0 <= end[1] <= y1):
+                    refuse("workspace")
                     continue
                 moved = replace(b, pos=np.asarray(b.pos, float) + (p.length - p.standoff) * u)
                 supports = {everyone[i].name for i in np.flatnonzero(rests[:, index[b.name]])}
@@ -146,6 +163,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 hit = penetration(stack([box_obb(moved)]), stack([obbs[o.name] for o in rest]))[0]
                 loaded = np.array([rests[index[o.name]].any() for o in rest], bool)
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
+                    refuse("lands_on_neighbour")
                     continue
                 if explore and b.name == box.name:
                     room = min((float(np.linalg.norm(moved.pos - o.pos)) for o in others), default=1.0)
@@ -154,6 +172,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 target = moved if b.name == box.name else box
                 nb = [moved if o.name == b.name else o for o in others]
                 ranked = rank_grasps(target, nb, gp)
+                refuse("admissible" if ranked and ranked[0].feasible else "no_grasp_after")
                 if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
                     best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
     return best if best is not None or roomiest is None else roomiest[1]
