@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 from typing import Any
 
 DEMO_POLICIES = ("clutternav_exposure", "clutternav")  # planners with a decision view
@@ -33,6 +34,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", choices=DEMO_POLICIES, default=DEMO_POLICIES[0],
                    help="the exposure variant (default) or the paper's planner")
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
+    p.add_argument("--dataset", default=None, help="also write the episode as a LeRobot v3 dataset (a new folder)")
     p.add_argument("--json", action="store_true")
 
 
@@ -70,6 +72,20 @@ def _log_observation(stream: Any, env: Any) -> None:
         log_depth(stream, "perception/camera", frame.depth, frame.camera)
 
 
+def _capture(args: argparse.Namespace) -> Any:
+    """The episode's capture for ``--dataset`` (its folder checked before the episode runs)."""
+    if not args.dataset:
+        return None
+    from twin.dataset.capture import EpisodeCapture
+    from twin.errors import UsageError
+    from twin.io import check_out_dir
+
+    if Path(args.dataset).exists():
+        raise UsageError(f"--dataset {args.dataset} exists; give a new folder (nothing is written into one)")
+    check_out_dir(args.dataset, what="--dataset")
+    return EpisodeCapture("twin", meta={"policy": args.policy})
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from policies.registry import make_policy
     from policies.weights import load_critic, shipped_weights
@@ -86,6 +102,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
     rrd = output_file(args.rrd, ".rrd", what="--rrd")  # its folder created (runs/ on a fresh checkout)
+    capture = _capture(args)
     weights = args.weights or shipped_weights("physical")
     critic, _ = load_critic(weights)
     env = RemovalEnv(mode="physical", source=args.source)
@@ -94,6 +111,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
 
     def on_start(e: Any) -> None:
+        if capture is not None:
+            capture.on_start(e)
         rec["r"] = SceneRecording(e.scenario.scene, rrd, kind="demo").__enter__()
         rec["r"].set_time()
         _log_observation(rec["r"].stream, e)
@@ -102,10 +121,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         r = rec["r"]
         r.set_time()
         _log_decision(r.stream, e, slot, decision, len(res_steps))
+        if capture is not None:
+            capture.before_step(e, slot, decision)
 
     def on_step(e: Any, step: Any) -> None:
         r = rec["r"]
         r.set_time()
+        if capture is not None:
+            capture.on_step(e, step)
         log_scalar(r.stream, "metrics/disturbance_m", float(step.outcome["disturbance_m"]))
         log_scalar(r.stream, "metrics/moved", float(step.outcome["moved"]))
         _log_observation(r.stream, e)
@@ -128,6 +151,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             rec["r"].__exit__(type(exc), exc, None)
         raise
     rec["r"].__exit__(None, None, None)
+    dataset = None
+    if capture is not None:
+        from twin.dataset.writer import write_dataset
+
+        dataset = write_dataset([capture.finish(env, res)], Path(args.dataset))
     env.close()
     wall = time.perf_counter() - t0
     out = {"scenario": args.scenario, "seed": args.seed, "policy": args.policy, "target": res.target,
@@ -135,12 +163,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
            "removals": res.removals, "attempts": res.attempts, "failures": res.failures,
            "disturbance_m": res.disturbance_m, "moved": res.moved, "sim_time_s": res.sim_time_s,
            "wall_time_s": wall, "rrd": str(rrd), "steps": res.to_json(with_steps=True)["steps"]}
+    if dataset is not None:
+        out["dataset"] = dataset
     if not args.json:
         state = "reached" if res.success else "NOT reached"
         print(f"target {res.target} {state} after {res.removals} removals ({res.attempts} attempts); "
               f"disturbance {res.disturbance_m * 100:.1f} cm, {res.moved} objects moved; "
               f"{res.sim_time_s:.0f} s simulated in {wall:.0f} s")
         print(f"recording: {rrd}  (view: rerun {rrd})")
+        if dataset is not None:
+            print(f"dataset: {args.dataset} ({dataset['frames']} frames, {dataset['bytes'] / 1e6:.2f} MB)")
     if args.spawn:
         import shutil
         import subprocess

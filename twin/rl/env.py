@@ -11,6 +11,8 @@
   10–35 cuboids — ending when the target is removed or the pile is empty (terminated) or after
   ``max_steps`` (truncated). ``reset(seed=...)`` reproduces the episode; ``options`` may fix
   ``scenario``, ``scenario_seed``, ``objects`` and ``target`` for evaluation.
+* ``physics`` (optional): a `twin.sim.offsets.PhysicsOffsets` applied to every scene a reset
+  builds — the offset cell of the sim-to-real loop.
 * ``mode``: ``delete`` (the paper's removal; the arm is left out of the model, which makes it
   faster) or ``physical`` (the UR5e + 3F removal skill).
 
@@ -60,6 +62,7 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         skill: SkillParams | None = None,
         predict: PredictParams | None = None,
         features: str = "paper",
+        physics: Any = None,
     ) -> None:
         if mode not in MODES:
             raise UsageError(f"unknown removal mode {mode!r}; allowed: {', '.join(MODES)}")
@@ -79,6 +82,7 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
         self.skill, self.predict = skill, predict  # physical removals: skill parameters, predict-before-act
         self.scenario_options = dict(scenario_options or {})  # e.g. {"ycb_dir": ...} for the ycb scenario
         self.feature_set = features
+        self.physics = physics  # a `twin.sim.offsets.PhysicsOffsets`: a cell whose physics differs from the twin's
         self.removal_mode, self.feature_names = mode, feature_names(features)  # recorded with trained weights
         self.observation_space = gym.spaces.Box(0.0, 1.0, (n_max, len(self.feature_names) + 1), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (n_max,), np.float32)
@@ -118,6 +122,9 @@ class RemovalEnv(gym.Env[np.ndarray, np.ndarray]):
 
             self.rig = Rig.from_scenario(self.scenario)
             self.arm, self.gripper = self.rig.arm, self.rig.gripper
+        if self.physics is not None:  # the offset cell: its pile settles again under its own physics
+            self.physics.apply(self.scenario.scene, self.gripper)
+            self.scenario.scene.settle(max_time=2.0)
         self.observer = Observer(self.scenario.scene, self.source, self.n_max, self.noise, seed=sc_seed,
                                  feature_set=self.feature_set)
         self.world = SimWorld(self.scenario, self.observer)

@@ -120,6 +120,9 @@ class SimGripper:
     # Finger ramp rate (position counts/s at speed bytes 0 and 255) identified on a real gripper
     # (`clutternav replay`, ``--robot-params``); None: Robotiq's nominal 22-110 mm/s over the stroke.
     rate_per_s: tuple[float, float] | None = None
+    # Grip force limit × this factor (1: the manual's 15-60 N); a cell with other physics sets it
+    # (`twin.sim.offsets.PhysicsOffsets`: a 3F whose current-to-force map is off).
+    force_scale: float = 1.0
 
     # --- physics side -------------------------------------------------------------------------
     def update(self, t: float) -> None:
@@ -143,7 +146,7 @@ class SimGripper:
         else:
             ctrl[self._close] = self._ramp
         ctrl[self._scissor] = self._scissor_target
-        force = FORCE_MIN_N + (FORCE_MAX_N - FORCE_MIN_N) * self._cmd.force / 255.0
+        force = (FORCE_MIN_N + (FORCE_MAX_N - FORCE_MIN_N) * self._cmd.force / 255.0) * self.force_scale
         self._ticks += 1
         if self._ticks % MOMENT_ARM_EVERY == 0 or force != self._force_n:
             # The moment arm changes slowly with the finger angle: refresh it every few steps.

@@ -1,0 +1,199 @@
+"""`EpisodeCapture`: one episode of `twin.rl.episode.run_episode` kept for a dataset.
+
+Hooked into the loop (``on_start`` / ``before_step`` / ``on_step``), it keeps
+
+* the robot's frames at a fixed rate of robot time (`twin.dataset.frames.FrameSampler`, a
+  controller of the twin's scene — the in-process twin, or the emulated cell's own twin in the
+  same process);
+* per removal (`Removal`): the frame at which the policy chose, the chosen slot and object, the
+  target's slot, the observation's boxes in every feature set of `twin.rl.features.FEATURE_SETS`
+  ((n_max, F+1) each, the mask last), the outcome (success, failure reason, O_d = objects moved
+  by more than 1 cm, D_total m, objects moved beyond 5 cm), the critic's scores (Q, the
+  influence or exposure, S; NaN where the policy has none) and the cell's kind (``source``:
+  ``twin``, ``emulated``, ``real``);
+* for a twin (the scene at hand) the replay sidecar: the compiled MuJoCo model (MJB bytes) and,
+  before every removal, the full physics state (``mjSTATE_INTEGRATION``), the removed objects and
+  the controllers' state (`twin.skill.rig.Rig.snapshot`), so a removal can be replayed exactly
+  (`twin.dataset.replay`).
+
+Nothing here reads the world's truth on the robot side: the boxes kept are the observation's
+(perceived ones in perception mode), and the sidecar's physics state is the simulator's own
+record for replay, not an input of any policy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from twin.dataset.frames import Frames, FrameSampler
+from twin.errors import UsageError
+from twin.rl.features import FEATURE_SETS, state_from_boxes
+from twin.sim import physics
+
+CELL_KINDS = ("twin", "emulated", "real")
+
+
+@dataclass
+class Removal:
+    """One removal of an episode (see the module docstring)."""
+
+    step: int
+    frame: int
+    slot: int
+    object: str
+    target_slot: int
+    success: bool
+    reason: str
+    moved: int  # O_d
+    disturbance_m: float  # D_total
+    moved_far: int
+    source: str
+    scores: dict[str, np.ndarray]  # q, influence, score: (n_max,) float32, NaN where none
+    features: dict[str, np.ndarray]  # feature set -> (n_max, F+1) float32
+
+
+@dataclass
+class Sidecar:
+    """The twin's replay record: ``model`` MJB bytes; per removal ``states`` (R, S) float64,
+    ``removed`` (names), ``rig`` (the controllers' state, JSON-able)."""
+
+    model: bytes
+    states: list[np.ndarray] = field(default_factory=list)
+    removed: list[list[str]] = field(default_factory=list)
+    rig: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass
+class Episode:
+    """A captured episode: ``meta`` (scenario, seed, objects, target, policy, mode, source,
+    observation source, fps, the episode record), its frames, removals and sidecar."""
+
+    meta: dict[str, Any]
+    frames: Frames
+    removals: list[Removal]
+    sidecar: Sidecar | None
+
+
+def encode_rig(state: dict[str, Any]) -> dict[str, Any]:
+    """`Rig.snapshot` as JSON-able values (arrays, enums and commands tagged)."""
+    from twin.robot.interface import GripperCommand, GripperMode
+
+    def enc(v: Any) -> Any:
+        if isinstance(v, GripperMode):
+            return ["mode", int(v)]
+        if isinstance(v, GripperCommand):
+            return ["command", int(v.position), int(v.speed), int(v.force)]
+        if isinstance(v, np.ndarray):
+            return ["array", v.tolist(), str(v.dtype)]
+        if isinstance(v, tuple):
+            return ["tuple", list(v)]
+        return ["value", v.item() if isinstance(v, np.generic) else v]
+
+    return {"q_cmd": enc(np.asarray(state["q_cmd"])), "gripper": {k: enc(v) for k, v in state["gripper"].items()}}
+
+
+def decode_rig(state: dict[str, Any]) -> dict[str, Any]:
+    """Inverse of `encode_rig`."""
+    from twin.robot.interface import GripperCommand, GripperMode
+
+    def dec(v: list[Any]) -> Any:
+        kind = v[0]
+        if kind == "mode":
+            return GripperMode(v[1])
+        if kind == "command":
+            return GripperCommand(*v[1:])
+        if kind == "array":
+            return np.array(v[1], dtype=v[2])
+        return tuple(v[1]) if kind == "tuple" else v[1]
+
+    return {"q_cmd": dec(state["q_cmd"]), "gripper": {k: dec(v) for k, v in state["gripper"].items()}}
+
+
+def model_bytes(model: mujoco.MjModel) -> bytes:
+    """The compiled model as MJB bytes (`mujoco.MjModel.from_binary_path` reads them back)."""
+    buf = np.zeros(mujoco.mj_sizeModel(model), np.uint8)
+    mujoco.mj_saveModel(model, None, buf)
+    return buf.tobytes()
+
+
+def _scores(decision: dict[str, Any], n_max: int) -> dict[str, np.ndarray]:
+    out = {}
+    for key in ("q", "influence", "score"):
+        vals = decision.get(key) or []
+        arr = np.full(n_max, np.nan, np.float32)
+        arr[: len(vals)] = [np.nan if v is None else float(v) for v in vals[:n_max]]
+        out[key] = arr
+    return out
+
+
+class EpisodeCapture:
+    """Hooks for `run_episode` (pass ``capture.on_start`` etc., or chain them with yours).
+
+    Args:
+        source: the cell's kind, one of `CELL_KINDS`.
+        fps: frames per second of robot time.
+        sidecar: keep the twin's replay sidecar (needs the env's scene and rig: a twin).
+        meta: extra fields for the episode's metadata (policy, objects, ...).
+    """
+
+    def __init__(self, source: str, fps: float = 2.0, sidecar: bool = True, meta: dict[str, Any] | None = None
+                 ) -> None:
+        if source not in CELL_KINDS:
+            raise UsageError(f"unknown cell kind {source!r}; allowed: {', '.join(CELL_KINDS)}")
+        self.source, self.fps, self.want_sidecar, self.meta = source, fps, sidecar, dict(meta or {})
+        self.sampler: FrameSampler | None = None
+        self.sidecar: Sidecar | None = None
+        self.removals: list[Removal] = []
+        self._pending: dict[str, Any] = {}
+
+    def on_start(self, env: Any) -> None:
+        if env.mode != "physical" or env.rig is None:
+            raise UsageError("a dataset records the robot's frames: physical removals on a twin only "
+                             f"(this episode: mode {env.mode})")
+        scene = env.rig.scene
+        self.meta["objects"] = len(scene.object_names)
+        if getattr(env, "physics", None) is not None:
+            self.meta["physics"] = env.physics.to_json()
+        self.sampler = FrameSampler(scene, env.rig.arm, env.rig.gripper, self.fps)
+        scene.controllers.append(self.sampler)
+        self.sampler.sample(scene.time)  # the first frame: the cell as the episode starts
+        self.sampler._next_t = scene.time + 1.0 / self.fps
+        if self.want_sidecar:
+            self.sidecar = Sidecar(model_bytes(scene.model))
+
+    def before_step(self, env: Any, slot: int, decision: dict[str, Any]) -> None:
+        assert self.sampler is not None
+        obs = env.last
+        feats = {fs: state_from_boxes(obs.boxes, physics.TABLE_TOP_Z, fs) for fs in FEATURE_SETS}
+        self._pending = {"frame": max(self.sampler.count() - 1, 0), "feats": feats,
+                         "scores": _scores(decision, env.n_max)}
+        if self.sidecar is not None:
+            scene_snap, rig_state = env.snapshot()
+            self.sidecar.states.append(scene_snap.state.copy())
+            self.sidecar.removed.append(sorted(scene_snap.removed))
+            self.sidecar.rig.append(encode_rig(rig_state))
+
+    def on_step(self, env: Any, rec: Any) -> None:
+        o, p = rec.outcome, self._pending
+        self.removals.append(Removal(
+            step=len(self.removals), frame=p["frame"], slot=int(rec.slot), object=str(rec.object),
+            target_slot=-1 if rec.target_slot is None else int(rec.target_slot), success=bool(o["success"]),
+            reason=str(o["outcome"]), moved=int(o["moved"]), disturbance_m=float(o["disturbance_m"]),
+            moved_far=int(o.get("moved_far", 0)), source=self.source, scores=p["scores"], features=p["feats"]))
+
+    def finish(self, env: Any, result: Any) -> Episode:
+        """The captured episode (the sampler taken off the scene)."""
+        assert self.sampler is not None
+        scene = env.rig.scene
+        if self.sampler in scene.controllers:
+            scene.controllers.remove(self.sampler)
+        frames = self.sampler.frames()
+        self.sampler.close()
+        meta = {"scenario": result.scenario, "scenario_seed": int(result.scenario_seed), "target": result.target,
+                "policy": result.policy, "mode": result.mode, "observation": result.source, "source": self.source,
+                "fps": float(self.fps), "record": result.to_json(), **self.meta}
+        return Episode(meta, frames, list(self.removals), self.sidecar)
