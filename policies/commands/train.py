@@ -52,9 +52,11 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-episode-steps", type=types.int_range(1, 1000), default=40)
     p.add_argument("--plot", default=None, help="write the training curve as PNG")
     p.add_argument("--json", action="store_true")
+    from policies.commands.train_dataset import add_dataset_args
     from policies.commands.train_labels import add_label_args
 
     add_label_args(p)
+    add_dataset_args(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -66,6 +68,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.plot is not None:
         check_writable(args.plot, ".png", what="--plot")  # before the training, not after it
     command = "clutternav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "clutternav train"
+    if args.from_dataset:
+        from policies.commands.train_dataset import run_from_dataset
+
+        return run_from_dataset(args, out, command)
     if args.from_labels:
         if args.steps is not None or args.algo != "sac":
             raise UsageError("--from-labels trains on the labels' removals: --steps and --algo her do not apply")
