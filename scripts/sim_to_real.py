@@ -70,7 +70,7 @@ def offset_labels(cell: Any, out: Path, scenes: int, depth: int) -> Any:
     from twin.rl.env import RemovalEnv
     from twin.rl.features import N_MAX
     from twin.rl.label_store import open_store, read_labels, write_shard
-    from twin.rl.labels import LabelTask, Labeller
+    from twin.rl.labels import Labeller, LabelTask
 
     open_store(out, {"cell": cell.to_json(), "scenes": scenes, "depth": depth, "scenarios": list(SCENARIOS)},
                N_MAX, "sim_to_real")

@@ -28,6 +28,9 @@ _LB = ["labels", "--scenarios", "covered", "--out", "{tmp}/l"]
 _C = ["run", "--robot", "127.0.55.1", "--gripper", "127.0.55.1", "--camera", "realsense", "--policy", "random",
       "--calibration"]
 _Y = ["scene", "--scenario", "ycb", "--objects", "1", "--ycb-dir"]
+_DS = ["dataset", "inspect"]
+_DX = ["dataset", "export"]
+_TD = ["train", "--out", "{tmp}/c.pt", "--from-dataset"]
 
 # (argv, text the one stderr line must contain)
 CASES: list[tuple[list[str], str]] = [
@@ -278,6 +281,25 @@ CASES: list[tuple[list[str], str]] = [
     ([*_Y, "{mesh_km}", "--objects-list", "mesh_km"], "textured.obj: the mesh is 1000 m wide; at most 1 m"),
     ([*_Y, "{mesh_face_text}", "--objects-list", "mesh_face_text"], "line 15 is not a face of vertex indices"),
     ([*_Y, "{mesh_face_range}", "--objects-list", "mesh_face_range"], "face names vertex 99; the file has 8"),
+    # LeRobot v3 datasets (twin.dataset.reader): checked before anything is decoded or written
+    ([*_DS, "{tmp}/nope"], "dataset {tmp}/nope does not exist"),
+    ([*_DS, "{empty}"], "is not a LeRobot dataset: meta/info.json is missing"),
+    ([*_DS, "{ds_v21}"], "field 'codebase_version' is 'v2.1'; allowed: v3.0"),
+    ([*_DS, "{ds_novideo}"], "the video videos/observation.images.overhead/chunk-000/file-000.mp4 is missing"),
+    ([*_DS, "{ds_feat}"], "the columns of feature set 'extended' differ from this code's"),
+    ([*_DS, "{ds_nodata}"], "data/chunk-000/file-000.parquet is missing"),
+    ([*_DS, "{dataset}", "{dataset}"], "takes one dataset folder, got 2"),
+    ([*_DX, "{ds_eval}", "--out", "{tmp}/x"], "is an evaluation folder: it holds no episode recordings"),
+    ([*_DX, "{file}", "--out", "{tmp}/x"], "is a file; a run's episodes are a dataset folder"),
+    ([*_DX, "{dataset}"], "dataset export needs --out DIR"),
+    ([*_DX, "{dataset}", "--out", "{dataset}"], "exists; give a new folder"),
+    ([*_DX, "{dataset}", "--out", "{tmp}/x", "--episodes", "99"], "--episodes 99: the runs hold episodes 0.."),
+    ([*_DX, "{dataset}", "{ds_v21}", "--out", "{tmp}/x"], "'v2.1'; allowed: v3.0"),
+    (["dataset", "replay", "{dataset}", "--episode", "99"], "--episode 99: the dataset has episodes 0.."),
+    ([*_TD, "{ds_v21}"], "'v2.1'; allowed: v3.0"),
+    ([*_TD, "{ds_eval}"], "is an evaluation folder"),
+    ([*_TD, "{dataset}", "--init-critic", "{w_garbage}"], "unreadable or truncated"),
+    (["demo", "--rrd", "{tmp}/d.rrd", "--dataset", "{dataset}"], "exists; give a new folder"),
 ]
 
 
@@ -329,6 +351,7 @@ def make_fixtures(root: Path) -> dict[str, Path]:
         man = json.loads((root / name / "manifest.json").read_text())
         (root / name / "manifest.json").write_text(json.dumps({**man, **change}))
     shutil.rmtree(root / "labels_none" / "shards")
+    out.update(_datasets(root))
     from tests.bad_files import make_all
 
     (root / "doctored").mkdir()
@@ -338,6 +361,26 @@ def make_fixtures(root: Path) -> dict[str, Path]:
 @pytest.fixture(scope="module")
 def fixtures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return make_fixtures(tmp_path_factory.mktemp("inputs"))
+def _datasets(root: Path) -> dict[str, Path]:
+    """The committed offset-cell dataset and doctored copies of it (another format version, no
+    video, another feature set, no data file), and an evaluation folder (no episode recordings)."""
+    data = Path(__file__).parent / "data" / "dataset_offset"
+    out = {"dataset": data}
+    for name in ("ds_v21", "ds_novideo", "ds_feat", "ds_nodata"):
+        shutil.copytree(data, root / name)
+        out[name] = root / name
+    info = json.loads((root / "ds_v21" / "meta/info.json").read_text())
+    (root / "ds_v21" / "meta/info.json").write_text(json.dumps({**info, "codebase_version": "v2.1"}))
+    shutil.rmtree(root / "ds_novideo" / "videos")
+    meta = json.loads((root / "ds_feat" / "meta/clutternav.json").read_text())
+    meta["feature_sets"]["extended"] = meta["feature_sets"]["extended"][:-1]
+    (root / "ds_feat" / "meta/clutternav.json").write_text(json.dumps(meta))
+    (root / "ds_nodata" / "data/chunk-000/file-000.parquet").unlink()
+    (root / "ds_eval").mkdir()
+    (root / "ds_eval" / "config.json").write_text("{}")
+    (root / "ds_eval" / "trials.jsonl").write_text("")
+    out["ds_eval"] = root / "ds_eval"
+    return out
 
 
 def _listing(folder: Path) -> set[str]:

@@ -34,6 +34,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="inject a command latency (s) into the emulated arm (known truth for `replay`)")
     p.add_argument("--servo-bandwidth", type=types.float_list(6, 0.1, 200, unit="Hz"), default=None,
                    help="inject first-order joint servos: six bandwidths in Hz, comma-separated")
+    p.add_argument("--physics-offsets", type=types.seed, default=None, metavar="SEED",
+                   help="serve the offset cell (twin.sim.offsets: slipperier, heavier objects, a weaker grip; "
+                        "per-object factors drawn from SEED) instead of the twin's own physics")
     p.add_argument("--duration", type=types.float_range(0, lo_open=True, unit="s"), default=None,
                    help="serve this many seconds, then exit (default: until Ctrl-C)")
     p.add_argument("--json", action="store_true")
@@ -56,7 +59,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")
     cfg = TwinServerConfig(args.scenario, args.seed, args.objects, args.host, args.rtde_port, args.dashboard_port,
                            args.script_port, args.modbus_port, args.state_port, args.realtime_factor,
-                           servo=_servo(args))
+                           servo=_servo(args), physics=_physics(args))
     server = TwinServer(cfg).start()
     t0 = time.perf_counter()
     served = {"host": cfg.host, "ports": cfg.ports(), "scenario": cfg.scenario, "seed": cfg.seed,
@@ -80,3 +83,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         server.close()
     served.update(sim_time_s=round(info["sim_time"], 3), present=len(info["present"]), binned=info["binned"])
     return served
+
+
+def _physics(args: argparse.Namespace) -> Any:
+    if args.physics_offsets is None:
+        return None
+    from twin.sim.offsets import PhysicsOffsets
+
+    return PhysicsOffsets(seed=args.physics_offsets)

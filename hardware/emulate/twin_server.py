@@ -43,6 +43,7 @@ from hardware.emulate.twin_state import STATE_PORT, TwinStateServer, box_to_json
 from hardware.emulate.ur_controller import ControllerConfig, URControllerEmulator
 from twin.errors import UsageError
 from twin.robot.servo import ServoParams
+from twin.sim.offsets import PhysicsOffsets
 from twin.sim.physics import TABLE_TOP_Z
 from twin.skill.rig import Rig
 
@@ -68,6 +69,7 @@ class TwinServerConfig:
     realtime_factor: float = 1.0
     rtde_versions: tuple[int, ...] = (1, 2)  # RTDE protocol versions accepted (fault injection: (1,))
     servo: ServoParams | None = None  # injected robot servo (latency, bandwidth): known truth for `replay`
+    physics: PhysicsOffsets | None = None  # the offset cell (twin.sim.offsets): physics unlike the twin's
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.realtime_factor) and 0.1 <= self.realtime_factor <= 10.0):
@@ -91,6 +93,9 @@ class TwinServer:
         self.config = cfg = config
         self.rig = Rig.build(cfg.scenario, cfg.seed, cfg.objects)
         self.rig.arm.set_servo(cfg.servo)
+        if cfg.physics is not None:  # the offset cell: its pile settles again under its own physics
+            cfg.physics.apply(self.rig.scene, self.rig.gripper)
+            self.rig.scene.settle(max_time=2.0)
         self.scene = self.rig.scene
         self.lock = threading.Lock()
         self.pacer = Pacer(self.scene, self.lock, cfg.realtime_factor)

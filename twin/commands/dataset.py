@@ -28,6 +28,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("paths", nargs="+", help="export: the runs' dataset folders; inspect, replay: one dataset")
     p.add_argument("--out", default=None, help="export: the new dataset folder (must not exist)")
     p.add_argument("--episode", type=types.int_range(0), default=0, help="replay: the episode index")
+    p.add_argument("--episodes", type=types.name_list(what="episode index"), default=None, metavar="K[,K]",
+                   help="export: only these episodes (indices over the runs' episodes in order)")
     p.add_argument("--rrd", default=None, help="inspect: write the frames into this Rerun recording")
     p.add_argument("--json", action="store_true")
 
@@ -44,8 +46,11 @@ def _check(args: argparse.Namespace) -> None:
         check_out_dir(args.out)
     elif len(args.paths) != 1:
         raise UsageError(f"dataset {args.action} takes one dataset folder, got {len(args.paths)}")
-    if args.out and args.action != "export":
-        raise UsageError("--out belongs to dataset export")
+    if (args.out or args.episodes) and args.action != "export":
+        raise UsageError("--out and --episodes belong to dataset export")
+    for k in args.episodes or ():
+        if not k.isdigit():
+            raise UsageError(f"--episodes: {k!r} is not an episode index (0, 1, ...)")
     if args.rrd:
         if args.action != "inspect":
             raise UsageError("--rrd belongs to dataset inspect")
@@ -72,6 +77,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def _export(args: argparse.Namespace, episodes: list[Any], t0: float) -> dict[str, Any]:
     from twin.dataset.writer import write_dataset
+    from twin.errors import UsageError
+
+    if args.episodes:
+        keep = [int(k) for k in args.episodes]
+        if max(keep) >= len(episodes):
+            raise UsageError(f"--episodes {max(keep)}: the runs hold episodes 0..{len(episodes) - 1}")
+        episodes = [episodes[k] for k in keep]
 
     out = write_dataset(episodes, Path(args.out), code_commit=_commit())
     out["seconds"] = round(time.perf_counter() - t0, 2)

@@ -1,0 +1,137 @@
+"""Episodes as a LeRobot v3 dataset (`twin.dataset`), the critic fine-tuned on logged removals
+(`policies.dataset_train`) and the offset cell (`twin.sim.offsets`).
+
+One physical twin episode (hw_surface seed 1, the geometric policy: one removal, ~12 s of robot
+time) is captured once for the module; everything else reads it or the committed dataset
+``tests/data/dataset_offset`` (episodes of the offset cell, `scripts/sim_to_real.py`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).parent / "data" / "dataset_offset"
+
+
+@pytest.fixture(scope="module")
+def captured(tmp_path_factory: pytest.TempPathFactory):
+    from policies.registry import make_policy
+    from twin.dataset.capture import EpisodeCapture
+    from twin.dataset.writer import write_dataset
+    from twin.rl.env import RemovalEnv
+    from twin.rl.episode import run_episode
+
+    env = RemovalEnv(mode="physical", source="truth")
+    cap = EpisodeCapture("twin", meta={"policy": "geometric"})
+    policy = make_policy("geometric", None, env)
+    res = run_episode(env, policy, "geometric", "hw_surface", 1, max_steps=2, seed=1, on_start=cap.on_start,
+                      before_step=cap.before_step, on_step=cap.on_step)
+    ep = cap.finish(env, res)
+    env.close()
+    out = tmp_path_factory.mktemp("ds") / "one"
+    summary = write_dataset([ep], out)
+    return ep, res, out, summary
+
+
+def test_export_and_load_back_give_the_same_frames_actions_and_outcomes(captured, tmp_path):
+    """Written, exported (two runs into one) and read back: the frames, actions and outcomes of
+    the source episode; the layout is LeRobot v3's."""
+    from twin.cli import main
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    ep, res, path, summary = captured
+    assert summary["episodes"] == 1 and summary["frames"] == len(ep.frames) >= 20  # 12 s of robot time at 2 fps
+    info = json.loads((path / "meta/info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["total_frames"] == len(ep.frames)
+    for rel in ("data/chunk-000/file-000.parquet", "meta/episodes/chunk-000/file-000.parquet", "meta/tasks.parquet",
+                "meta/stats.json", "videos/observation.images.overhead/chunk-000/file-000.mp4"):
+        assert (path / rel).is_file(), rel
+    out = tmp_path / "merged"
+    assert main(["dataset", "export", str(path), str(path), "--out", str(out)]) == 0
+    back = read_episodes(open_dataset(out))
+    assert len(back) == 2 and [e.meta["episode_index"] for e in back] == [0, 1]
+    for got in back:
+        f, g = ep.frames, got.frames
+        for key in ("state", "action", "gripper", "depth_mm", "sim_time"):
+            np.testing.assert_array_equal(getattr(g, key), getattr(f, key), err_msg=key)
+        err = np.abs(g.rgb.astype(int) - f.rgb.astype(int))
+        assert err.mean() < 3.0 and np.percentile(err, 99) < 25  # H.264: lossy, a few grey levels
+        assert len(got.removals) == len(ep.removals) == res.attempts
+        for a, b, step in zip(got.removals, ep.removals, res.steps, strict=True):
+            assert (a.object, a.slot, a.success, a.reason, a.moved, a.disturbance_m, a.moved_far, a.source) == (
+                step.object, step.slot, step.outcome["success"], step.outcome["outcome"], step.outcome["moved"],
+                step.outcome["disturbance_m"], step.outcome["moved_far"], "twin")
+            for fs in ("paper", "extended"):
+                np.testing.assert_array_equal(a.features[fs], b.features[fs])
+        assert got.meta["record"]["removals"] == res.removals and got.meta["record"]["success"] == res.success
+    # the action is what was commanded: it leads the measured joints while the arm moves
+    moving = np.abs(np.diff(ep.frames.state[:, :6], axis=0)).max(1) > 1e-3
+    assert moving.any() and not np.allclose(ep.frames.action[:, :6], ep.frames.state[:, :6], atol=1e-4)
+
+
+def test_a_twin_episode_replayed_from_its_sidecar_reproduces_the_recorded_outcome(captured):
+    from twin.dataset.reader import open_dataset, read_episodes
+    from twin.dataset.replay import compare, replay_episode
+
+    _, _, path, _ = captured
+    ep = read_episodes(open_dataset(path))[0]
+    got = replay_episode(ep)
+    assert len(got) == len(ep.removals) >= 1
+    for rec, rep in zip(ep.removals, got, strict=True):
+        assert rep["state_matches"]
+        assert compare(rec, rep) == []
+    # and the comparison can fail: a different recorded outcome is reported
+    ep.removals[0].disturbance_m += 1e-4
+    assert compare(ep.removals[0], got[0]) == [f"disturbance_m: recorded {ep.removals[0].disturbance_m}, "
+                                               f"replayed {got[0]['disturbance_m']}"]
+
+
+def test_fine_tuning_on_a_small_committed_dataset_lowers_the_held_out_loss():
+    from policies.dataset_train import FinetuneConfig, finetune, logged_removals
+    from policies.weights import load_critic, shipped_weights
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    size = sum(p.stat().st_size for p in DATA.rglob("*") if p.is_file())
+    assert size < 1_000_000
+    episodes = read_episodes(open_dataset(DATA))
+    assert {e.meta["source"] for e in episodes} == {"emulated"}
+    start, _ = load_critic(shipped_weights("physical"))
+    data = logged_removals(episodes, "extended")
+    _, curve, facts = finetune(start, data, FinetuneConfig(epochs=30, lr=3e-4, seed=0))
+    assert curve[0]["epoch"] == 0 and facts["start_val_huber"] == curve[0]["val_huber"]
+    assert facts["best_epoch"] > 0 and facts["best_val_huber"] < 0.9 * facts["start_val_huber"], facts
+    again = finetune(start, data, FinetuneConfig(epochs=30, lr=3e-4, seed=0))[2]
+    assert again["best_val_huber"] == facts["best_val_huber"]  # seeded
+
+
+def test_the_offset_cell_differs_and_is_seeded():
+    """Same seed, same cell (bit for bit); another seed, other factors; and a removal's outcome
+    changes against the twin's on the same scenario."""
+    from twin.rl.env import RemovalEnv
+    from twin.sim.offsets import PhysicsOffsets
+
+    a, b, c = PhysicsOffsets(seed=0), PhysicsOffsets(seed=0), PhysicsOffsets(seed=1)
+    assert all(np.array_equal(x, y) for x, y in zip(a.factors(30), b.factors(30), strict=True))
+    assert not np.allclose(a.factors(30)[0], c.factors(30)[0])
+
+    def first_removal(cell: PhysicsOffsets | None) -> tuple[dict, float, int]:
+        env = RemovalEnv(mode="physical", source="truth", physics=cell)
+        env.reset(seed=0, options={"scenario": "pyramid", "scenario_seed": 3})
+        assert env.last is not None and env.scenario is not None
+        scene = env.scenario.scene
+        mass = float(scene.model.body_mass[scene.body_id(scene.object_names[0])])
+        top = max((i for i, x in enumerate(env.last.boxes) if x is not None), key=lambda i: env.last.boxes[i].pos[2])
+        out = env.remove_slot(top).to_json()
+        env.close()
+        return out, mass, len(scene.object_names)
+
+    twin, m0, _ = first_removal(None)
+    cell, m1, n = first_removal(a)
+    cell2, m2, _ = first_removal(b)
+    assert m1 == m2 != m0 and m1 / m0 == pytest.approx(a.factors(n)[1][0])
+    assert cell2 == {**cell, "wall_time_s": cell2["wall_time_s"]}  # seeded: the same removal, bit for bit
+    assert abs(cell["disturbance_m"] - twin["disturbance_m"]) > 1e-3  # measured: 6.0 mm on the twin, 3.3 mm here
