@@ -65,15 +65,17 @@ def episodes_on_cell(cell: Any, critic: Any, seeds: list[tuple[str, int]], max_s
 
 
 def offset_labels(cell: Any, out: Path, scenes: int, depth: int) -> Any:
-    """Dense labels of the offset cell (geometric behaviour), stored like `clutternav labels`."""
+    """Dense labels of the offset cell (None: the twin's own physics; geometric behaviour),
+    stored like `clutternav labels`."""
     from policies.registry import make_policy
     from twin.rl.env import RemovalEnv
     from twin.rl.features import N_MAX
     from twin.rl.label_store import open_store, read_labels, write_shard
     from twin.rl.labels import Labeller, LabelTask
 
-    open_store(out, {"cell": cell.to_json(), "scenes": scenes, "depth": depth, "scenarios": list(SCENARIOS)},
-               N_MAX, "sim_to_real")
+    config = {"cell": cell.to_json() if cell is not None else "twin", "scenes": scenes, "depth": depth,
+              "scenarios": list(SCENARIOS)}
+    open_store(out, config, N_MAX, "sim_to_real")
     lab = Labeller(RemovalEnv(mode="physical", source="truth", features="extended", physics=cell))
     for k in range(scenes):
         for s in SCENARIOS:
@@ -99,6 +101,9 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--anchor", type=float, default=1.0)
+    ap.add_argument("--twin-labels", action="store_true",
+                    help="only: ρ of each critic on labels of the same scenes with the twin's own physics "
+                         "(DIR/twin_labels.json; the critics are fine-tuned again, seeded: the same ones)")
     args = ap.parse_args()
     import torch
 
@@ -126,6 +131,19 @@ def main() -> None:
         _, caps = episodes_on_cell(cell, start, seeds, args.max_steps, capture=True)
         write_dataset(caps, ds_dir)
     episodes = read_episodes(open_dataset(ds_dir))
+    if args.twin_labels:
+        twin = offset_labels(None, work / "labels_twin", args.label_scenes, args.label_depth)
+        res: dict[str, Any] = {"command": "python " + " ".join(sys.argv), "label_states": len(twin),
+                               "labels": int(twin.labelled.sum()), "rows": []}
+        for n in ns:
+            critic = start if n == 0 else finetune(start, logged_removals(episodes[:n], "extended"), FinetuneConfig(
+                epochs=args.epochs, lr=args.lr, anchor=args.anchor, seed=0))[0]
+            rho = ranking(critic, twin)
+            res["rows"].append({"N": n, "spearman": rho, "spearman_mean_all": float(np.mean(
+                [v["all"] for v in rho.values() if v["all"] is not None]))})
+        (out / "twin_labels.json").write_text(json.dumps(res, indent=2) + "\n")
+        print(json.dumps(res))
+        return
     test_seeds = [(SCENARIOS[k % len(SCENARIOS)], 7000 + k) for k in range(args.test)]
     rows = []
     for n in ns:
