@@ -92,11 +92,11 @@ def test_a_twin_episode_replayed_from_its_sidecar_reproduces_the_recorded_outcom
 
 
 def test_fine_tuning_on_a_small_committed_dataset_lowers_the_held_out_loss():
+    import torch
+
     from policies.dataset_train import FinetuneConfig, finetune, logged_removals
     from policies.weights import load_critic, shipped_weights
     from twin.dataset.reader import open_dataset, read_episodes
-
-    import torch
 
     torch.set_num_threads(1)  # a small network: one thread (contended threads are slower on a shared machine)
     size = sum(p.stat().st_size for p in DATA.rglob("*") if p.is_file())
