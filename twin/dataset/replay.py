@@ -3,7 +3,7 @@
 The sidecar (`twin.dataset.capture.Sidecar`) holds the compiled model (MJB) and, before every
 removal, the full physics state, the removed objects and the controllers' state. MuJoCo's state
 vector does not hold which bodies are asleep, and `twin.sim.scene.Scene.restore` wakes them all
-(measured: restoring the state before a removal and playing it changes its D_total by 0.4 mm on
+(restoring the state before a removal and playing it gave another, sub-millimetre D_total on
 hw_surface seed 1), so a removal played from a restored state is not exact. The replay
 therefore plays the *whole* episode again from its start: it rebuilds the episode's scenario
 (name, seed, object count, target, physics offsets — from the episode's meta), refuses if the
@@ -12,8 +12,9 @@ and then, removal by removal, checks that the physics state equals the recorded 
 and removes the recorded slot (the policy is not asked again: the choice is the record's).
 
 `compare` lists the outcome fields in which a replayed removal differs (empty: reproduced).
-Exact for truth-mode episodes; a perception episode replays its renders in the same order and
-seeds, which is exact too as long as the renderer is (same machine and MuJoCo build).
+Tested on truth-mode episodes; a perception episode renders and perceives in the same order with
+the same seeds, so it should replay the same way on the same machine and MuJoCo build, but that
+is not tested.
 """
 
 from __future__ import annotations
