@@ -69,6 +69,7 @@ nav:
           - How the bridge works: hardware-design.md
           - Replay and identification: identification.md
       - Recordings: recordings.md
+      - Episodes as a dataset: dataset.md
       - YCB objects: ycb.md
       - Scale-out on Ray: ray.md
       - Robustness: robustness.md

@@ -15,7 +15,8 @@ One process, one physics run at a time:
    offset-cell episodes (test seeds).
 
 Usage: ``python scripts/sim_to_real.py --out results/sim_to_real --ns 0,10,30 --test 6``
-(prints one JSON object; writes ``DIR/results.json`` and ``DIR/curve.csv``; the collected
+(prints one JSON object; writes ``DIR/loop.json`` — not ``results.json``, the name of an evaluation
+folder's file — and ``DIR/curve.csv``; the collected
 dataset and the labels go to ``--work``, not committed: they are large).
 """
 
@@ -169,7 +170,7 @@ def main() -> None:
     summary = {"command": "python " + " ".join(sys.argv), "cell": cell.to_json(), "ns": ns,
                "label_states": len(labels), "labels": int(labels.labelled.sum()),
                "collected_episodes": len(episodes), "wall_time_s": round(time.perf_counter() - t0, 1), "rows": rows}
-    (out / "results.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "loop.json").write_text(json.dumps(summary, indent=2) + "\n")
     lines = ["N,spearman_mean_all,test_removals_mean,test_target_reached,test_failures,test_disturbance_m"]
     lines += [f"{r['N']},{r['spearman_mean_all']:.3f},{r['test_removals_mean']:.2f},{r['test_target_reached']},"
               f"{r['test_failures']},{r['test_disturbance_m']:.4f}" for r in rows]
