@@ -139,3 +139,28 @@ def test_the_offset_cell_differs_and_is_seeded():
     assert m1 == m2 != m0 and m1 / m0 == pytest.approx(a.factors(n)[1][0])
     assert cell2 == {**cell, "wall_time_s": cell2["wall_time_s"]}  # seeded: the same removal, bit for bit
     assert abs(cell["disturbance_m"] - twin["disturbance_m"]) > 1e-3  # measured: 6.0 mm on the twin, 3.3 mm here
+
+
+def test_hugging_face_datasets_reads_it_with_lerobots_features():
+    """LeRobot loads the Parquet with Hugging Face ``datasets`` and features built from
+    ``info.json`` (a (1,) shape a Value, 1-D a Sequence, 2-D an Array2D) and the tasks with pandas.
+    Skipped where those are not installed (not in this project's environment; `lerobot` itself
+    does not install beside torch 2.13, docs/dataset.md)."""
+    datasets = pytest.importorskip("datasets")
+    pd = pytest.importorskip("pandas")
+    info = json.loads((DATA / "meta/info.json").read_text())
+    feats = {}
+    for key, ft in info["features"].items():
+        shape = tuple(ft["shape"])
+        if ft["dtype"] == "video":
+            continue
+        feats[key] = (datasets.Value(ft["dtype"]) if shape == (1,) else
+                      datasets.Sequence(datasets.Value(ft["dtype"]), length=shape[0]) if len(shape) == 1 else
+                      datasets.Array2D(shape, ft["dtype"]))
+    data = datasets.load_dataset("parquet", data_files=str(DATA / "data/chunk-000/file-000.parquet"), split="train",
+                                 features=datasets.Features(feats))
+    assert len(data) == info["total_frames"]
+    assert np.asarray(data[5]["observation.depth"]).shape == tuple(info["features"]["observation.depth"]["shape"])
+    tasks = pd.read_parquet(DATA / "meta/tasks.parquet")
+    assert list(tasks["task_index"]) == list(range(info["total_tasks"]))
+    assert all(t.startswith("remove objects from the ") for t in tasks.index)
