@@ -132,6 +132,13 @@ def main() -> None:
         _, caps = episodes_on_cell(cell, start, seeds, args.max_steps, capture=True)
         write_dataset(caps, ds_dir)
     episodes = read_episodes(open_dataset(ds_dir))
+    if len(episodes) < max(ns):  # a longer curve: the next seeds in a second folder (the first kept as it is)
+        more = work / f"collect_{len(episodes)}-{max(ns) - 1}"
+        if not more.exists():
+            print(f"collecting episodes {len(episodes)}..{max(ns) - 1} on the offset cell", file=sys.stderr)
+            seeds = [(SCENARIOS[k % len(SCENARIOS)], 6000 + k) for k in range(len(episodes), max(ns))]
+            write_dataset(episodes_on_cell(cell, start, seeds, args.max_steps, capture=True)[1], more)
+        episodes += read_episodes(open_dataset(more))
     if args.twin_labels:
         twin = offset_labels(None, work / "labels_twin", args.label_scenes, args.label_depth)
         res: dict[str, Any] = {"command": "python " + " ".join(sys.argv), "label_states": len(twin),
