@@ -345,3 +345,16 @@ def test_full_disk_while_writing_critic_eval_results_keeps_the_earlier_set_whole
     err = capsys.readouterr().err.strip()
     assert err.endswith("no space left on the device") and len(err.splitlines()) == 1, err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the first file was not replaced alone
+
+
+def test_dataset_export_onto_a_full_disk_leaves_no_partial_folder(tiny_fs):
+    """`dataset export` stages the whole dataset beside ``--out``: a disk that fills in the middle
+    (the committed 0.75 MB dataset into the ~0.5 MiB left) is one line, exit 2, no folder."""
+    src = Path(__file__).parent / "data" / "dataset_offset"
+    (tiny_fs / "filler").write_bytes(b"\0" * (3 * 2**20 - 512 * 1024))
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "dataset", "export", str(src), "--out",
+                        str(tiny_fs / "ds")], env={**ENV, "CLUTTERNAV_MIN_FREE_BYTES": "0"},  # no pre-check
+                       capture_output=True, text=True, timeout=300)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "no space left" in lines[0], r.stderr[-2000:]
+    assert sorted(p.name for p in tiny_fs.iterdir()) == ["filler"]  # no ds, no staging folder

@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -207,11 +208,19 @@ def _temp_beside(p: Path) -> Path:
     return Path(tmp)
 
 
-def _write_error(p: Path, exc: OSError) -> UsageError:
+def write_error(p: Path, exc: OSError) -> UsageError:
+    """The one line for a failed write of ``p``. Libraries that raise `OSError` without an errno
+    (pyarrow: ``... Detail: [errno 28] No space left on device``) are read from their message."""
+    code = exc.errno
+    if code is None:
+        found = re.search(r"\[errno (\d+)\]", str(exc))
+        code = int(found.group(1)) if found else None
     reason = exc.strerror or str(exc)
-    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+    if code in (errno.ENOSPC, errno.EDQUOT):
         reason = "no space left on the device"
     return UsageError(f"cannot write {p}: {reason}")
+
+
 
 
 @contextmanager
@@ -222,7 +231,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     try:
         tmp = _temp_beside(p)
     except OSError as exc:
-        raise _write_error(p, exc) from None
+        raise write_error(p, exc) from None
     try:
         yield tmp
         if tmp.is_symlink():  # an injected writer (tests): nothing to chmod
@@ -231,7 +240,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         os.replace(tmp, p)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
-        raise _write_error(p, exc) from None
+        raise write_error(p, exc) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -252,13 +261,13 @@ def atomic_files(folder: str | os.PathLike[str]) -> Iterator[Path]:
     try:
         stage = Path(tempfile.mkdtemp(prefix=".staging.", suffix=".tmp", dir=out))
     except OSError as exc:
-        raise _write_error(out, exc) from None
+        raise write_error(out, exc) from None
     try:
         yield stage
         for f in sorted(stage.iterdir()):
             os.replace(f, out / f.name)
     except OSError as exc:
-        raise _write_error(out, exc) from None
+        raise write_error(out, exc) from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 

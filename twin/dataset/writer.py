@@ -27,6 +27,7 @@ from twin.dataset import meta as M
 from twin.dataset.capture import Episode
 from twin.dataset.tables import features, removals, tables, tasks_table
 from twin.errors import UsageError
+from twin.io import write_error
 from twin.rl.features import FEATURE_SETS
 
 
@@ -89,6 +90,9 @@ def write_dataset(episodes: list[Episode], out: Path, code_commit: str = "") -> 
             "splits": {"train": f"0:{len(episodes)}"}, "data_path": M.DATA_PATH, "video_path": M.VIDEO_PATH,
             "features": features(int(h), int(w), fps)})
         os.rename(stage, out)
+    except OSError as exc:  # a full disk mid-way: nothing of the dataset stays
+        shutil.rmtree(stage, ignore_errors=True)
+        raise write_error(out, exc) from None
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
