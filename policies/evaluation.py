@@ -14,6 +14,7 @@ import os
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -107,6 +108,7 @@ class EvalConfig:
     lookahead_budget: int = 24  # label removals per decision of the lookahead reference
     weights_sha256: str = ""  # of ``weights``, recorded when the run starts; workers refuse another file
     fault_kill_once: str = ""  # test hook "scenario|policy|trial": that trial's first start kills its process
+    episodes_dir: str = ""  # eval --dataset: each trial's episode written here as a one-episode dataset
 
     def skill(self) -> Any:
         """The removal skill's parameters for physical episodes (`twin.skill.skill.SkillParams`)."""
@@ -182,12 +184,40 @@ def run_task(task: Task, attempt: int = 1) -> dict[str, Any]:
         policy = make_policy(task.policy, _critic(cfg) if task.policy in READS_CRITIC else None, env,
                              {"lookahead_budget": cfg.lookahead_budget})
         scenario, target = split_scenario(task.scenario)
+        capture = None
+        if cfg.episodes_dir:
+            from twin.dataset.capture import EpisodeCapture
+
+            capture = EpisodeCapture("twin", meta={"policy": task.policy, "trial": task.trial})
         res = run_episode(env, policy, task.policy, scenario, task.scenario_seed, cfg.objects,
-                          max_steps=cfg.max_steps, seed=task.trial, target=target, feasibility=cfg.feasibility)
+                          max_steps=cfg.max_steps, seed=task.trial, target=target, feasibility=cfg.feasibility,
+                          decision_info=policy.info if capture is not None else None,
+                          on_start=capture.on_start if capture is not None else None,
+                          before_step=capture.before_step if capture is not None else None,
+                          on_step=capture.on_step if capture is not None else None)
+        if capture is not None:
+            _write_episode(capture.finish(env, res), episode_dir(cfg, task))
         return {**res.to_json(), **base, "error": ""}
     except Exception as exc:  # recorded, the run goes on
         _WORKER["env"] = None
         return {**base, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=3)}
+
+
+def episode_dir(cfg: EvalConfig, task: Task) -> Path:
+    """Where ``eval --dataset`` keeps ``task``'s episode (a one-episode LeRobot dataset) until
+    the run gathers them into one dataset."""
+    return Path(cfg.episodes_dir) / f"{task.scenario.replace(':', '_')}__{task.policy}__{task.trial:05d}"
+
+
+def _write_episode(episode: Any, folder: Path) -> None:
+    """``episode`` as a one-episode dataset at ``folder`` (a retried trial replaces its earlier one)."""
+    import shutil
+
+    from twin.dataset.writer import write_dataset
+
+    if folder.exists():
+        shutil.rmtree(folder)
+    write_dataset([episode], folder)
 
 
 JOB = Job(_init_worker, run_task)  # what a backend runs in its workers

@@ -300,6 +300,11 @@ CASES: list[tuple[list[str], str]] = [
     ([*_TD, "{ds_eval}"], "is an evaluation folder"),
     ([*_TD, "{dataset}", "--init-critic", "{w_garbage}"], "unreadable or truncated"),
     (["demo", "--rrd", "{tmp}/d.rrd", "--dataset", "{dataset}"], "exists; give a new folder"),
+    ([*_E, "--dataset", "{tmp}/ds"], "--dataset records the robot's frames: it needs --mode physical"),
+    ([*_E, "--mode", "physical", "--dataset", "{dataset}"], "exists; give a new folder"),
+    ([*_E, "--mode", "physical", "--dataset", "{tmp}/ds", "--backend", "ray", "--address", "127.0.0.1:1"],
+     "--dataset with --address"),
+    (["eval", "--report", "{tmp}", "--dataset", "{tmp}/ds"], "--report only regenerates a report"),
 ]
 
 

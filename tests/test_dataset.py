@@ -164,3 +164,23 @@ def test_hugging_face_datasets_reads_it_with_lerobots_features():
     tasks = pd.read_parquet(DATA / "meta/tasks.parquet")
     assert list(tasks["task_index"]) == list(range(info["total_tasks"]))
     assert all(t.startswith("remove objects from the ") for t in tasks.index)
+
+
+def test_eval_dataset_holds_every_trial_with_the_outcomes_of_its_records(tmp_path):
+    """``eval --dataset``: each trial's episode (one physical stack episode per policy, two
+    removals) in one dataset, in task order, with the removals its trial record counted."""
+    from policies.eval_files import read_records
+    from twin.cli import main
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    out, ds = tmp_path / "ev", tmp_path / "ds"
+    assert main(["eval", "--scenarios", "stack", "--policies", "geometric,random", "--trials", "1",
+                 "--mode", "physical", "--max-steps", "2", "--out", str(out), "--dataset", str(ds), "--json"]) == 0
+    records = read_records(out / "trials.jsonl")
+    episodes = read_episodes(open_dataset(ds))
+    assert [e.meta["policy"] for e in episodes] == ["geometric", "random"]
+    for rec, ep in zip(sorted(records, key=lambda r: r["policy"]), episodes, strict=True):
+        assert len(ep.removals) == rec["attempts"] and ep.meta["scenario_seed"] == rec["scenario_seed"]
+        assert sum(r.success for r in ep.removals) == rec["removals"]
+        assert sum(r.disturbance_m for r in ep.removals) == pytest.approx(rec["disturbance_m"], abs=1e-6)
+        assert len(ep.frames.rgb) > 10  # frames of the whole episode, not only the decisions

@@ -60,6 +60,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="only regenerate the results files of DIR from its trials.jsonl")
     p.add_argument("--lookahead-budget", type=types.int_range(1, 100000), default=24,
                    help="label removals per decision of the lookahead reference policy (>= 1)")
+    p.add_argument("--dataset", default=None, metavar="DIR",
+                   help="also write every trial's episode into one LeRobot v3 dataset at DIR (a new folder; "
+                        "--mode physical; each trial's episode is also kept in OUT/episodes, which a resumed "
+                        "run gathers again)")
     p.add_argument("--json", action="store_true")
     from twin.commands.skill_args import add_skill_args
 
@@ -74,6 +78,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from twin.errors import UsageError
     from twin.io import check_dir, check_file, check_out_dir
 
+    if args.report and args.dataset:
+        raise UsageError("--dataset records a run's episodes; --report only regenerates a report")
     if args.report:
         return _report(check_dir(args.report, "--report"), args.json)
     if not args.out:
@@ -99,6 +105,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--max-steps must be >= 1, got {args.max_steps}")
     if args.seed + args.trials - 1 > SEED_MAX:
         raise UsageError(f"--seed {args.seed} + --trials {args.trials} runs past the last seed {SEED_MAX}")
+    if args.dataset:
+        if args.mode != "physical":
+            raise UsageError("--dataset records the robot's frames: it needs --mode physical")
+        if args.address:
+            raise UsageError("--dataset with --address: the cluster's workers would write their episodes on their "
+                             "own disks; run it on this machine (--backend local, or ray without --address)")
+        if Path(args.dataset).exists():
+            raise UsageError(f"--dataset {args.dataset} exists; give a new folder (nothing is written into one)")
+        check_out_dir(args.dataset, what="--dataset")
     from twin.commands.skill_args import skill_from_args
 
     skill_from_args(args)  # validates the skill's options before any trial
@@ -137,7 +152,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                      ycb_dir=ycb_dir, feasibility=not args.any_object, predict=args.predict,
                      predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
                      contact_force=args.contact_force, weights_sha256=weights_sha,
-                     lookahead_budget=args.lookahead_budget)
+                     lookahead_budget=args.lookahead_budget,
+                     episodes_dir=str(Path(args.out) / "episodes") if args.dataset else "")
     out = Path(args.out)
     from policies.backends import make_backend
 
@@ -155,7 +171,35 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                           on_record=log.append)
     rows = aggregate(records, cfg)
     files = _write_results(out, records, rows, cfg, command)
-    return _summary(records, rows, files, args.json, resumed=resumed, reused=len(done) - resumed)
+    summary = _summary(records, rows, files, args.json, resumed=resumed, reused=len(done) - resumed)
+    if args.dataset:
+        summary["dataset"] = _gather_dataset(cfg, records, Path(args.dataset), args.json)
+    return summary
+
+
+def _gather_dataset(cfg: Any, records: list[dict[str, Any]], out: Path, as_json: bool) -> dict[str, Any]:
+    """The trials' episodes (`policies.evaluation.episode_dir`, task order) as one dataset at ``out``;
+    trials that failed, or were reused from another run, have none and are named."""
+    from policies.evaluation import Task, episode_dir
+    from twin.dataset.reader import open_dataset, read_episodes
+    from twin.dataset.writer import write_dataset
+    from twin.errors import UsageError
+
+    episodes, missing = [], []
+    for r in records:
+        folder = episode_dir(cfg, Task(r["scenario"], r["policy"], r["trial"], r["scenario_seed"]))
+        if r.get("error") or not folder.is_dir():
+            missing.append(f"{r['scenario']}/{r['policy']}/{r['trial']}")
+            continue
+        episodes.extend(read_episodes(open_dataset(folder, "trial episode")))
+    if not episodes:
+        raise UsageError(f"--dataset: no trial left an episode ({len(missing)} failed or reused)")
+    written = write_dataset(episodes, out)
+    written["without_episode"] = missing
+    if not as_json:
+        print(f"dataset: {out} ({written['episodes']} episodes, {written['frames']} frames, "
+              f"{written['bytes'] / 1e6:.2f} MB)" + (f"; no episode for {len(missing)} trials" if missing else ""))
+    return written
 
 
 def _reused(source: Path, cfg: Any, backend: Any) -> dict[Any, dict[str, Any]]:
