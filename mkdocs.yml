@@ -87,6 +87,7 @@ nav:
       - twin.skill: reference/twin.skill.md
       - twin.rl: reference/twin.rl.md
       - twin.viz: reference/twin.viz.md
+      - twin.dataset: reference/twin.dataset.md
       - policies: reference/policies.md
       - hardware.drivers: reference/hardware.drivers.md
       - hardware.emulate: reference/hardware.emulate.md
