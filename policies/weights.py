@@ -15,7 +15,6 @@ hash of the data trained on there). Files written before ``arch`` existed are ML
 from __future__ import annotations
 
 import json
-import subprocess
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ import torch
 from policies.critic import ACTIVATIONS, Critic, QCritic
 from policies.set_critic import SetCritic
 from twin.errors import DataError, UsageError
+from twin.provenance import code_commit  # noqa: F401  (re-exported: the trainers record it)
 from twin.schema import Schema, dict_of, integer, list_of, number, optional, text
 
 FORMAT = "clutternav-critic/1"
@@ -83,19 +83,6 @@ def file_sha256(path: str | Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
-
-
-def code_commit() -> str:
-    """The git commit of this checkout (``+dirty`` with uncommitted changes), ``unknown`` outside git."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return head + ("+dirty" if dirty else "")
 
 
 def _atomic_write(path: Path, write: Any) -> None:

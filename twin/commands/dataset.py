@@ -78,29 +78,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def _export(args: argparse.Namespace, episodes: list[Any], t0: float) -> dict[str, Any]:
     from twin.dataset.writer import write_dataset
     from twin.errors import UsageError
+    from twin.provenance import code_commit
 
     if args.episodes:
         keep = [int(k) for k in args.episodes]
         if max(keep) >= len(episodes):
             raise UsageError(f"--episodes {max(keep)}: the runs hold episodes 0..{len(episodes) - 1}")
         episodes = [episodes[k] for k in keep]
-
-    out = write_dataset(episodes, Path(args.out), code_commit=_commit())
+    out = write_dataset(episodes, Path(args.out), code_commit=code_commit())
     out["seconds"] = round(time.perf_counter() - t0, 2)
     if not args.json:
         print(f"{out['episodes']} episodes, {out['frames']} frames, {out['removals']} removals -> {args.out} "
               f"({out['bytes'] / 1e6:.2f} MB, {out['seconds']:.1f} s)")
     return out
-
-
-def _commit() -> str:
-    import subprocess
-
-    try:
-        return subprocess.run(["git", "-C", str(Path(__file__).resolve().parents[2]), "rev-parse", "HEAD"],
-                              capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def summary(episodes: list[Any]) -> list[dict[str, Any]]:
