@@ -1,7 +1,9 @@
 """The sim-to-real loop without a real robot, measured (issue 28).
 
-The "real" cell is the twin with deliberately different physics (`twin.sim.offsets.PhysicsOffsets`,
-seed 0, the defaults: object friction × 0.55, masses × 1.6, grip force × 0.7, ±15 % per object).
+The "real" cell is the twin with deliberately different physics (`twin.sim.offsets.CELLS`, seed 0;
+``--cell mild``, the defaults: object friction × 0.55, masses × 1.6, grip force × 0.7, ±15 % per
+object; ``--cell harsh``: friction × 0.5, masses × 5.5, pad friction × 0.3, grip force × 0.25,
+±30 %).
 One process, one physics run at a time:
 
 1. dense labels on the offset cell (`twin.rl.labels.Labeller` on a `RemovalEnv` with the
@@ -94,6 +96,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="results/sim_to_real")
     ap.add_argument("--work", default="runs/sim_to_real")
+    ap.add_argument("--cell", default="mild", help="the offset cell: a name of twin.sim.offsets.CELLS (mild, harsh)")
     ap.add_argument("--ns", default="0,10,30")
     ap.add_argument("--test", type=int, default=6, help="test episodes per critic (cycling the scenarios)")
     ap.add_argument("--label-scenes", type=int, default=2)
@@ -113,7 +116,7 @@ def main() -> None:
     from policies.weights import load_critic, shipped_weights
     from twin.dataset.reader import open_dataset, read_episodes
     from twin.dataset.writer import write_dataset
-    from twin.sim.offsets import PhysicsOffsets
+    from twin.sim.offsets import offset_cell
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -121,7 +124,7 @@ def main() -> None:
     out, work = Path(args.out), Path(args.work)
     out.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)
-    cell = PhysicsOffsets(seed=0)
+    cell = offset_cell(args.cell, seed=0)
     start, _ = load_critic(shipped_weights("physical"))
     print("labels on the offset cell", file=sys.stderr)
     labels = offset_labels(cell, work / "labels_offset", args.label_scenes, args.label_depth)
