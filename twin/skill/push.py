@@ -31,12 +31,13 @@ import numpy as np
 
 from twin.errors import UsageError
 from twin.geometry.box import Box
-from twin.geometry.obb import OBB, box_obb, penetration, stack
+from twin.geometry.obb import OBB
 from twin.geometry.transforms import T_to_pose, quat_to_matrix
 from twin.robot.interface import Arm, Gripper, MotionFailure, MotionResult
 from twin.robot.pinch_model import volumes_at
 from twin.skill.grasp import GraspParams, up_axis
-from twin.skill.grasp_rank import rank_grasps, resting
+from twin.skill.grasp_rank import rank_grasps
+from twin.skill.push_space import PushSpace
 
 MAX_LENGTH = 0.15  # m; longer pushes leave the pile region
 EXPLORE_COST = 200.0  # value of an exploring push (no grasp predicted after it): after any other move
@@ -110,15 +111,13 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     c0 = np.asarray(box.pos, float)
     pool = [box] + [o for o in others if np.linalg.norm(np.asarray(o.pos)[:2] - c0[:2]) < p.reach]
     everyone = [box, *others]
-    rests = resting(everyone)  # [i, j]: j rests on i
-    index = {b.name: i for i, b in enumerate(everyone)}
+    space = PushSpace(everyone)  # boxes for cuboids, surface samples for mesh objects
     # nothing rests on it, and it stands on a face: a leaning box turns instead of sliding (`twin.skill.tip`)
-    free = [b for b in pool if not rests[index[b.name]].any() and _tilt(b) < p.max_tilt]
+    carries = [space.loaded(b.name) for b in pool]
+    free = [b for b, c in zip(pool, carries, strict=True) if not c and _tilt(b) < p.max_tilt]
     if refusals is not None:
-        carries = [bool(rests[index[b.name]].any()) for b in pool]
         refusals["loaded"] += sum(carries)
         refusals["leaning"] += sum(not c and bool(_tilt(b) >= p.max_tilt) for b, c in zip(pool, carries, strict=True))
-    obbs = {b.name: box_obb(b) for b in everyone}
 
     def refuse(why: str) -> None:
         if refusals is not None:
@@ -148,7 +147,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                            if bottom + h * height >= gp.table_z + gp.table_clearance]
                 T = next((_pose(np.array([*contact[:2], z + tip]), u) for z in heights
                           if _path_free(vol.fingers, _pose(np.array([*contact[:2], z + tip]), u),
-                                        u, p.length, b.name, obbs, gp.clearance)), None)
+                                        u, p.length, b.name, space, gp.clearance)), None)
                 if T is None:
                     refuse("path_blocked")
                     continue
@@ -158,10 +157,10 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                     refuse("workspace")
                     continue
                 moved = replace(b, pos=np.asarray(b.pos, float) + (p.length - p.standoff) * u)
-                supports = {everyone[i].name for i in np.flatnonzero(rests[:, index[b.name]])}
-                rest = [o for o in everyone if o.name != b.name and o.name not in supports]
-                hit = penetration(stack([box_obb(moved)]), stack([obbs[o.name] for o in rest]))[0]
-                loaded = np.array([rests[index[o.name]].any() for o in rest], bool)
+                supports = space.supports(b.name)
+                rest = [o.name for o in everyone if o.name != b.name and o.name not in supports]
+                hit = space.landing(moved, rest)
+                loaded = np.array([space.loaded(n) for n in rest], bool)
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
                     refuse("lands_on_neighbour")
                     continue
@@ -184,24 +183,19 @@ def _tilt(b: Box) -> float:
 
 
 def _path_free(fingers: tuple[OBB, ...], T: np.ndarray, u: np.ndarray, length: float, pushed: str,
-               obbs: dict[str, OBB], clearance: float, lift: float = 0.2) -> bool:
+               space: PushSpace, clearance: float, lift: float = 0.2) -> bool:
     """The fingers (or finger parts; TCP frame) at pose ``T``: their descent from ``lift`` m
-    above free of every box, their sweep ``length`` m along ``u`` free of every box but
-    ``pushed``. TCP z is vertical (down), so a finger grown along its own z is its descent."""
+    above free of every object, their sweep ``length`` m along ``u`` free of every object but
+    ``pushed`` (`PushSpace.meets`: boxes, or mesh objects' surface samples). TCP z is vertical
+    (down), so a finger grown along its own z is its descent."""
     R = T[:3, :3]
-    names = list(obbs)
-    B = stack([obbs[n] for n in names])
     grow = np.array([0.0, 0.0, 0.5 * lift])
     sweep, column = [], []
     for f in fingers:
         c = R @ f.centre + T[:3, 3]
         sweep.append(OBB(c + 0.5 * length * u, R, f.half + np.array([0.5 * length, 0.0, 0.0]) + clearance))
         column.append(OBB(c + grow, R, f.half + grow + clearance))
-    if np.any(penetration(stack(column), B) > 0):
-        return False
-    hit = penetration(stack(sweep), B) > 0
-    others = [i for i, n in enumerate(names) if n != pushed]
-    return not np.any(hit[:, others])
+    return not space.meets(column) and not space.meets(sweep, skip=pushed)
 
 
 def apply_push(push: Push, box: Box, others: list[Box], shoved: float | None = None) -> tuple[Box, list[Box]]:

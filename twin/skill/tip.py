@@ -43,14 +43,15 @@ import numpy as np
 
 from twin.errors import UsageError
 from twin.geometry.box import Box
-from twin.geometry.obb import OBB, box_obb, penetration, retreat, stack
+from twin.geometry.obb import OBB, box_obb, retreat, stack
 from twin.geometry.transforms import matrix_to_quat, quat_to_matrix, rotvec_to_matrix
 from twin.robot.interface import Arm, Gripper, MotionResult
 from twin.robot.pinch_model import finger_parts, tip_lead, volumes_at
 from twin.skill.grasp import GraspParams
-from twin.skill.grasp_rank import rank_grasps, resting
+from twin.skill.grasp_rank import rank_grasps
 from twin.skill.mesh_support import box_like
 from twin.skill.push import Push, PushParams, _path_free, _pose, _tilt, execute_push
+from twin.skill.push_space import PushSpace
 
 Z = np.array([0.0, 0.0, 1.0])
 SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
@@ -200,23 +201,22 @@ def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
     lead = tip_lead(255)  # front of the closed pinch's tips along +x: they make the contact
     c0 = np.asarray(box.pos, float)
     everyone = [box, *others]
-    rests = resting(everyone)  # [i, j]: j rests on i
-    index = {b.name: i for i, b in enumerate(everyone)}
+    space = PushSpace(everyone)  # boxes for cuboids, surface samples for mesh objects
     pool = [b for b in everyone if (b is box or np.linalg.norm(np.asarray(b.pos)[:2] - c0[:2]) < p.reach)
-            and box_like(b) and tilt(b) >= p.min_tilt and not rests[index[b.name]].any()]
-    obbs = {b.name: box_obb(b) for b in everyone}
+            and box_like(b) and tilt(b) >= p.min_tilt and not space.loaded(b.name)]
+    obbs = space.obbs
     best: tuple[float, Tip] | None = None
     for b in pool:
-        supports = {everyone[i].name for i in np.flatnonzero(rests[:, index[b.name]])}
+        supports = space.supports(b.name)
         rest = [o for o in everyone if o.name != b.name and o.name not in supports]
-        loaded = np.array([rests[index[o.name]].any() for o in rest], bool)
+        loaded = np.array([space.loaded(o.name) for o in rest], bool)
         for landed, u, phi, contact, length in _candidates(b, p, gp.table_z):
             if rest:
                 raised = _on_top(landed, [obbs[o.name] for o in rest], p.max_raise)
                 if raised is None:
                     continue
                 landed = raised
-                hit = penetration(stack([box_obb(landed)]), stack([obbs[o.name] for o in rest]))[0]
+                hit = space.landing(landed, [o.name for o in rest])
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
                     continue
             tips = contact - (p.standoff + lead) * u
@@ -228,7 +228,7 @@ def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
             x0, x1, y0, y1 = p.workspace
             if not (x0 <= end[0] <= x1 and y0 <= end[1] <= y1):
                 continue
-            if not _path_free(parts, T, u, travel, b.name, obbs, gp.clearance, p.lift):
+            if not _path_free(parts, T, u, travel, b.name, space, gp.clearance, p.lift):
                 continue
             target = landed if b.name == box.name else box
             nb = [landed if o.name == b.name else o for o in others]
