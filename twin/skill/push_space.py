@@ -109,8 +109,8 @@ class PushSpace:
         """Depth (m, >= 0) of ``moved`` (an object of the pile, displaced; a mesh object only
         translated, as a push moves it) into each of ``others``."""
         base = self.boxes[self.index[moved.name]]
-        shift = np.asarray(moved.pos, float) - np.asarray(base.pos, float)
-        mo = box_obb(replace(base, pos=np.asarray(moved.pos, float), quat=np.asarray(moved.quat, float)))
+        moved = replace(base, pos=np.asarray(moved.pos, float), quat=np.asarray(moved.quat, float))
+        mo = box_obb(moved)
         out = np.zeros(len(others))
         solid = [i for i, n in enumerate(others) if not self.is_mesh(n)]
         if base.points is None:
@@ -121,8 +121,9 @@ class PushSpace:
                 if self.is_mesh(n):
                     out[i] = _depth_in_box(self.shape(n)[0], mo)
             return out
-        P, N = self.shape(moved.name)
-        P = P + shift
+        P = surface(moved)
+        R = quat_to_matrix(moved.quat)
+        N = np.asarray(moved.normals, float) @ R.T if moved.normals is not None else None
         tree = cKDTree(P)
         for i, n in enumerate(others):
             if not self.is_mesh(n):

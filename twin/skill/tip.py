@@ -36,6 +36,8 @@ guarded move, shoved with a guarded line that stops at ``stall_force``).
 
 from __future__ import annotations
 
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -157,16 +159,21 @@ def _contacts(b: Box, u: np.ndarray, p: TipParams) -> list[np.ndarray]:
     return sorted(out, key=lambda q: -float(q[2]))  # highest first: the longest lever
 
 
-def _candidates(b: Box, p: TipParams, table_z: float) -> list[tuple[Box, np.ndarray, float, np.ndarray, float]]:
+def _candidates(b: Box, p: TipParams, table_z: float, refuse: Callable[[str], None] = lambda why: None
+                ) -> list[tuple[Box, np.ndarray, float, np.ndarray, float]]:
     """(landed box, u, turn, finger-tip contact point, push length) for every landing face and
-    contact point of ``b``."""
+    contact point of ``b``; ``refuse`` is told why a landing face has none (``turn``: beyond
+    [min_tilt, max_turn], ``propped``, ``no_contact``)."""
     out = []
     R = quat_to_matrix(b.quat)
     c, cs = np.asarray(b.pos, float), corners(b)
     for k in range(3):
         for s in (1.0, -1.0):
             land = landing(b, s * R[:, k], table_z)
-            if land is None or not p.min_tilt <= land[2] <= p.max_turn:
+            if land is None:
+                continue
+            if not p.min_tilt <= land[2] <= p.max_turn:
+                refuse("turn")
                 continue
             landed, u, phi = land
             low = cs[cs[:, 2] <= cs[:, 2].min() + 0.01]
@@ -174,9 +181,13 @@ def _candidates(b: Box, p: TipParams, table_z: float) -> list[tuple[Box, np.ndar
             arm_c = c - pivot
             psi = float(np.arctan2(-(u @ arm_c), arm_c @ Z))
             if psi < -p.balance:  # the COM is well past that edge already: something props it there
+                refuse("propped")
                 continue
             psi = max(psi, 0.0)
-            for contact in _contacts(b, u, p)[: p.contacts]:
+            contacts = _contacts(b, u, p)[: p.contacts]
+            if not contacts:
+                refuse("no_contact")
+            for contact in contacts:
                 lever = float(np.linalg.norm(np.cross(np.cross(Z, u), contact - pivot)))
                 length = float(np.clip(lever * (psi + p.overshoot), p.min_length, p.max_length))
                 out.append((landed, u, phi, contact, length))
@@ -194,41 +205,63 @@ def _on_top(landed: Box, obstacles: list[OBB], max_raise: float) -> Box | None:
 
 
 def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
-             grasp: GraspParams | None = None) -> Tip | None:
-    """The tip after which ``box`` is cheapest to grasp (module docstring), or None."""
+             grasp: GraspParams | None = None, refusals: Counter[str] | None = None) -> Tip | None:
+    """The tip after which ``box`` is cheapest to grasp (module docstring), or None.
+    ``refusals``, when given, counts why candidates were refused: leaning objects left out of
+    the pool (``loaded``, ``not_box_like``), landing faces (see `_candidates`) and candidate
+    pushes (``raise``, ``lands_on_neighbour``, ``table``, ``workspace``, ``path_blocked``,
+    ``no_grasp_after``)."""
+
+    def refuse(why: str) -> None:
+        if refusals is not None:
+            refusals[why] += 1
+
     p, gp = params or TipParams(), grasp or GraspParams()
     vol, parts = volumes_at(255), finger_parts(255)
     lead = tip_lead(255)  # front of the closed pinch's tips along +x: they make the contact
     c0 = np.asarray(box.pos, float)
     everyone = [box, *others]
     space = PushSpace(everyone)  # boxes for cuboids, surface samples for mesh objects
-    pool = [b for b in everyone if (b is box or np.linalg.norm(np.asarray(b.pos)[:2] - c0[:2]) < p.reach)
-            and box_like(b) and tilt(b) >= p.min_tilt and not space.loaded(b.name)]
+    near = [b for b in everyone if (b is box or np.linalg.norm(np.asarray(b.pos)[:2] - c0[:2]) < p.reach)
+            and tilt(b) >= p.min_tilt]
+    pool = []
+    for b in near:
+        if space.loaded(b.name):
+            refuse("loaded")
+        elif not box_like(b):
+            refuse("not_box_like")
+        else:
+            pool.append(b)
     obbs = space.obbs
     best: tuple[float, Tip] | None = None
     for b in pool:
         supports = space.supports(b.name)
         rest = [o for o in everyone if o.name != b.name and o.name not in supports]
         loaded = np.array([space.loaded(o.name) for o in rest], bool)
-        for landed, u, phi, contact, length in _candidates(b, p, gp.table_z):
+        for landed, u, phi, contact, length in _candidates(b, p, gp.table_z, refuse):
             if rest:
                 raised = _on_top(landed, [obbs[o.name] for o in rest], p.max_raise)
                 if raised is None:
+                    refuse("raise")
                     continue
                 landed = raised
                 hit = space.landing(landed, [o.name for o in rest])
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
+                    refuse("lands_on_neighbour")
                     continue
             tips = contact - (p.standoff + lead) * u
             if tips[2] < gp.table_z + gp.table_clearance:
+                refuse("table")
                 continue
             T = _pose(np.array([*tips[:2], tips[2] + vol.tip_z]), u)
             travel = length + p.standoff
             end = T[:3, 3] + travel * u
             x0, x1, y0, y1 = p.workspace
             if not (x0 <= end[0] <= x1 and y0 <= end[1] <= y1):
+                refuse("workspace")
                 continue
             if not _path_free(parts, T, u, travel, b.name, space, gp.clearance, p.lift):
+                refuse("path_blocked")
                 continue
             target = landed if b.name == box.name else box
             nb = [landed if o.name == b.name else o for o in others]
@@ -239,6 +272,7 @@ def plan_tip(box: Box, others: list[Box], params: TipParams | None = None,
             elif b.name == box.name and tilt(landed) < p.min_tilt:
                 cost = NOT_GRASPABLE_COST + phi
             else:
+                refuse("no_grasp_after")
                 continue
             cost += 0.1 * phi  # gentler turns first
             if best is None or cost < best[0]:
