@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+DATASET_FPS = 2.0  # frames per second of robot time, as the twin's episodes (`twin.dataset.capture`)
 HARDWARE_POLICIES = ("clutternav", "clutternav_exposure", "random", "conservative", "geometric")
 
 
@@ -60,6 +61,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="servo parameters fitted by `clutternav replay` (.json): the twin predicts with them")
     p.add_argument("--rtde-log", default=None,
                    help="ur_rtde file recording of the run (.csv: timestamp, target_q, actual_q) for `replay`")
+    p.add_argument("--dataset", default=None,
+                   help="also write the episode as a LeRobot v3 dataset (a new folder): frames of the robot's own "
+                        "readings (RTDE, Modbus, the camera), removals with their features and outcomes")
     p.add_argument("--json", action="store_true")
     from twin.commands.skill_args import add_skill_args
 
@@ -156,6 +160,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("--predict on hardware runs on a shadow twin of the observed boxes: use --predict-mode shadow")
     if args.rtde_log is not None:
         check_writable(args.rtde_log, ".csv", what="--rtde-log")
+    _check_dataset(args)
     if args.robot_params is not None:  # read now: a bad (or never-written FIFO) file stops nothing half-way
         from hardware.episode.gripper_speed import load_gripper_speed
         from hardware.episode.identify import load_params
@@ -193,6 +198,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     recorder = None
     log = None
     grip: Any = None
+    frames: Any = None
+    capture: Any = None
     try:
         try:
             ur.connect()
@@ -231,16 +238,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             log = EpisodeLog(recorder.stream, twin, tracking.T_flange_tcp)
             log.event("episode start", robot=args.robot, camera=args.camera, dry_run=args.dry_run)
         time_scale = getattr(world, "time_scale", 1.0)
+        if args.dataset:
+            frames, capture = _dataset_capture(args, ur, grip, world, time_scale)
         arm = PredictedArm(ur, twin, tracking, time_scale=time_scale, on_motion=log.motion if log else None)
         gripper = PredictedGripper(grip, twin, tracking, on_status=log.gripper if log else None)
         env = CellEnv(world, arm, gripper, CellConfig(max_steps=args.max_steps, recover=args.recover, predict=predict,
                                                       sync_twin=not args.dry_run), skill_params,
-                      on_observe=log.observation if log else None,
+                      on_observe=_chain(log.observation if log else None, frames.observed if frames else None),
                       on_phase=(lambda ph: log.event(f"phase {ph}")) if log else None)  # type: ignore[union-attr]
         try:
             result = run_episode(
                 env, policy, args.policy, world.scenario_name, world.scenario_seed, max_steps=args.max_steps,
-                on_step=(lambda e, r: log.event(f"step: {r.object} {r.outcome['outcome']}")) if log else None)  # type: ignore[union-attr]
+                on_step=_chain((lambda e, r: log.event(f"step: {r.object} {r.outcome['outcome']}")) if log else None,  # type: ignore[union-attr]
+                               capture.on_step if capture else None),
+                on_start=capture.on_start if capture else None, before_step=capture.before_step if capture else None)
         except HardwareFault as exc:
             if log is not None:
                 log.event(f"fault: {exc}", "ERROR")
@@ -249,6 +260,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if log is not None:
             log.event("episode end", success=result.success, removals=result.removals)
     finally:
+        if frames is not None:
+            frames.stop()  # before the links close
         if recorder is not None and recorder.is_open:
             if stream_csv is not None and log is not None:
                 _log_controller_stream(ur, stream_csv, log)
@@ -276,6 +289,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out["controller_ik_max_diff_rad"] = max(diffs) if diffs else None
     if rrd is not None:
         out["rrd"] = str(rrd)
+    if capture is not None:
+        from twin.dataset.writer import write_dataset
+        from twin.provenance import code_commit
+
+        out["dataset"] = write_dataset([capture.finish(env, result)], Path(args.dataset), code_commit=code_commit())
     if not args.json:
         t = report
         print(f"{result.scenario} seed {result.scenario_seed}, target {result.target}: "
@@ -288,7 +306,53 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                   f"gripper disagreements {len(t['gripper_disagreements'])} of {t['gripper_checks']}")
         if rrd is not None:
             print(f"recording: {rrd}")
+        if capture is not None:
+            d = out["dataset"]
+            print(f"dataset: {args.dataset} ({d['frames']} frames, {d['bytes'] / 1e6:.2f} MB, source "
+                  f"{capture.source})")
     return out
+
+
+def _chain(*hooks: Any) -> Any:
+    """One hook calling each of ``hooks`` that is set, in order (None when none is)."""
+    live = [h for h in hooks if h is not None]
+
+    def call(*a: Any) -> None:
+        for h in live:
+            h(*a)
+
+    return call if live else None
+
+
+def _check_dataset(args: argparse.Namespace) -> None:
+    """``--dataset``: a new, writable folder; refused with ``--dry-run`` (nothing is measured)."""
+    if not args.dataset:
+        return
+    from twin.errors import UsageError
+    from twin.io import check_out_dir
+
+    if args.dry_run:
+        raise UsageError("--dataset records what the robot measured; --dry-run sends nothing and measures nothing "
+                         "(twin episodes: clutternav demo --dataset DIR)")
+    if Path(args.dataset).exists():
+        raise UsageError(f"--dataset {args.dataset} exists; give a new folder (nothing is written into one)")
+    check_out_dir(args.dataset, what="--dataset")
+
+
+def _dataset_capture(args: argparse.Namespace, ur: Any, grip: Any, world: Any, time_scale: float) -> tuple[Any, Any]:
+    """The robot-side frame source (`hardware.episode.dataset_capture`) and the episode's capture:
+    its ``source`` the world's kind (the world-state service exists only on the emulator:
+    ``emulated``; a camera cell: ``real``), no replay sidecar (a cell's physics state is not known)."""
+    from hardware.episode.dataset_capture import CellFrames
+    from twin.dataset.capture import EpisodeCapture
+
+    colour = getattr(world, "colour", None) is not None
+    frames = CellFrames(ur.actual_q, ur.target_q, grip.status, world.camera_images, fps=DATASET_FPS,
+                        time_scale=time_scale, colour=colour)
+    capture = EpisodeCapture(world.cell_kind, fps=DATASET_FPS, sidecar=False, frame_source=frames,
+                             meta={"policy": args.policy, "robot": args.robot, "camera": args.camera,
+                                   "replay": "none: a cell's physics state is not known (no sidecar)"})
+    return frames, capture
 
 
 def _state_client(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:

@@ -235,6 +235,10 @@ class URArm:
     def actual_q(self) -> FloatArray:
         return self._q.copy() if self.dry_run else np.array(self._receive().getActualQ())
 
+    def target_q(self) -> FloatArray:
+        """The controller's commanded joints now (RTDE ``target_q``, rad; the dry run's: where it is)."""
+        return self._q.copy() if self.dry_run else np.array(self._receive().getTargetQ())
+
     def actual_tcp_pose(self) -> FloatArray:
         if self.dry_run:
             return T_to_pose(fk_dh(self._q) @ self.T_flange_tcp)

@@ -38,6 +38,7 @@ class CameraWorld(HardwareWorld):
     expected_gone: set[int] = field(default_factory=set)
     frame_before: Frame | None = None  # the frame of the observation before the pick (the bin check)
     measured = "perceived centroids"
+    cell_kind = "real"  # a dataset's ``source``: a camera cell's features and outcomes are the real camera's
     truth_holders: tuple[object, ...] = ()
 
     def __post_init__(self) -> None:

@@ -76,6 +76,15 @@ class HardwareWorld:
     def _depth(self) -> tuple[np.ndarray, CameraModel]:
         raise NotImplementedError
 
+    def camera_images(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The images the cell's camera delivered to the last observation: depth (m, NaN = no
+        return) and colour (RGB uint8, aligned to the depth; None without a colour stream);
+        ``(None, None)`` before any (what `clutternav run --dataset` keeps per frame)."""
+        if self.last_frame is None:
+            return None, None
+        colour = getattr(self, "colour", None)
+        return self.last_frame.depth, (None if colour is None else colour())
+
     def _target_slot(self, result: Any) -> int | None:
         """The target by colour (`twin.perception.target`), never from the truth: a world with a
         colour frame aligned to its depth finds it; one without has none."""

@@ -25,6 +25,7 @@ class EmulatedWorld(HardwareWorld):
 
     client: TwinStateClient | None = None
     measured = "true centroids from the twin"
+    cell_kind = "emulated"  # a dataset's ``source``: only the emulator serves a world state
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -43,6 +44,14 @@ class EmulatedWorld(HardwareWorld):
 
     def _depth(self) -> tuple[np.ndarray, CameraModel]:
         return self._client.depth()
+
+    def camera_images(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The emulated camera's depth of the last observation (perception mode: the frame it
+        perceived; truth mode, which reads no camera: one frame of the camera now, right after
+        the observation). The emulator's camera has no colour stream."""
+        if self.source == "perception" and self.last_frame is not None:
+            return self.last_frame.depth, None
+        return self._depth()[0], None
 
     def truth(self) -> dict[str, Box] | None:
         with truth.scoring():

@@ -24,7 +24,7 @@ record for replay, not an input of any policy.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -130,6 +130,49 @@ def _scores(decision: dict[str, Any], n_max: int) -> dict[str, np.ndarray]:
     return out
 
 
+class FrameSource(Protocol):
+    """Where an episode's frames come from: ``start(env)`` (returns extra episode metadata)
+    once the episode is reset, ``count()`` frames kept so far, ``stop(env)`` the frames."""
+
+    def start(self, env: Any) -> dict[str, Any]: ...
+
+    def count(self) -> int: ...
+
+    def stop(self, env: Any) -> Frames: ...
+
+
+class TwinFrames:
+    """`FrameSource` of a twin: a `FrameSampler` on the env's scene (``env.rig``), the first
+    frame the cell as the episode starts."""
+
+    def __init__(self, fps: float) -> None:
+        self.fps = fps
+        self.sampler: FrameSampler | None = None
+
+    def start(self, env: Any) -> dict[str, Any]:
+        scene = env.rig.scene
+        meta: dict[str, Any] = {"objects": len(scene.object_names)}
+        if getattr(env, "physics", None) is not None:
+            meta["physics"] = env.physics.to_json()
+        self.sampler = FrameSampler(scene, env.rig.arm, env.rig.gripper, self.fps)
+        scene.controllers.append(self.sampler)
+        self.sampler.sample(scene.time)  # the first frame: the cell as the episode starts
+        self.sampler._next_t = scene.time + 1.0 / self.fps
+        return meta
+
+    def count(self) -> int:
+        return 0 if self.sampler is None else self.sampler.count()
+
+    def stop(self, env: Any) -> Frames:
+        assert self.sampler is not None
+        scene = env.rig.scene
+        if self.sampler in scene.controllers:
+            scene.controllers.remove(self.sampler)
+        frames = self.sampler.frames()
+        self.sampler.close()
+        return frames
+
+
 class EpisodeCapture:
     """Hooks for `run_episode` (pass ``capture.on_start`` etc., or chain them with yours).
 
@@ -138,38 +181,41 @@ class EpisodeCapture:
         fps: frames per second of robot time.
         sidecar: keep the twin's replay sidecar (needs the env's scene and rig: a twin).
         meta: extra fields for the episode's metadata (policy, objects, ...).
+        frame_source: where the frames come from (`FrameSource`); None: the twin's own scene
+            (`TwinFrames`, the env must be a twin). A cell's comes from the robot side
+            (`hardware.episode.dataset_capture.CellFrames`).
     """
 
-    def __init__(self, source: str, fps: float = 2.0, sidecar: bool = True, meta: dict[str, Any] | None = None
-                 ) -> None:
+    def __init__(self, source: str, fps: float = 2.0, sidecar: bool = True, meta: dict[str, Any] | None = None,
+                 frame_source: FrameSource | None = None) -> None:
         if source not in CELL_KINDS:
             raise UsageError(f"unknown cell kind {source!r}; allowed: {', '.join(CELL_KINDS)}")
         self.source, self.fps, self.want_sidecar, self.meta = source, fps, sidecar, dict(meta or {})
-        self.sampler: FrameSampler | None = None
+        self.frame_source: FrameSource | None = frame_source
         self.sidecar: Sidecar | None = None
         self.removals: list[Removal] = []
         self._pending: dict[str, Any] = {}
 
     def on_start(self, env: Any) -> None:
-        if env.mode != "physical" or env.rig is None:
-            raise UsageError("a dataset records the robot's frames: physical removals on a twin only "
+        if env.mode != "physical":
+            raise UsageError("a dataset records the robot's frames: physical removals only "
                              f"(this episode: mode {env.mode})")
-        scene = env.rig.scene
-        self.meta["objects"] = len(scene.object_names)
-        if getattr(env, "physics", None) is not None:
-            self.meta["physics"] = env.physics.to_json()
-        self.sampler = FrameSampler(scene, env.rig.arm, env.rig.gripper, self.fps)
-        scene.controllers.append(self.sampler)
-        self.sampler.sample(scene.time)  # the first frame: the cell as the episode starts
-        self.sampler._next_t = scene.time + 1.0 / self.fps
+        if self.frame_source is None:
+            if getattr(env, "rig", None) is None:
+                raise UsageError("a dataset of a cell needs the cell's frame source (`clutternav run --dataset`); "
+                                 "this episode has no twin to sample")
+            self.frame_source = TwinFrames(self.fps)
+        self.meta.update(self.frame_source.start(env))
         if self.want_sidecar:
-            self.sidecar = Sidecar(model_bytes(scene.model))
+            if getattr(env, "rig", None) is None:
+                raise UsageError("the replay sidecar is the twin's physics state: a cell has none (sidecar=False)")
+            self.sidecar = Sidecar(model_bytes(env.rig.scene.model))
 
     def before_step(self, env: Any, slot: int, decision: dict[str, Any]) -> None:
-        assert self.sampler is not None
+        assert self.frame_source is not None
         obs = env.last
         feats = {fs: state_from_boxes(obs.boxes, physics.TABLE_TOP_Z, fs) for fs in FEATURE_SETS}
-        self._pending = {"frame": max(self.sampler.count() - 1, 0), "feats": feats,
+        self._pending = {"frame": max(self.frame_source.count() - 1, 0), "feats": feats,
                          "scores": _scores(decision, env.n_max)}
         if self.sidecar is not None:
             scene_snap, rig_state = env.snapshot()
@@ -186,13 +232,9 @@ class EpisodeCapture:
             moved_far=int(o.get("moved_far", 0)), source=self.source, scores=p["scores"], features=p["feats"]))
 
     def finish(self, env: Any, result: Any) -> Episode:
-        """The captured episode (the sampler taken off the scene)."""
-        assert self.sampler is not None
-        scene = env.rig.scene
-        if self.sampler in scene.controllers:
-            scene.controllers.remove(self.sampler)
-        frames = self.sampler.frames()
-        self.sampler.close()
+        """The captured episode (the frame source stopped: a twin's sampler taken off its scene)."""
+        assert self.frame_source is not None
+        frames = self.frame_source.stop(env)
         meta = {"scenario": result.scenario, "scenario_seed": int(result.scenario_seed), "target": result.target,
                 "policy": result.policy, "mode": result.mode, "observation": result.source, "source": self.source,
                 "fps": float(self.fps), "record": result.to_json(), **self.meta}

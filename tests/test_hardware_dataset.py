@@ -1,0 +1,100 @@
+"""`clutternav run --dataset`: an episode of the emulated cell, through the real drivers (ur_rtde,
+pymodbus) on loopback, written as a LeRobot v3 dataset from the robot side
+(`hardware.episode.dataset_capture`), read back by the same reader as the twin's episodes, and
+accepted by `train --from-dataset`.
+
+One episode (pyramid seed 0, the geometric policy, one removal, the emulator at 2.5× real time:
+~16 s) is run once for the module.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from loopback import free_port, fresh_host
+from requires import require
+
+from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
+from twin.cli import main
+
+require("rtde_control")
+
+HOST = fresh_host()
+MODBUS = free_port(HOST)
+STATE = free_port(HOST)
+FACTOR = 2.5  # sim seconds per wall second in the emulator
+DATA = Path(__file__).parent / "data" / "dataset_offset"
+
+
+def _cli(*argv: str) -> tuple[int, dict]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(list(argv))
+    return code, (json.loads(buf.getvalue()) if code == 0 else {})
+
+
+@pytest.fixture(scope="module")
+def episode(tmp_path_factory: pytest.TempPathFactory):
+    tmp = tmp_path_factory.mktemp("run_ds")
+    cfg = TwinServerConfig("pyramid", 0, host=HOST, modbus_port=MODBUS, state_port=STATE, realtime_factor=FACTOR)
+    with TwinServerProcess(cfg):
+        code, out = _cli("run", "--robot", HOST, "--gripper", HOST, "--gripper-port", str(MODBUS), "--state-port",
+                         str(STATE), "--camera", "twin", "--policy", "geometric", "--max-steps", "1", "--json",
+                         "--dataset", str(tmp / "ds"), "--rtde-log", str(tmp / "rtde.csv"))
+    assert code == 0
+    return out, tmp
+
+
+def test_run_dataset_holds_the_runs_removals_and_the_rtde_joints(episode):
+    from hardware.episode.identify import read_rtde_csv
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    out, tmp = episode
+    code, ins = _cli("dataset", "inspect", str(tmp / "ds"), "--json")
+    assert code == 0
+    row = ins["per_episode"][0]
+    steps = out["steps"]
+    assert ins["episodes"] == 1 and row["source"] == "emulated" and not row["sidecar"]
+    assert row["removals"] == len(steps) == 1
+    assert row["successes"] == sum(s["outcome"]["success"] for s in steps) == out["removals"]
+    assert row["D_total_m"] == pytest.approx(out["disturbance_m"], abs=1e-4)
+    (ep,) = read_episodes(open_dataset(tmp / "ds"))
+    assert ep.meta["colour"] is False and ep.meta["objects"] == 30  # the emulator's camera: depth only
+    r = ep.removals[0]
+    assert (r.object, r.slot, r.reason) == (steps[0]["object"], steps[0]["slot"], steps[0]["outcome"]["outcome"])
+    assert r.source == "emulated" and r.features["paper"][r.slot, -1] == 1.0  # the chosen slot is a valid one
+    f = ep.frames
+    # 2 frames per second of robot time, measured on the cell's clock (wall × the realtime factor)
+    assert len(f) >= 10 and np.allclose(np.diff(f.sim_time), 0.5, atol=0.15), np.diff(f.sim_time)
+    # every frame's joints (actual, commanded) lie on ur_rtde's own recording of the controller's stream
+    log = read_rtde_csv(tmp / "rtde.csv")
+    stream = np.hstack([log.actual, log.target])
+    mine = np.hstack([f.state[:, :6], f.action[:, :6]]).astype(float)
+    gap = np.min(np.linalg.norm(mine[:, None, :] - stream[None, :, :], axis=2), axis=1)
+    assert gap.max() < 0.02, gap  # rad: one controller period of travel, float32; a wrong joint order is ~1
+    assert np.ptp(f.state[:, 0]) > 0.5  # the arm moved while it was sampled
+    # the gripper closed on the object (Modbus status) and the depth is the emulated camera's, in mm
+    assert f.gripper[:, 2].max() == 1.0 and f.gripper[:, 0].max() > 0.2
+    assert f.depth_mm.shape[1:] == (48, 64) and 300 < np.median(f.depth_mm[-1]) < 3000
+    assert f.rgb.max() == 0  # no colour stream: black frames, as the meta says
+
+
+def test_train_from_dataset_accepts_a_run_dataset(episode, tmp_path):
+    out, tmp = episode
+    code, res = _cli("train", "--from-dataset", f"{tmp / 'ds'},{DATA}", "--epochs", "2", "--threads", "1",
+                     "--out", str(tmp_path / "c.pt"), "--json")
+    assert code == 0
+    committed = len(json.loads((DATA / "meta/clutternav.json").read_text())["episodes"])
+    assert res["episodes"] == committed + 1 and Path(res["weights"]).exists()
+    assert res["removals"] == out["attempts"] + _removals(DATA)
+
+
+def _removals(root: Path) -> int:
+    import pyarrow.parquet as pq
+
+    return pq.read_metadata(root / "meta/clutternav/removals.parquet").num_rows
