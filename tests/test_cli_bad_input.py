@@ -300,6 +300,11 @@ CASES: list[tuple[list[str], str]] = [
     ([*_TD, "{ds_eval}"], "is an evaluation folder"),
     ([*_TD, "{dataset}", "--init-critic", "{w_garbage}"], "unreadable or truncated"),
     (["demo", "--rrd", "{tmp}/d.rrd", "--dataset", "{dataset}"], "exists; give a new folder"),
+    # run --dataset: checked before anything connects (the robot address below answers nothing)
+    ([*_R, "--dataset", "{tmp}/ds"], "--dataset records what the robot measured; --dry-run sends nothing"),
+    ([*_R[:-1], "--dataset", "{dataset}"], "--dataset {dataset} exists; give a new folder"),
+    ([*_R[:-1], "--dataset", "{empty}"], "exists; give a new folder"),
+    ([*_R[:-1], "--dataset", "{file}/ds"], "is a file, not a folder"),
     ([*_E, "--dataset", "{tmp}/ds"], "--dataset records the robot's frames: it needs --mode physical"),
     ([*_E, "--mode", "physical", "--dataset", "{dataset}"], "exists; give a new folder"),
     ([*_E, "--mode", "physical", "--dataset", "{tmp}/ds", "--backend", "ray", "--address", "127.0.0.1:1"],
