@@ -114,12 +114,14 @@ def test_gripper_fault_during_the_episode_stops_it(server, capsys, tmp_path):
 
 def test_protective_stop_during_a_motion_stops_the_episode(server, capsys, tmp_path):
     server.call("at_motion", 2, "protective_stop")  # as the episode's second motion starts
-    code, err, _ = run(capsys, "--max-steps", "1", "--rrd", str(tmp_path / "p.rrd"))
+    code, err, _ = run(capsys, "--max-steps", "1", "--rrd", str(tmp_path / "p.rrd"), "--dataset", str(tmp_path / "ds"))
     info = server.info()
     server.call("unlock_protective_stop")
     assert code == 2 and "protective stop" in err
     assert info["safety_mode"] == 3
     assert (tmp_path / "p.rrd").is_file()
+    # a faulted episode leaves no dataset, nor a staging folder of one (`run --dataset`)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.rrd"]
 
 
 def test_lost_object_during_the_lift_is_reported_as_dropped(server, capsys):
