@@ -16,6 +16,7 @@ import argparse
 import logging
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -293,7 +294,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from twin.dataset.writer import write_dataset
         from twin.provenance import code_commit
 
+        t_write = time.perf_counter()
         out["dataset"] = write_dataset([capture.finish(env, result)], Path(args.dataset), code_commit=code_commit())
+        out["dataset"].update(write_s=round(time.perf_counter() - t_write, 3), capture_s=round(frames.busy_s, 3),
+                              source=capture.source)
     if not args.json:
         t = report
         print(f"{result.scenario} seed {result.scenario_seed}, target {result.target}: "

@@ -88,6 +88,7 @@ class CellFrames:
         self.actual_q, self.target_q, self.gripper_status, self.images = actual_q, target_q, gripper_status, images
         self.fps, self.time_scale, self.colour, self.hw = fps, max(float(time_scale), 1e-3), colour, hw
         self.error: str | None = None
+        self.busy_s = 0.0  # wall s spent reading and holding (the capture's own cost; benchmarks/bench_run_dataset.py)
         self._rows: list[tuple[Any, ...]] = []
         self._held = (np.zeros(hw, np.uint16), np.zeros((*hw, 3), np.uint8))
         self._lock = threading.Lock()
@@ -97,13 +98,14 @@ class CellFrames:
 
     def observed(self, obs: Any = None, cloud: Any = None) -> None:
         """`hardware.episode.cell_env.CellEnv`'s ``on_observe``: hold the images just delivered."""
+        t0 = time.perf_counter()
         depth, rgb = self.images()
-        if depth is None:
-            return
-        held = (depth_mm(resize_nearest(depth, self.hw)),
-                resize_nearest(rgb, self.hw).astype(np.uint8) if rgb is not None else np.zeros((*self.hw, 3), np.uint8))
-        with self._lock:
-            self._held = held
+        if depth is not None:
+            held = (depth_mm(resize_nearest(depth, self.hw)), np.zeros((*self.hw, 3), np.uint8) if rgb is None
+                    else resize_nearest(rgb, self.hw).astype(np.uint8))
+            with self._lock:
+                self._held = held
+        self.busy_s += time.perf_counter() - t0
 
     def start(self, env: Any) -> dict[str, Any]:
         """The first frame now (the episode just observed), then the sampling thread."""
@@ -126,11 +128,12 @@ class CellFrames:
             k += 1
 
     def _sample(self) -> None:
-        t = (time.perf_counter() - self._t0) * self.time_scale
+        now = time.perf_counter()
         state, action, grip = frame_row(self.actual_q(), self.target_q(), self.gripper_status())
         with self._lock:
             depth, rgb = self._held
-            self._rows.append((state, action, grip, rgb, depth, np.float64(t)))
+            self._rows.append((state, action, grip, rgb, depth, np.float64((now - self._t0) * self.time_scale)))
+            self.busy_s += time.perf_counter() - now
 
     def count(self) -> int:
         with self._lock:
