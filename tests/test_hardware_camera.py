@@ -136,6 +136,18 @@ def test_a_real_cell_world_finds_the_target_by_colour_in_the_camera_frames(scena
         box = obs.boxes[obs.target_slot]
         assert box is not None and np.linalg.norm(box.pos[:2] - scene.pos(sc.target)[:2]) < 0.02
         assert cloud is not None and len(cloud) > 0
+        # what `run --dataset` keeps per frame on a real cell: the images this observation used
+        depth, rgb = world.camera_images()
+        assert rgb is not None and np.array_equal(rgb, frame.rgb)
+        ok = np.isfinite(frame.depth)
+        assert np.array_equal(np.isfinite(depth), ok) and np.abs(depth[ok] - frame.depth[ok]).max() <= 0.0005  # z16 mm
+        from hardware.episode.dataset_capture import CellFrames, depth_mm, resize_nearest
+
+        frames = CellFrames(np.zeros, np.zeros, lambda: None, world.camera_images)  # type: ignore[arg-type]
+        frames.observed()
+        held_depth, held_rgb = frames._held
+        assert held_depth.shape == (48, 64) and np.array_equal(held_depth, depth_mm(resize_nearest(depth)))
+        assert np.array_equal(held_rgb, resize_nearest(frame.rgb)) and held_rgb.max() > 0
         device.inject(frame.depth)  # depth only
         obs = CameraWorld(depth=device.read, calibration=cam.T_base_cam, settle_wait_s=0.0).observe()
         assert obs.target_slot is None

@@ -98,3 +98,15 @@ def _removals(root: Path) -> int:
     import pyarrow.parquet as pq
 
     return pq.read_metadata(root / "meta/clutternav/removals.parquet").num_rows
+
+
+def test_images_are_resized_at_pixel_centres_and_depth_is_whole_millimetres():
+    from hardware.episode.dataset_capture import depth_mm, resize_nearest
+
+    rows = np.repeat(np.arange(480.0)[:, None], 640, axis=1)  # each pixel holds its row index
+    out = resize_nearest(np.stack([rows, rows], axis=2))  # (H, W, C) too
+    assert out.shape == (48, 64, 2) and np.array_equal(out[:, 0, 0], 10 * np.arange(48) + 5)
+    cols = np.repeat(np.arange(640.0)[None, :], 480, axis=0)
+    assert np.array_equal(resize_nearest(cols)[0], 10 * np.arange(64) + 5)
+    mm = depth_mm(np.array([np.nan, np.inf, 0.5004, 1.2506, 70.0]))
+    assert mm.dtype == np.uint16 and mm.tolist() == [0, 0, 500, 1251, 65535]

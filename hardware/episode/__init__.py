@@ -7,5 +7,6 @@
     cell_env.py     the removal env on a cell: `twin.rl.episode.run_episode` runs hardware episodes
     shadow.py       the twin's prediction of each motion and the tracking error against the arm
     episode_log.py  Rerun logging: the measured robot under ``real/``, the twin under ``twin/``
+    dataset_capture.py  a cell episode's dataset frames from the robot side (``run --dataset``)
     identify.py     servo identification (latency, bandwidth) from the arm's own log
 """

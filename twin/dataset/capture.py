@@ -2,9 +2,11 @@
 
 Hooked into the loop (``on_start`` / ``before_step`` / ``on_step``), it keeps
 
-* the robot's frames at a fixed rate of robot time (`twin.dataset.frames.FrameSampler`, a
-  controller of the twin's scene — the in-process twin, or the emulated cell's own twin in the
-  same process);
+* the robot's frames at a fixed rate of robot time from a `FrameSource`: on a twin
+  `TwinFrames` (`twin.dataset.frames.FrameSampler`, a controller of the twin's scene — the
+  in-process twin, or the offset cell in the same process); on an emulated or real cell the
+  robot side's readings (`hardware.episode.dataset_capture.CellFrames`: RTDE, Modbus, the
+  camera's images);
 * per removal (`Removal`): the frame at which the policy chose, the chosen slot and object, the
   target's slot, the observation's boxes in every feature set of `twin.rl.features.FEATURE_SETS`
   ((n_max, F+1) each, the mask last), the outcome (success, failure reason, O_d = objects moved
