@@ -70,7 +70,8 @@ def main() -> None:
         print(json.dumps(out))
         return
     print(f"emulated episode ({args.steps} removal(s), {args.source}, emulator at {args.factor}x): "
-          f"{d['frames']} frames, {d['bytes'] / 1e3:.0f} kB per episode ({out['bytes_per_frame'] / 1e3:.2f} kB per frame)")
+          f"{d['frames']} frames, {d['bytes'] / 1e3:.0f} kB per episode "
+          f"({out['bytes_per_frame'] / 1e3:.2f} kB per frame)")
     print(f"export overhead: capture {d['capture_s'] * 1000:.0f} ms of reads over the episode, write "
           f"{d['write_s'] * 1000:.0f} ms; wall {wall_plain:.1f} s plain vs {wall_ds:.1f} s with --dataset")
     print(f"load average (1 min) {out['loadavg_1min'][0]} -> {out['loadavg_1min'][1]} on {out['cpus']} CPUs")
