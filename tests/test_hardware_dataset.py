@@ -24,9 +24,6 @@ from twin.cli import main
 
 require("rtde_control")
 
-HOST = fresh_host()
-MODBUS = free_port(HOST)
-STATE = free_port(HOST)
 FACTOR = 2.5  # sim seconds per wall second in the emulator
 DATA = Path(__file__).parent / "data" / "dataset_offset"
 
@@ -38,23 +35,46 @@ def _cli(*argv: str) -> tuple[int, dict]:
     return code, (json.loads(buf.getvalue()) if code == 0 else {})
 
 
+def _truth_features(host: str, state: int) -> np.ndarray:
+    """The emulated pile's true boxes now, as the first observation's features in truth mode
+    (the test's reference; the run itself never sees this)."""
+    from hardware.emulate.twin_state import TwinStateClient
+    from twin.rl.features import N_MAX, state_from_boxes
+    from twin.rl.observe import truth_observation
+    from twin.sim.physics import TABLE_TOP_Z
+
+    with TwinStateClient(host, state) as client:
+        info = client.info()
+        boxes, removed, _ = client.boxes()
+    obs = truth_observation(list(info["objects"]), {b.name: b for b in boxes}, removed, str(info["target"]), N_MAX)
+    return state_from_boxes(obs.boxes, TABLE_TOP_Z, "paper")
+
+
+def _episode(tmp: Path, *extra: str) -> tuple[dict, np.ndarray]:
+    host = fresh_host()
+    modbus, state = free_port(host), free_port(host)
+    cfg = TwinServerConfig("pyramid", 0, host=host, modbus_port=modbus, state_port=state, realtime_factor=FACTOR)
+    with TwinServerProcess(cfg):
+        truth = _truth_features(host, state)
+        code, out = _cli("run", "--robot", host, "--gripper", host, "--gripper-port", str(modbus), "--state-port",
+                         str(state), "--camera", "twin", "--policy", "geometric", "--max-steps", "1", "--json",
+                         "--dataset", str(tmp / "ds"), *extra)
+    assert code == 0
+    return out, truth
+
+
 @pytest.fixture(scope="module")
 def episode(tmp_path_factory: pytest.TempPathFactory):
     tmp = tmp_path_factory.mktemp("run_ds")
-    cfg = TwinServerConfig("pyramid", 0, host=HOST, modbus_port=MODBUS, state_port=STATE, realtime_factor=FACTOR)
-    with TwinServerProcess(cfg):
-        code, out = _cli("run", "--robot", HOST, "--gripper", HOST, "--gripper-port", str(MODBUS), "--state-port",
-                         str(STATE), "--camera", "twin", "--policy", "geometric", "--max-steps", "1", "--json",
-                         "--dataset", str(tmp / "ds"), "--rtde-log", str(tmp / "rtde.csv"))
-    assert code == 0
-    return out, tmp
+    out, truth = _episode(tmp, "--rtde-log", str(tmp / "rtde.csv"))
+    return out, tmp, truth
 
 
 def test_run_dataset_holds_the_runs_removals_and_the_rtde_joints(episode):
     from hardware.episode.identify import read_rtde_csv
     from twin.dataset.reader import open_dataset, read_episodes
 
-    out, tmp = episode
+    out, tmp, truth = episode
     code, ins = _cli("dataset", "inspect", str(tmp / "ds"), "--json")
     assert code == 0
     row = ins["per_episode"][0]
@@ -68,6 +88,8 @@ def test_run_dataset_holds_the_runs_removals_and_the_rtde_joints(episode):
     r = ep.removals[0]
     assert (r.object, r.slot, r.reason) == (steps[0]["object"], steps[0]["slot"], steps[0]["outcome"]["outcome"])
     assert r.source == "emulated" and r.features["paper"][r.slot, -1] == 1.0  # the chosen slot is a valid one
+    # truth mode (the default with --camera twin): the features are the true boxes', slot for slot
+    assert np.allclose(r.features["paper"], truth, atol=2e-3)
     f = ep.frames
     # 2 frames per second of robot time, measured on the cell's clock (wall × the realtime factor)
     assert len(f) >= 10 and np.allclose(np.diff(f.sim_time), 0.5, atol=0.15), np.diff(f.sim_time)
@@ -84,8 +106,27 @@ def test_run_dataset_holds_the_runs_removals_and_the_rtde_joints(episode):
     assert f.rgb.max() == 0  # no colour stream: black frames, as the meta says
 
 
+@pytest.mark.slow
+def test_perception_run_dataset_keeps_the_perceived_boxes_not_the_truth(tmp_path):
+    """~20 s: a second emulated episode, in perception mode."""
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    out, truth = _episode(tmp_path, "--source", "perception")
+    (ep,) = read_episodes(open_dataset(tmp_path / "ds"))
+    assert ep.meta["observation"] == "perception" and ep.meta["source"] == "emulated"
+    feats = ep.removals[0].features["paper"]
+    valid = feats[feats[:, -1] == 1.0]
+    assert 10 <= len(valid) <= 40  # the camera sees most of the 30-object pile
+    def rows(m: np.ndarray) -> np.ndarray:
+        m = m[m[:, -1] == 1.0]
+        return m[np.lexsort(m.T[::-1])]
+    a, b = rows(feats), rows(truth)
+    assert a.shape != b.shape or not np.allclose(a, b, atol=2e-3)  # not the true boxes in another order
+    assert ep.removals[0].success == out["steps"][0]["outcome"]["success"]
+
+
 def test_train_from_dataset_accepts_a_run_dataset(episode, tmp_path):
-    out, tmp = episode
+    out, tmp, _ = episode
     code, res = _cli("train", "--from-dataset", f"{tmp / 'ds'},{DATA}", "--epochs", "2", "--threads", "1",
                      "--out", str(tmp_path / "c.pt"), "--json")
     assert code == 0
