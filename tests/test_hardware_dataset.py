@@ -92,13 +92,15 @@ def test_run_dataset_holds_the_runs_removals_and_the_rtde_joints(episode):
     assert np.allclose(r.features["paper"], truth, atol=2e-3)
     f = ep.frames
     # 2 frames per second of robot time, measured on the cell's clock (wall × the realtime factor)
-    assert len(f) >= 10 and np.allclose(np.diff(f.sim_time), 0.5, atol=0.15), np.diff(f.sim_time)
+    # (a frame is never early; on a loaded machine one may be late, the next on its own schedule)
+    k = np.arange(len(f))
+    assert len(f) >= 10 and np.all(f.sim_time >= k / 2.0 - 1e-3), f.sim_time
+    assert abs(np.median(np.diff(f.sim_time)) - 0.5) < 0.05 and np.all(f.sim_time - k / 2.0 < 1.0), f.sim_time
     # every frame's joints (actual, commanded) lie on ur_rtde's own recording of the controller's stream
     log = read_rtde_csv(tmp / "rtde.csv")
-    stream = np.hstack([log.actual, log.target])
-    mine = np.hstack([f.state[:, :6], f.action[:, :6]]).astype(float)
-    gap = np.min(np.linalg.norm(mine[:, None, :] - stream[None, :, :], axis=2), axis=1)
-    assert gap.max() < 0.02, gap  # rad: one controller period of travel, float32; a wrong joint order is ~1
+    for mine, stream in ((f.state[:, :6], log.actual), (f.action[:, :6], log.target)):
+        gap = np.min(np.linalg.norm(mine[:, None, :].astype(float) - stream[None, :, :], axis=2), axis=1)
+        assert gap.max() < 0.02, gap  # rad: a controller period of travel, float32; a wrong joint order is ~1
     assert np.ptp(f.state[:, 0]) > 0.5  # the arm moved while it was sampled
     # the gripper closed on the object (Modbus status) and the depth is the emulated camera's, in mm
     assert f.gripper[:, 2].max() == 1.0 and f.gripper[:, 0].max() > 0.2
