@@ -8,6 +8,8 @@ emulated cell's world state, or a calibrated RealSense; with ``--dry-run`` the t
 created, as ``demo`` does). The arm's planner (`hardware.drivers.planner.TwinPlanner.for_cell`)
 plans around the boxes the policy sees, never around the twin's simulated poses. Faults and bad
 input: one line, exit code 2, the recording closed with everything logged up to the fault.
+``--dataset DIR`` also writes the episode as a LeRobot v3 dataset, its frames from the robot
+side (`hardware.episode.dataset_capture`); written after the episode, so a fault leaves none.
 """
 
 from __future__ import annotations
@@ -294,6 +296,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from twin.dataset.writer import write_dataset
         from twin.provenance import code_commit
 
+        if frames.error:  # the sampling stopped on a failed read; the frames before it are kept
+            capture.meta["frames_error"] = frames.error
         t_write = time.perf_counter()
         out["dataset"] = write_dataset([capture.finish(env, result)], Path(args.dataset), code_commit=code_commit())
         out["dataset"].update(write_s=round(time.perf_counter() - t_write, 3), capture_s=round(frames.busy_s, 3),
