@@ -3,8 +3,9 @@ pymodbus) on loopback, written as a LeRobot v3 dataset from the robot side
 (`hardware.episode.dataset_capture`), read back by the same reader as the twin's episodes, and
 accepted by `train --from-dataset`.
 
-One episode (pyramid seed 0, the geometric policy, one removal, the emulator at 2.5× real time:
-~16 s) is run once for the module.
+One episode (pyramid seed 0 on the mild offset cell, seed 3 — `emulate --physics-offsets 3` —
+the geometric policy, one removal, the emulator at 2.5× real time: ~16 s) is run once for the
+module.
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from requires import require
 
 from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
 from twin.cli import main
+from twin.sim.offsets import PhysicsOffsets, offset_cell
 
 require("rtde_control")
 
 FACTOR = 2.5  # sim seconds per wall second in the emulator
+CELL = offset_cell("mild", 3)  # the emulated cell plays a "real" one whose physics differ (`emulate --physics-offsets`)
 DATA = Path(__file__).parent / "data" / "dataset_offset"
 
 
@@ -50,10 +53,11 @@ def _truth_features(host: str, state: int) -> np.ndarray:
     return state_from_boxes(obs.boxes, TABLE_TOP_Z, "paper")
 
 
-def _episode(tmp: Path, *extra: str) -> tuple[dict, np.ndarray]:
+def _episode(tmp: Path, *extra: str, physics: PhysicsOffsets | None = None) -> tuple[dict, np.ndarray]:
     host = fresh_host()
     modbus, state = free_port(host), free_port(host)
-    cfg = TwinServerConfig("pyramid", 0, host=host, modbus_port=modbus, state_port=state, realtime_factor=FACTOR)
+    cfg = TwinServerConfig("pyramid", 0, host=host, modbus_port=modbus, state_port=state, realtime_factor=FACTOR,
+                           physics=physics)
     with TwinServerProcess(cfg):
         truth = _truth_features(host, state)
         code, out = _cli("run", "--robot", host, "--gripper", host, "--gripper-port", str(modbus), "--state-port",
@@ -66,7 +70,7 @@ def _episode(tmp: Path, *extra: str) -> tuple[dict, np.ndarray]:
 @pytest.fixture(scope="module")
 def episode(tmp_path_factory: pytest.TempPathFactory):
     tmp = tmp_path_factory.mktemp("run_ds")
-    out, truth = _episode(tmp, "--rtde-log", str(tmp / "rtde.csv"))
+    out, truth = _episode(tmp, "--rtde-log", str(tmp / "rtde.csv"), physics=CELL)
     return out, tmp, truth
 
 
@@ -85,6 +89,7 @@ def test_run_dataset_holds_the_runs_removals_and_the_rtde_joints(episode):
     assert row["D_total_m"] == pytest.approx(out["disturbance_m"], abs=1e-4)
     (ep,) = read_episodes(open_dataset(tmp / "ds"))
     assert ep.meta["colour"] is False and ep.meta["objects"] == 30  # the emulator's camera: depth only
+    assert ep.meta["physics"] == CELL.to_json()  # the emulator's record of its offset cell
     r = ep.removals[0]
     assert (r.object, r.slot, r.reason) == (steps[0]["object"], steps[0]["slot"], steps[0]["outcome"]["outcome"])
     assert r.source == "emulated" and r.features["paper"][r.slot, -1] == 1.0  # the chosen slot is a valid one

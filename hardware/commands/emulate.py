@@ -37,6 +37,11 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--physics-offsets", type=types.seed, default=None, metavar="SEED",
                    help="serve the offset cell (twin.sim.offsets: slipperier, heavier objects, a weaker grip; "
                         "per-object factors drawn from SEED) instead of the twin's own physics")
+    from twin.sim.offsets import CELLS
+
+    p.add_argument("--offset-cell", choices=tuple(CELLS), default="mild",
+                   help="which offset cell --physics-offsets serves (twin.sim.offsets.CELLS: mild, the defaults; "
+                        "harsh: dense objects in a weak pinch of worn pads)")
     p.add_argument("--duration", type=types.float_range(0, lo_open=True, unit="s"), default=None,
                    help="serve this many seconds, then exit (default: until Ctrl-C)")
     p.add_argument("--json", action="store_true")
@@ -88,6 +93,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def _physics(args: argparse.Namespace) -> Any:
     if args.physics_offsets is None:
         return None
-    from twin.sim.offsets import PhysicsOffsets
+    from twin.sim.offsets import offset_cell
 
-    return PhysicsOffsets(seed=args.physics_offsets)
+    return offset_cell(args.offset_cell, args.physics_offsets)

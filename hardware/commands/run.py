@@ -175,6 +175,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     cleanup: list[Any] = []
     calibration = None
     client = None
+    info: dict[str, Any] = {}  # the emulator's world-state answer (none on a real cell)
     if args.camera == "realsense":
         from hardware.drivers.calibration import load_calibration
 
@@ -243,6 +244,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         time_scale = getattr(world, "time_scale", 1.0)
         if args.dataset:
             frames, capture = _dataset_capture(args, ur, grip, world, time_scale)
+            if info.get("physics"):  # the emulator's record of its offset cell
+                capture.meta["physics"] = info["physics"]
         arm = PredictedArm(ur, twin, tracking, time_scale=time_scale, on_motion=log.motion if log else None)
         gripper = PredictedGripper(grip, twin, tracking, on_status=log.gripper if log else None)
         env = CellEnv(world, arm, gripper, CellConfig(max_steps=args.max_steps, recover=args.recover, predict=predict,

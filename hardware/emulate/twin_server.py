@@ -192,7 +192,9 @@ class TwinServer:
                 return {"scenario": self.config.scenario, "seed": self.config.seed, "objects": sc.object_names,
                         "target": self.rig.scenario.target, "removed": sorted(sc.removed), "lost": self.arm.lost,
                         "binned": list(self.binned), "sim_time": sc.time,
-                        "realtime_factor": self.config.realtime_factor}, None
+                        "realtime_factor": self.config.realtime_factor,
+                        # the emulator's own record of its physics (an offset cell's factors), for datasets' metadata
+                        "physics": self.config.physics.to_json() if self.config.physics is not None else None}, None
         if op == "boxes":
             with self.lock:
                 return {"boxes": [box_to_json(b) for b in sc.true_boxes()], "removed": sorted(sc.removed),
