@@ -67,6 +67,43 @@ def episodes_on_cell(cell: Any, critic: Any, seeds: list[tuple[str, int]], max_s
     return results, caps
 
 
+def episodes_over_protocols(cell: Any, seeds: list[tuple[str, int]], max_steps: int, work: Path,
+                            factor: float = 2.5) -> list[Any]:
+    """The same collection through the robot's protocols: for each (scenario, seed) the emulated
+    cell (`hardware.emulate.twin_server`, serving the offset cell ``cell`` — `clutternav emulate
+    --physics-offsets`) on a fresh loopback address, and `clutternav run --dataset` against it
+    (ur_rtde, Modbus, the world-state service; the exposure planner on the shipped physical
+    critic, truth observations as the in-process collection). One dataset per episode under
+    ``work`` (kept: a resumed collection skips what exists); returns the episodes read back."""
+    import contextlib
+    import io
+
+    from hardware.emulate.loopback import free_loopback_host, free_port
+    from hardware.emulate.twin_server import TwinServerConfig, TwinServerProcess
+    from twin.cli import main as cli
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    work.mkdir(parents=True, exist_ok=True)
+    out = []
+    for scenario, seed in seeds:
+        ds = work / f"{scenario}-{seed}"
+        if not ds.exists():
+            t = time.perf_counter()
+            host = free_loopback_host()
+            modbus, state = free_port(host), free_port(host)
+            cfg = TwinServerConfig(scenario, seed, host=host, modbus_port=modbus, state_port=state,
+                                   realtime_factor=factor, physics=cell)
+            with TwinServerProcess(cfg), contextlib.redirect_stdout(io.StringIO()):
+                code = cli(["run", "--robot", host, "--gripper", host, "--gripper-port", str(modbus), "--state-port",
+                            str(state), "--camera", "twin", "--policy", "clutternav_exposure", "--max-steps",
+                            str(max_steps), "--json", "--dataset", str(ds)])
+            if code != 0:
+                raise SystemExit(f"run --dataset on {scenario} {seed} failed (exit {code})")
+            print(f"  protocol {scenario} {seed}: {time.perf_counter() - t:.0f} s", file=sys.stderr, flush=True)
+        out += read_episodes(open_dataset(ds))
+    return out
+
+
 def offset_labels(cell: Any, out: Path, scenes: int, depth: int) -> Any:
     """Dense labels of the offset cell (None: the twin's own physics; geometric behaviour),
     stored like `clutternav labels`."""
@@ -105,6 +142,9 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--anchor", type=float, default=1.0)
+    ap.add_argument("--collect", choices=("in-process", "protocol"), default="in-process",
+                    help="collect on the offset cell in this process, or through the protocols (the emulated "
+                         "cell + `run --dataset`; WORK/collect_protocol, loop_protocol.json)")
     ap.add_argument("--twin-labels", action="store_true",
                     help="only: ρ of each critic on labels of the same scenes with the twin's own physics "
                          "(DIR/twin_labels.json; the critics are fine-tuned again, seeded: the same ones)")
@@ -129,12 +169,16 @@ def main() -> None:
     print("labels on the offset cell", file=sys.stderr)
     labels = offset_labels(cell, work / "labels_offset", args.label_scenes, args.label_depth)
     ds_dir = work / "collect"
-    if not ds_dir.exists():
+    if args.collect == "protocol":
+        seeds = [(SCENARIOS[k % len(SCENARIOS)], 6000 + k) for k in range(max(ns))]
+        episodes = episodes_over_protocols(cell, seeds, args.max_steps, work / "collect_protocol")
+    elif not ds_dir.exists():
         print(f"collecting {max(ns)} episodes on the offset cell", file=sys.stderr)
         seeds = [(SCENARIOS[k % len(SCENARIOS)], 6000 + k) for k in range(max(ns))]
         _, caps = episodes_on_cell(cell, start, seeds, args.max_steps, capture=True)
         write_dataset(caps, ds_dir)
-    episodes = read_episodes(open_dataset(ds_dir))
+    if args.collect == "in-process":
+        episodes = read_episodes(open_dataset(ds_dir))
     if len(episodes) < max(ns):  # a longer curve: the next seeds in a second folder (the first kept as it is)
         more = work / f"collect_{len(episodes)}-{max(ns) - 1}"
         if not more.exists():
@@ -180,11 +224,13 @@ def main() -> None:
     summary = {"command": "python " + " ".join(sys.argv), "cell": cell.to_json(), "ns": ns,
                "label_states": len(labels), "labels": int(labels.labelled.sum()),
                "collected_episodes": len(episodes), "wall_time_s": round(time.perf_counter() - t0, 1), "rows": rows}
-    (out / "loop.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary["collect"] = args.collect
+    name = "loop.json" if args.collect == "in-process" else "loop_protocol.json"
+    (out / name).write_text(json.dumps(summary, indent=2) + "\n")
     lines = ["N,spearman_mean_all,test_removals_mean,test_target_reached,test_failures,test_disturbance_m"]
     lines += [f"{r['N']},{r['spearman_mean_all']:.3f},{r['test_removals_mean']:.2f},{r['test_target_reached']},"
               f"{r['test_failures']},{r['test_disturbance_m']:.4f}" for r in rows]
-    (out / "curve.csv").write_text("\n".join(lines) + "\n")
+    (out / ("curve.csv" if args.collect == "in-process" else "curve_protocol.csv")).write_text("\n".join(lines) + "\n")
     print(json.dumps(summary))
 
 
