@@ -35,6 +35,8 @@ from twin.geometry.transforms import quat_to_matrix
 from twin.skill.grasp_rank import resting
 from twin.skill.mesh_support import as_cuboid, resting_on, surface
 
+NEAR_M = 0.3  # m, centre to centre: farther objects neither carry nor rest on each other
+
 
 def _depth_in_box(points: np.ndarray, b: OBB) -> float:
     """Deepest of ``points`` (base frame) inside box ``b``: min(h − |x_local|) over the axes (m;
@@ -81,7 +83,7 @@ class PushSpace:
         if name not in self._on:
             b = self.boxes[self.index[name]]
             c = np.asarray(b.pos, float)
-            near = [o for o in self.boxes if o.name != name and np.linalg.norm(np.asarray(o.pos) - c) < 0.3]
+            near = [o for o in self.boxes if o.name != name and np.linalg.norm(np.asarray(o.pos) - c) < NEAR_M]
             self._on[name] = resting_on(b, near)
         return self._on[name]
 
@@ -93,8 +95,11 @@ class PushSpace:
 
     def supports(self, name: str) -> set[str]:
         """The objects ``name`` rests on."""
-        if self.meshy:
-            return {o.name for o in self.boxes if o.name != name and name in self._resting_on(o.name)}
+        if self.meshy:  # only objects lower and within `_resting_on`'s radius can carry it
+            c = np.asarray(self.boxes[self.index[name]].pos, float)
+            below = [o for o in self.boxes if o.name != name and float(o.pos[2]) < c[2]
+                     and np.linalg.norm(np.asarray(o.pos) - c) < NEAR_M]
+            return {o.name for o in below if name in self._resting_on(o.name)}
         return {self.boxes[i].name for i in np.flatnonzero(self._rests[:, self.index[name]])}
 
     def meets(self, parts: list[OBB], skip: str | None = None) -> bool:
@@ -102,8 +107,18 @@ class PushSpace:
         solid = [n for n, b in zip(self.index, self.boxes, strict=True) if b.points is None and n != skip]
         if solid and np.any(penetration(stack(parts), stack([self.obbs[n] for n in solid])) > 0):
             return True
-        return any(self.points(b.name).hits(parts).any() for b in self.boxes
-                   if b.points is not None and b.name != skip)
+        c = np.array([q.centre for q in parts])
+        lo, hi = c.min(axis=0), c.max(axis=0)  # the parts' centres span [lo, hi]; each reaches `reach` from its centre
+        reach = max(float(np.linalg.norm(q.half)) for q in parts)
+        for b in self.boxes:  # a mesh object whose bounding sphere misses the parts' box is skipped
+            if b.points is None or b.name == skip:
+                continue
+            r = 0.5 * float(np.linalg.norm(b.size)) + reach
+            if np.any(np.asarray(b.pos) < lo - r) or np.any(np.asarray(b.pos) > hi + r):
+                continue
+            if self.points(b.name).hits(parts).any():
+                return True
+        return False
 
     def landing(self, moved: Box, others: list[str]) -> np.ndarray:
         """Depth (m, >= 0) of ``moved`` (an object of the pile, displaced; a mesh object only
