@@ -152,13 +152,17 @@ def output_file(path: str | os.PathLike[str], suffix: str | None = None, *, what
 
 
 def check_out_dir(path: str | os.PathLike[str], *, what: str | None = "--out",
-                  min_free: int | None = None) -> Path:
+                  min_free: int | None = None, new: bool = False) -> Path:
     """Fail early (UsageError) when ``path`` cannot serve as an output folder: a file in its
-    place (or in place of a parent), not writable, read-only or full, names too long. The
-    folder itself need not exist (it is created later)."""
+    place (or in place of a parent), not writable, read-only or full, names too long; with
+    ``new``, any existing path (a dataset is written whole into a new folder, never into one).
+    The folder itself need not exist (it is created later)."""
     if not str(path).strip():
         raise UsageError(f"{_label(what)}output folder is empty")
     p = Path(path)
+    if new and _exists(p):
+        raise UsageError(f"{what or 'output folder'} {p} exists; give a new folder (nothing is written into an "
+                         "existing one)")
     existing = _first_existing(p)
     if _exists(existing) and not existing.is_dir():
         if existing == p:

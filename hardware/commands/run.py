@@ -345,9 +345,7 @@ def _check_dataset(args: argparse.Namespace) -> None:
     if args.dry_run:
         raise UsageError("--dataset records what the robot measured; --dry-run sends nothing and measures nothing "
                          "(twin episodes: clutternav demo --dataset DIR)")
-    if Path(args.dataset).exists():
-        raise UsageError(f"--dataset {args.dataset} exists; give a new folder (nothing is written into one)")
-    check_out_dir(args.dataset, what="--dataset")
+    check_out_dir(args.dataset, what="--dataset", new=True)
 
 
 def _dataset_capture(args: argparse.Namespace, ur: Any, grip: Any, world: Any, time_scale: float) -> tuple[Any, Any]:

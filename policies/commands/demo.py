@@ -77,12 +77,9 @@ def _capture(args: argparse.Namespace) -> Any:
     if not args.dataset:
         return None
     from twin.dataset.capture import EpisodeCapture
-    from twin.errors import UsageError
     from twin.io import check_out_dir
 
-    if Path(args.dataset).exists():
-        raise UsageError(f"--dataset {args.dataset} exists; give a new folder (nothing is written into one)")
-    check_out_dir(args.dataset, what="--dataset")
+    check_out_dir(args.dataset, what="--dataset", new=True)
     return EpisodeCapture("twin", meta={"policy": args.policy})
 
 

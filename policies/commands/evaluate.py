@@ -111,9 +111,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if args.address:
             raise UsageError("--dataset with --address: the cluster's workers would write their episodes on their "
                              "own disks; run it on this machine (--backend local, or ray without --address)")
-        if Path(args.dataset).exists():
-            raise UsageError(f"--dataset {args.dataset} exists; give a new folder (nothing is written into one)")
-        check_out_dir(args.dataset, what="--dataset")
+        check_out_dir(args.dataset, what="--dataset", new=True)
     from twin.commands.skill_args import skill_from_args
 
     skill_from_args(args)  # validates the skill's options before any trial

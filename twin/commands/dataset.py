@@ -41,9 +41,7 @@ def _check(args: argparse.Namespace) -> None:
     if args.action == "export":
         if not args.out:
             raise UsageError("dataset export needs --out DIR (a new folder)")
-        if Path(args.out).exists():
-            raise UsageError(f"--out {args.out} exists; give a new folder (nothing is written into an existing one)")
-        check_out_dir(args.out)
+        check_out_dir(args.out, new=True)
     elif len(args.paths) != 1:
         raise UsageError(f"dataset {args.action} takes one dataset folder, got {len(args.paths)}")
     if (args.out or args.episodes) and args.action != "export":
