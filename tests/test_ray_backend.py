@@ -51,6 +51,7 @@ def _trials(out: Path) -> list[dict]:
     return json.loads((out / "results.json").read_text())["trials"]
 
 
+@pytest.mark.slow  # ~100 s (an evaluation run twice); the cluster's other tests stay in the default run
 def test_two_node_cluster_gives_the_local_backend_records(cluster, tmp_path, capsys):
     assert _eval(tmp_path / "local") == 0
     assert _eval(tmp_path / "ray", "--backend", "ray", "--address", cluster.address) == 0
