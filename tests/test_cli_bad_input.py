@@ -92,6 +92,7 @@ CASES: list[tuple[list[str], str]] = [
     (["scene", "--scenario", "ycb", "--ycb-dir", "{lib}", "--density", "nan"], "--density"),
     (["emulate", "--realtime-factor", "0"], "--realtime-factor"),
     (["emulate", "--duration", "-1"], "--duration"),
+    (["emulate", "--offset-cell", "harsh", "--duration", "1"], "--offset-cell harsh needs --physics-offsets"),
     (["emulate", "--duration", "nan"], "--duration"),
     ([*_R, "--timeout", "0"], "--timeout"),
     ([*_R, "--timeout", "inf"], "--timeout"),
@@ -299,6 +300,8 @@ CASES: list[tuple[list[str], str]] = [
     ([*_TD, "{ds_v21}"], "'v2.1'; allowed: v3.0"),
     ([*_TD, "{ds_eval}"], "is an evaluation folder"),
     ([*_TD, "{dataset}", "--init-critic", "{w_garbage}"], "unreadable or truncated"),
+    ([*_TD, "{dataset}", "--features", "paper"], "keeps the start critic's feature set (extended)"),
+    ([*_TD, "{dataset}", "--arch", "mlp"], "keeps the start critic's architecture"),
     (["demo", "--rrd", "{tmp}/d.rrd", "--dataset", "{dataset}"], "exists; give a new folder"),
     # run --dataset: checked before anything connects (the robot address below answers nothing)
     ([*_R, "--dataset", "{tmp}/ds"], "--dataset records what the robot measured; --dry-run sends nothing"),

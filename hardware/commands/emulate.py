@@ -39,9 +39,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                         "per-object factors drawn from SEED) instead of the twin's own physics")
     from twin.sim.offsets import CELLS
 
-    p.add_argument("--offset-cell", choices=tuple(CELLS), default="mild",
-                   help="which offset cell --physics-offsets serves (twin.sim.offsets.CELLS: mild, the defaults; "
-                        "harsh: dense objects in a weak pinch of worn pads)")
+    p.add_argument("--offset-cell", choices=tuple(CELLS), default=None,
+                   help="which offset cell --physics-offsets serves (twin.sim.offsets.CELLS: mild, the default; "
+                        "harsh: dense objects in a weak pinch of worn pads); needs --physics-offsets")
     p.add_argument("--duration", type=types.float_range(0, lo_open=True, unit="s"), default=None,
                    help="serve this many seconds, then exit (default: until Ctrl-C)")
     p.add_argument("--json", action="store_true")
@@ -62,6 +62,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.scenario not in SCENARIOS:
         raise UsageError(f"unknown scenario {args.scenario!r}; allowed: {', '.join(SCENARIOS)}")
+    if args.offset_cell is not None and args.physics_offsets is None:
+        raise UsageError(f"--offset-cell {args.offset_cell} needs --physics-offsets SEED (the per-object draws); "
+                         "without it the twin's own physics is served")
     cfg = TwinServerConfig(args.scenario, args.seed, args.objects, args.host, args.rtde_port, args.dashboard_port,
                            args.script_port, args.modbus_port, args.state_port, args.realtime_factor,
                            servo=_servo(args), physics=_physics(args))
@@ -69,7 +72,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
     served = {"host": cfg.host, "ports": cfg.ports(), "scenario": cfg.scenario, "seed": cfg.seed,
               "objects": len(server.scene.object_names), "target": server.rig.scenario.target,
-              "realtime_factor": cfg.realtime_factor}
+              "realtime_factor": cfg.realtime_factor,
+              "physics": {"cell": args.offset_cell or "mild", **cfg.physics.to_json()} if cfg.physics else "twin"}
     if not args.json:
         p = cfg.ports()
         print(f"twin {cfg.scenario} seed {cfg.seed} ({served['objects']} objects, target {served['target']}) at "
@@ -77,7 +81,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(f"  UR controller: RTDE {p['rtde']}, dashboard {p['dashboard']}, script {p['script']}")
         print(f"  Robotiq 3F:    Modbus TCP {p['modbus']}")
         print(f"  world state:   {p['state']} (for `clutternav run --camera twin`)")
-        print("Ctrl-C to stop.", flush=True)
+        if cfg.physics is not None:
+            f = cfg.physics
+            print(f"  physics:       offset cell {args.offset_cell or 'mild'} seed {f.seed} (objects' friction "
+                  f"x{f.friction:g}, mass x{f.mass:g}, pads' friction x{f.pad_friction:g}, "
+                  f"grip force x{f.grip_force:g}, +-{f.jitter * 100:g} % per object)")
+        print(f"serving {args.duration:g} s." if args.duration is not None else "Ctrl-C to stop.", flush=True)
     try:
         while args.duration is None or time.perf_counter() - t0 < args.duration:
             time.sleep(0.2)
@@ -95,4 +104,4 @@ def _physics(args: argparse.Namespace) -> Any:
         return None
     from twin.sim.offsets import offset_cell
 
-    return offset_cell(args.offset_cell, args.physics_offsets)
+    return offset_cell(args.offset_cell or "mild", args.physics_offsets)

@@ -26,8 +26,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
         help="sac: the removability critic; her: the goal-conditioned SAC+HER baseline",
     )
     p.add_argument("--mode", choices=("delete", "physical"), default="delete")
-    p.add_argument("--features", choices=("paper", "extended"), default="paper",
-                   help="per-object features: the paper's 11, or those plus 7 on support and room (twin.rl.support)")
+    p.add_argument("--features", choices=("paper", "extended"), default=None,
+                   help="per-object features: the paper's 11 (the default), or those plus 7 on support and room "
+                        "(twin.rl.support); --from-dataset keeps the start critic's")
     p.add_argument("--source", choices=("truth", "perception"), default="truth")
     p.add_argument("--steps", type=types.int_range(1, 10**9), default=None,
                    help="environment steps in total (SAC; not with --from-labels)")
@@ -72,6 +73,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from policies.commands.train_dataset import run_from_dataset
 
         return run_from_dataset(args, out, command)
+    from policies.commands.train_labels import LABEL_DEFAULTS
+
+    args.features = args.features or "paper"
+    for k, v in LABEL_DEFAULTS.items():  # SAC and --from-labels: the labels' training defaults
+        if getattr(args, k) is None:
+            setattr(args, k, v)
     if args.from_labels:
         if args.steps is not None or args.algo != "sac":
             raise UsageError("--from-labels trains on the labels' removals: --steps and --algo her do not apply")

@@ -17,7 +17,7 @@ def add_dataset_args(p: argparse.ArgumentParser) -> None:
                    help="fine-tune --init-critic (default: the shipped physical critic) on the removals these "
                         "datasets logged on an emulated or real cell")
     g.add_argument("--anchor", type=types.float_range(0.0, 1000.0), default=1.0,
-                   help="weight of the pull towards the start critic's Q on the objects not tried")
+                   help="weight of the pull towards the start critic's Q on the objects not tried (default 1)")
 
 
 def run_from_dataset(args: argparse.Namespace, out: Path, command: str) -> dict[str, Any]:
@@ -33,14 +33,19 @@ def run_from_dataset(args: argparse.Namespace, out: Path, command: str) -> dict[
     start_path = check_file(args.init_critic, "--init-critic") if args.init_critic else shipped_weights("physical")
     start, start_meta = load_critic(start_path)
     feature_set = getattr(start, "feature_set", None) or "paper"
+    if args.features is not None and args.features != feature_set:
+        raise UsageError(f"--features {args.features}: fine-tuning keeps the start critic's feature set "
+                         f"({feature_set}); drop --features or start from a critic of that set (--init-critic)")
+    if args.arch is not None:
+        raise UsageError("--arch: fine-tuning keeps the start critic's architecture; drop --arch")
     opened = [open_dataset(d, "--from-dataset") for d in args.from_dataset]  # every folder checked first
     episodes = [e for ds in opened for e in read_episodes(ds)]
     data = logged_removals(episodes, feature_set)
     if data.obs.shape[1:] != (start.n_max, start.n_features + 1):
         raise UsageError(f"the datasets' {feature_set!r} observations are {data.obs.shape[1:]}, the critic reads "
                          f"({start.n_max}, {start.n_features + 1})")
-    cfg = FinetuneConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, val_share=args.val_share,
-                         anchor=args.anchor, seed=args.seed)
+    given = {k: getattr(args, k) for k in ("epochs", "batch", "lr", "val_share") if getattr(args, k) is not None}
+    cfg = FinetuneConfig(**given, anchor=args.anchor, seed=args.seed)  # FinetuneConfig's defaults for the rest
     import torch
 
     torch.set_num_threads(args.threads)

@@ -9,20 +9,29 @@ import json
 from pathlib import Path
 from typing import Any
 
+# Defaults of the options shared with --from-dataset (which has its own: `policies.dataset_train.FinetuneConfig`).
+LABEL_DEFAULTS: dict[str, Any] = {"arch": "set", "epochs": 60, "lr": 1e-3, "batch": 64, "val_share": 0.15}
+
 
 def add_label_args(p: argparse.ArgumentParser) -> None:
     from twin import args as types
 
-    g = p.add_argument_group("training on dense labels (--from-labels)")
+    g = p.add_argument_group("training on dense labels (--from-labels); --epochs, --lr, --batch, --val-share and "
+                             "--threads also serve --from-dataset, with its own defaults")
     g.add_argument("--from-labels", type=types.name_list(what="label folder"), default=None, metavar="DIR[,DIR]",
                    help="train supervised on these label folders (clutternav labels) instead of SAC")
-    g.add_argument("--arch", type=types.choice(("mlp", "set"), "architecture"), default="set",
-                   help="mlp: the paper's three-layer MLP; set: the set critic (self-attention over objects)")
-    g.add_argument("--epochs", type=types.int_range(1, 10000), default=60)
-    g.add_argument("--lr", type=types.float_range(0.0, 1.0, lo_open=True), default=1e-3)
-    g.add_argument("--batch", type=types.int_range(1, 100000), default=64, help="states per batch")
-    g.add_argument("--val-share", type=types.float_range(0.0, 0.9, lo_open=True, hi_open=True), default=0.15,
-                   help="share of each scenario's scenes held out for validation")
+    g.add_argument("--arch", type=types.choice(("mlp", "set"), "architecture"), default=None,
+                   help="mlp: the paper's three-layer MLP; set: the set critic (self-attention over objects; the "
+                        "default); --from-dataset keeps the start critic's")
+    g.add_argument("--epochs", type=types.int_range(1, 10000), default=None,
+                   help="default 60 (--from-labels), 30 (--from-dataset)")
+    g.add_argument("--lr", type=types.float_range(0.0, 1.0, lo_open=True), default=None,
+                   help="default 1e-3 (--from-labels), 3e-4 (--from-dataset)")
+    g.add_argument("--batch", type=types.int_range(1, 100000), default=None,
+                   help="states (--from-labels, default 64) or removals (--from-dataset, default 32) per batch")
+    g.add_argument("--val-share", type=types.float_range(0.0, 0.9, lo_open=True, hi_open=True), default=None,
+                   help="held out for validation: a share of each scenario's scenes (--from-labels, default 0.15) "
+                        "or of the episodes (--from-dataset, default 0.2)")
     g.add_argument("--rank-weight", type=types.float_range(0.0, 100.0), default=0.5)
     g.add_argument("--exposure-weight", type=types.float_range(0.0, 100.0), default=0.5)
     g.add_argument("--d-model", type=types.int_range(4, 1024), default=64, help="set critic: token width")
