@@ -68,7 +68,8 @@ def run_from_dataset(args: argparse.Namespace, out: Path, command: str) -> dict[
     result = {"weights": str(path), "start": str(start_path), "removals": len(data), "episodes": len(episodes),
               **facts, "val_spearman_logged": rho, "curve": str(out.with_suffix(".curve.json"))}
     if not args.json:
-        print(f"critic fine-tuned on {len(data)} logged removals of {len(episodes)} episodes -> {path}: held-out "
+        print(f"critic fine-tuned on {len(data)} logged removals of {len(set(data.episode.tolist()))} cell episodes "
+              f"({len(episodes)} read) -> {path}: held-out "
               f"Huber {facts['start_val_huber']:.4f} -> {facts['best_val_huber']:.4f} (epoch {facts['best_epoch']})")
     return result
 

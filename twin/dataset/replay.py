@@ -37,8 +37,9 @@ def replay_episode(episode: Episode) -> list[dict[str, Any]]:
 
     side = episode.sidecar
     if side is None:
-        raise DataError(f"episode {episode.meta.get('episode_index')} has no replay sidecar (recorded on a "
-                        f"{episode.meta.get('source')} cell, not a twin)")
+        raise DataError(f"episode {episode.meta.get('episode_index')} has no replay sidecar (recorded on the "
+                        f"{episode.meta.get('source')} cell through the robot's protocols, whose physics state is "
+                        "not known; twin episodes, also of an offset cell, keep one)")
     m = episode.meta
     physics = PhysicsOffsets(**m["physics"]) if m.get("physics") else None
     env = RemovalEnv(mode="physical", source=m.get("observation", "truth"), physics=physics)
