@@ -297,12 +297,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out["rrd"] = str(rrd)
     if capture is not None:
         from twin.dataset.writer import write_dataset
-        from twin.provenance import code_commit
 
         if frames.error:  # the sampling stopped on a failed read; the frames before it are kept
             capture.meta["frames_error"] = frames.error
         t_write = time.perf_counter()
-        out["dataset"] = write_dataset([capture.finish(env, result)], Path(args.dataset), code_commit=code_commit())
+        out["dataset"] = write_dataset([capture.finish(env, result)], Path(args.dataset))
         out["dataset"].update(write_s=round(time.perf_counter() - t_write, 3), capture_s=round(frames.busy_s, 3),
                               source=capture.source)
     if not args.json:

@@ -36,9 +36,11 @@ from typing import Any
 
 import numpy as np
 
-from twin.dataset.frames import DEPTH_MAX_MM, IMAGE_HW, Frames
+from twin.dataset.frames import IMAGE_HW, Frames, depth_mm, frame_row
 from twin.errors import DataError
 from twin.robot.interface import GripperStatus
+
+__all__ = ["CellFrames", "Images", "depth_mm", "frame_row", "resize_nearest"]  # depth_mm, frame_row: twin's, shared
 
 Images = tuple[np.ndarray | None, np.ndarray | None]  # depth (m, NaN = no return), colour RGB uint8
 
@@ -51,20 +53,6 @@ def resize_nearest(img: np.ndarray, hw: tuple[int, int] = IMAGE_HW) -> np.ndarra
     rows = np.minimum(((np.arange(h) + 0.5) * img.shape[0] / h).astype(int), img.shape[0] - 1)
     cols = np.minimum(((np.arange(w) + 0.5) * img.shape[1] / w).astype(int), img.shape[1] - 1)
     return np.ascontiguousarray(img[rows][:, cols])
-
-
-def depth_mm(depth_m: np.ndarray) -> np.ndarray:
-    """Depth in metres (NaN / inf = no return) as uint16 millimetres (0 = no return)."""
-    mm = np.round(np.nan_to_num(np.asarray(depth_m, np.float64), nan=0.0, posinf=0.0, neginf=0.0) * 1000.0)
-    return np.clip(mm, 0, DEPTH_MAX_MM).astype(np.uint16)
-
-
-def frame_row(q: np.ndarray, q_target: np.ndarray, st: GripperStatus) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(state, action, gripper)`` of one frame from the controller's joints and the 3F status."""
-    finger, request = st.position[0] / 255.0, st.position_request[0] / 255.0
-    return (np.append(np.asarray(q, np.float32), finger).astype(np.float32),
-            np.append(np.asarray(q_target, np.float32), request).astype(np.float32),
-            np.array([finger, request, float(st.object_held)], np.float32))
 
 
 class CellFrames:

@@ -76,14 +76,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def _export(args: argparse.Namespace, episodes: list[Any], t0: float) -> dict[str, Any]:
     from twin.dataset.writer import write_dataset
     from twin.errors import UsageError
-    from twin.provenance import code_commit
 
     if args.episodes:
         keep = [int(k) for k in args.episodes]
         if max(keep) >= len(episodes):
             raise UsageError(f"--episodes {max(keep)}: the runs hold episodes 0..{len(episodes) - 1}")
         episodes = [episodes[k] for k in keep]
-    out = write_dataset(episodes, Path(args.out), code_commit=code_commit())
+    out = write_dataset(episodes, Path(args.out))
     out["seconds"] = round(time.perf_counter() - t0, 2)
     if not args.json:
         print(f"{out['episodes']} episodes, {out['frames']} frames, {out['removals']} removals -> {args.out} "

@@ -36,6 +36,21 @@ GRIPPER_NAMES = ("finger_a", "finger_a_request", "object_held")
 DEPTH_MAX_MM = 65535
 
 
+def depth_mm(depth_m: np.ndarray) -> np.ndarray:
+    """Depth in metres (NaN / inf = no return) as uint16 millimetres (0 = no return)."""
+    mm = np.round(np.nan_to_num(np.asarray(depth_m, np.float64), nan=0.0, posinf=0.0, neginf=0.0) * 1000.0)
+    return np.clip(mm, 0, DEPTH_MAX_MM).astype(np.uint16)
+
+
+def frame_row(q: np.ndarray, q_target: np.ndarray, st: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(state, action, gripper)`` of one frame from the arm's measured and commanded joints
+    (rad) and a `twin.robot.interface.GripperStatus` (finger A, its request, object held)."""
+    finger, request = st.position[0] / 255.0, st.position_request[0] / 255.0
+    return (np.append(np.asarray(q, np.float32), finger).astype(np.float32),
+            np.append(np.asarray(q_target, np.float32), request).astype(np.float32),
+            np.array([finger, request, float(st.object_held)], np.float32))
+
+
 @dataclass
 class Frames:
     """The frames of one episode (K frames): ``state``, ``action`` (K, 7) float32, ``gripper``
@@ -88,20 +103,14 @@ class FrameSampler:
 
     def sample(self, t: float) -> None:
         """Keep one frame now (the controller calls it on its period)."""
-        st = self.gripper.status()
-        finger = st.position[0] / 255.0
-        request = st.position_request[0] / 255.0
-        q = np.asarray(self.arm.actual_q(), np.float32)
-        q_cmd = np.asarray(self.arm.q_cmd, np.float32)
+        row = frame_row(self.arm.actual_q(), self.arm.q_cmd, self.gripper.status())
         r = self._renderer
         r.update_scene(self.scene.data, camera=CAMERA)
         rgb = r.render().copy()
         r.enable_depth_rendering()
         depth = r.render().copy()
         r.disable_depth_rendering()
-        mm = np.clip(np.round(np.nan_to_num(depth, nan=0.0, posinf=0.0) * 1000.0), 0, DEPTH_MAX_MM).astype(np.uint16)
-        self._rows.append((np.append(q, finger).astype(np.float32), np.append(q_cmd, request).astype(np.float32),
-                           np.array([finger, request, float(st.object_held)], np.float32), rgb, mm, np.float64(t)))
+        self._rows.append((*row, rgb, depth_mm(depth), np.float64(t)))
 
     def frames(self) -> Frames:
         """Everything sampled so far."""

@@ -31,9 +31,14 @@ from twin.io import write_error
 from twin.rl.features import FEATURE_SETS
 
 
-def write_dataset(episodes: list[Episode], out: Path, code_commit: str = "") -> dict[str, Any]:
+def write_dataset(episodes: list[Episode], out: Path, code_commit: str | None = None) -> dict[str, Any]:
     """Write ``episodes`` as a LeRobot v3 dataset at ``out`` (which must not exist yet); returns
-    a summary (episodes, frames, bytes)."""
+    a summary (episodes, frames, bytes). ``code_commit``: the code that made them (default: this
+    checkout's, `twin.provenance.code_commit`), recorded for every writer alike."""
+    if code_commit is None:
+        from twin.provenance import code_commit as checkout_commit
+
+        code_commit = checkout_commit()
     import pyarrow.parquet as pq
 
     from twin.dataset.video import write_mp4

@@ -38,6 +38,12 @@ from twin.skill.mesh_support import as_cuboid, resting_on, surface
 NEAR_M = 0.3  # m, centre to centre: farther objects neither carry nor rest on each other
 
 
+def _shape(b: Box) -> tuple[np.ndarray, np.ndarray | None]:
+    """Surface samples (P, 3) and outward normals (P, 3) or None of ``b``, base frame."""
+    N = np.asarray(b.normals, float) @ quat_to_matrix(b.quat).T if b.normals is not None else None
+    return surface(b), N
+
+
 def _depth_in_box(points: np.ndarray, b: OBB) -> float:
     """Deepest of ``points`` (base frame) inside box ``b``: min(h − |x_local|) over the axes (m;
     0 when none is inside)."""
@@ -56,7 +62,10 @@ class PushSpace:
         self.obbs = {b.name: box_obb(b) for b in self.boxes}
         self.reach_m = reach_m
         self.meshy = any(b.points is not None for b in self.boxes)
-        self._rests = resting(self.boxes)  # [i, j]: j rests on i (boxes)
+        # [i, j]: j rests on i — the box test, for piles of cuboids only (a meshy pile asks the surfaces)
+        self._rests = resting(self.boxes) if not self.meshy else np.zeros((0, 0), bool)
+        self._solid = [b.name for b in self.boxes if b.points is None]
+        self._solid_obbs = stack([self.obbs[n] for n in self._solid]) if self._solid else None
         self._surface: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
         self._points: dict[str, PointObstacles] = {}
         self._on: dict[str, list[str]] = {}
@@ -67,10 +76,7 @@ class PushSpace:
     def shape(self, name: str) -> tuple[np.ndarray, np.ndarray | None]:
         """Surface samples (P, 3) and outward normals (P, 3) or None, base frame, of ``name``."""
         if name not in self._surface:
-            b = self.boxes[self.index[name]]
-            R = quat_to_matrix(b.quat)
-            N = np.asarray(b.normals, float) @ R.T if b.normals is not None else None
-            self._surface[name] = (surface(b), N)
+            self._surface[name] = _shape(self.boxes[self.index[name]])
         return self._surface[name]
 
     def points(self, name: str) -> PointObstacles:
@@ -104,9 +110,10 @@ class PushSpace:
 
     def meets(self, parts: list[OBB], skip: str | None = None) -> bool:
         """Some box in ``parts`` meets an object other than ``skip``."""
-        solid = [n for n, b in zip(self.index, self.boxes, strict=True) if b.points is None and n != skip]
-        if solid and np.any(penetration(stack(parts), stack([self.obbs[n] for n in solid])) > 0):
-            return True
+        if self._solid_obbs is not None:
+            pen = penetration(stack(parts), self._solid_obbs)
+            if np.any(pen[:, [k for k, n in enumerate(self._solid) if n != skip]] > 0):
+                return True
         c = np.array([q.centre for q in parts])
         lo, hi = c.min(axis=0), c.max(axis=0)  # the parts' centres span [lo, hi]; each reaches `reach` from its centre
         reach = max(float(np.linalg.norm(q.half)) for q in parts)
@@ -136,9 +143,7 @@ class PushSpace:
                 if self.is_mesh(n):
                     out[i] = _depth_in_box(self.shape(n)[0], mo)
             return out
-        P = surface(moved)
-        R = quat_to_matrix(moved.quat)
-        N = np.asarray(moved.normals, float) @ R.T if moved.normals is not None else None
+        P, N = _shape(moved)
         tree = cKDTree(P)
         for i, n in enumerate(others):
             if not self.is_mesh(n):
