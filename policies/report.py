@@ -80,6 +80,10 @@ def _weights_line(cfg: EvalConfig) -> str:
         mode, steps = meta.get("removal_mode", "?"), meta.get("steps", "?")
         arch = f", {meta['arch']} critic" if meta.get("arch", "mlp") != "mlp" else ""
         extra = meta.get("extra") or {}
+        if extra.get("trained_on") == "logged physical removals":
+            start = Path(str(extra.get("fine_tuned_from", "?"))).name
+            return (f"`{path.name}` (fine-tuned from `{start}` on {extra.get('removals', '?')} logged physical "
+                    f"removals of {extra.get('episodes', '?')} episodes, {steps} epochs{feats}{arch}{digest})")
         if extra.get("trained_on") == "dense labels":
             return (f"`{path.name}` (trained on {extra.get('labels', '?')} dense {mode}-removal labels, "
                     f"{steps} epochs{feats}{arch or ', mlp critic'}{digest})")

@@ -297,6 +297,8 @@ CASES: list[tuple[list[str], str]] = [
     ([*_DX, "{dataset}", "--out", "{tmp}/x", "--episodes", "99"], "--episodes 99: the runs hold episodes 0.."),
     ([*_DX, "{dataset}", "{ds_v21}", "--out", "{tmp}/x"], "'v2.1'; allowed: v3.0"),
     (["dataset", "replay", "{dataset}", "--episode", "99"], "--episode 99: the dataset has episodes 0.."),
+    ([*_DS, "{dataset}", "--episode", "99"], "--episode 99: the dataset has episodes 0.."),
+    ([*_DX, "{dataset}", "--out", "{tmp}/x", "--episode", "0"], "--episode belongs to dataset inspect and replay"),
     ([*_TD, "{ds_v21}"], "'v2.1'; allowed: v3.0"),
     ([*_TD, "{ds_eval}"], "is an evaluation folder"),
     ([*_TD, "{dataset}", "--init-critic", "{w_garbage}"], "unreadable or truncated"),

@@ -91,6 +91,18 @@ def test_a_twin_episode_replayed_from_its_sidecar_reproduces_the_recorded_outcom
                                                f"replayed {got[0]['disturbance_m']}"]
 
 
+def test_inspect_with_episode_summarises_that_episode_only(capsys):
+    from twin import cli
+
+    assert cli.main(["dataset", "inspect", str(DATA), "--json"]) == 0
+    every = json.loads(capsys.readouterr().out)
+    assert every["episodes"] == len(every["per_episode"]) > 3
+    assert cli.main(["dataset", "inspect", str(DATA), "--episode", "3", "--json"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert one["episodes"] == every["episodes"]  # the dataset's totals stay the dataset's
+    assert one["per_episode"] == [every["per_episode"][3]]
+
+
 def test_fine_tuning_on_a_small_committed_dataset_lowers_the_held_out_loss():
     import torch
 

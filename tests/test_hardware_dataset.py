@@ -140,6 +140,14 @@ def test_train_from_dataset_accepts_a_run_dataset(episode, tmp_path):
     committed = len(json.loads((DATA / "meta/clutternav.json").read_text())["episodes"])
     assert res["episodes"] == committed + 1 and Path(res["weights"]).exists()
     assert res["removals"] == out["attempts"] + _removals(DATA)
+    # the tuned critic's record is its own; the start critic's is kept apart, under "start"
+    from policies.weights import load_critic, shipped_weights
+
+    _, meta = load_critic(Path(res["weights"]))
+    _, start = load_critic(shipped_weights("physical"))
+    assert meta.extra["trained_on"] == "logged physical removals" and meta.extra["removals"] == res["removals"]
+    assert meta.extra["start"]["extra"] == start.extra and meta.extra["start"]["command"] == start.command
+    assert "label_folders" in start.extra and not {"label_folders", "labels_sha256", "labels"} & set(meta.extra)
 
 
 def _removals(root: Path) -> int:

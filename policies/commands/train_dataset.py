@@ -55,7 +55,10 @@ def run_from_dataset(args: argparse.Namespace, out: Path, command: str) -> dict[
     meta = CriticMeta(**{**start_meta.to_json(), "hidden": tuple(start_meta.hidden),
                          "feature_names": tuple(start_meta.feature_names), "command": command, "seed": args.seed,
                          "steps": cfg.epochs,
-                         "extra": {**start_meta.extra, "fine_tuned_from": str(start_path),
+                         # its own record; the start critic's (what it was trained on, how) nested under "start"
+                         "extra": {"start": {"file": str(start_path), "command": start_meta.command,
+                                             "steps": start_meta.steps, "extra": start_meta.extra},
+                                   "fine_tuned_from": str(start_path),
                                    "trained_on": "logged physical removals",
                                    "datasets": [str(d) for d in args.from_dataset], "removals": len(data),
                                    "episodes": len(episodes), "code_commit": code_commit(),

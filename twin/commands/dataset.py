@@ -27,7 +27,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("action", choices=ACTIONS, help="export RUN… --out DIR | inspect DIR | replay DIR --episode K")
     p.add_argument("paths", nargs="+", help="export: the runs' dataset folders; inspect, replay: one dataset")
     p.add_argument("--out", default=None, help="export: the new dataset folder (must not exist)")
-    p.add_argument("--episode", type=types.int_range(0), default=0, help="replay: the episode index")
+    p.add_argument("--episode", type=types.int_range(0), default=None,
+                   help="replay: the episode index (default 0); inspect: only this episode")
     p.add_argument("--episodes", type=types.name_list(what="episode index"), default=None, metavar="K[,K]",
                    help="export: only these episodes (indices over the runs' episodes in order)")
     p.add_argument("--rrd", default=None, help="inspect: write the frames into this Rerun recording")
@@ -46,6 +47,8 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"dataset {args.action} takes one dataset folder, got {len(args.paths)}")
     if (args.out or args.episodes) and args.action != "export":
         raise UsageError("--out and --episodes belong to dataset export")
+    if args.episode is not None and args.action == "export":
+        raise UsageError("--episode belongs to dataset inspect and replay; export takes --episodes K[,K]")
     for k in args.episodes or ():
         if not k.isdigit():
             raise UsageError(f"--episodes: {k!r} is not an episode index (0, 1, ...)")
@@ -105,18 +108,31 @@ def summary(episodes: list[Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def _chosen(args: argparse.Namespace, episodes: list[Any]) -> int:
+    """The ``--episode`` index (0 when not given), checked against the dataset."""
+    from twin.errors import UsageError
+
+    k = 0 if args.episode is None else int(args.episode)
+    if k >= len(episodes):
+        raise UsageError(f"--episode {k}: the dataset has episodes 0..{len(episodes) - 1}")
+    return k
+
+
 def _inspect(args: argparse.Namespace, ds: Any, episodes: list[Any]) -> dict[str, Any]:
     size = sum(p.stat().st_size for p in ds.root.rglob("*") if p.is_file())
-    rows = summary(episodes)
+    rows, n = summary(episodes), len(episodes)
+    if args.episode is not None:  # one episode: its row, and only its frames in the recording
+        k = _chosen(args, episodes)
+        rows, episodes = rows[k:k + 1], episodes[k:k + 1]
     out = {"dataset": str(ds.root), "codebase_version": ds.info["codebase_version"], "fps": ds.info["fps"],
-           "episodes": len(episodes), "frames": ds.info["total_frames"], "bytes": size,
-           "bytes_per_episode": round(size / max(len(episodes), 1)), "per_episode": rows}
+           "episodes": n, "frames": ds.info["total_frames"], "bytes": size,
+           "bytes_per_episode": round(size / max(n, 1)), "per_episode": rows}
     if args.rrd:
         from twin.dataset.rerun_view import write_rrd
 
         out["rrd"] = str(write_rrd(episodes, Path(args.rrd), ds.info["fps"]))
     if not args.json:
-        print(f"{ds.root}: LeRobot {ds.info['codebase_version']}, {len(episodes)} episodes, {out['frames']} frames at "
+        print(f"{ds.root}: LeRobot {ds.info['codebase_version']}, {n} episodes, {out['frames']} frames at "
               f"{ds.info['fps']} fps, {size / 1e6:.2f} MB ({out['bytes_per_episode'] / 1e3:.0f} kB per episode)")
         for r in rows:
             fails = f", failed: {', '.join(r['failures'])}" if r["failures"] else ""
@@ -131,11 +147,9 @@ def _inspect(args: argparse.Namespace, ds: Any, episodes: list[Any]) -> dict[str
 
 def _replay(args: argparse.Namespace, episodes: list[Any]) -> dict[str, Any]:
     from twin.dataset.replay import compare, replay_episode
-    from twin.errors import UsageError
 
-    if args.episode >= len(episodes):
-        raise UsageError(f"--episode {args.episode}: the dataset has episodes 0..{len(episodes) - 1}")
-    ep = episodes[args.episode]
+    k = _chosen(args, episodes)
+    ep = episodes[k]
     steps = []
     for k, (rec, got) in enumerate(zip(ep.removals, replay_episode(ep), strict=True)):
         diff = compare(rec, got)
@@ -146,5 +160,5 @@ def _replay(args: argparse.Namespace, episodes: list[Any]) -> dict[str, Any]:
                   f"{'reproduced' if not diff else '; '.join(diff)}")
     ok = all(s["reproduced"] for s in steps)
     if not args.json:
-        print(f"episode {args.episode}: {'every removal reproduced' if ok else 'NOT reproduced'}")
-    return {"episode": args.episode, "reproduced": ok, "steps": steps}
+        print(f"episode {k}: {'every removal reproduced' if ok else 'NOT reproduced'}")
+    return {"episode": k, "reproduced": ok, "steps": steps}
