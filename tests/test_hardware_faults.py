@@ -120,8 +120,13 @@ def test_protective_stop_during_a_motion_stops_the_episode(server, capsys, tmp_p
     assert code == 2 and "protective stop" in err
     assert info["safety_mode"] == 3
     assert (tmp_path / "p.rrd").is_file()
-    # a faulted episode leaves no dataset, nor a staging folder of one (`run --dataset`)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.rrd"]
+    # the episode up to the fault is a dataset (no staging folder left): its record says it faulted
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "p.rrd"] and "the episode up to the fault" in err
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    (ep,) = read_episodes(open_dataset(tmp_path / "ds"))
+    assert ep.meta["record"]["end"] == "fault" and "protective stop" in ep.meta["record"]["fault"]
+    assert ep.meta["source"] == "emulated" and len(ep.frames) >= 1 and not ep.meta["record"]["success"]
 
 
 def test_lost_object_during_the_lift_is_reported_as_dropped(server, capsys):

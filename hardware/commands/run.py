@@ -9,7 +9,8 @@ created, as ``demo`` does). The arm's planner (`hardware.drivers.planner.TwinPla
 plans around the boxes the policy sees, never around the twin's simulated poses. Faults and bad
 input: one line, exit code 2, the recording closed with everything logged up to the fault.
 ``--dataset DIR`` also writes the episode as a LeRobot v3 dataset, its frames from the robot
-side (`hardware.episode.dataset_capture`); written after the episode, so a fault leaves none.
+side (`hardware.episode.dataset_capture`); written after the episode, and after a fault too: the
+frames and removals up to it, the record ``end: fault`` (exit code 2 all the same).
 """
 
 from __future__ import annotations
@@ -204,6 +205,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     grip: Any = None
     frames: Any = None
     capture: Any = None
+    faulted = ""  # the fault that stopped the episode, when a dataset is being recorded
     try:
         try:
             ur.connect()
@@ -261,10 +263,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         except HardwareFault as exc:
             if log is not None:
                 log.event(f"fault: {exc}", "ERROR")
-            raise HardwareFault(f"episode stopped: {exc}") from None
-        report = tracking.report()
-        if log is not None:
-            log.event("episode end", success=result.success, removals=result.removals)
+            if capture is None:
+                raise HardwareFault(f"episode stopped: {exc}") from None
+            faulted = str(exc)  # the frames up to the fault are written below, once the links are closed
+        if not faulted:
+            report = tracking.report()
+            if log is not None:
+                log.event("episode end", success=result.success, removals=result.removals)
     finally:
         if frames is not None:
             frames.stop()  # before the links close
@@ -284,6 +289,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 item.close()
             except Exception as exc:  # closing must not hide the fault
                 logging.getLogger(__name__).warning("close failed: %s", exc)
+    if faulted:  # a dataset of the episode up to the fault (its record says so), then the fault itself
+        from twin.dataset.writer import write_dataset
+
+        write_dataset([capture.finish_faulted(env, faulted, world.scenario_name, world.scenario_seed, args.policy)],
+                      Path(args.dataset))
+        raise HardwareFault(f"episode stopped: {faulted} (the episode up to the fault: {args.dataset})")
     out = result.to_json(with_steps=True)
     out["tracking"] = report
     out["dry_run"] = bool(args.dry_run)

@@ -241,3 +241,16 @@ class EpisodeCapture:
                 "policy": result.policy, "mode": result.mode, "observation": result.source, "source": self.source,
                 "fps": float(self.fps), "record": result.to_json(), **self.meta}
         return Episode(meta, frames, list(self.removals), self.sidecar)
+
+    def finish_faulted(self, env: Any, fault: str, scenario: str, scenario_seed: int, policy: str) -> Episode:
+        """The episode up to a fault that stopped it (a protective stop, a gripper fault): its
+        frames and removals so far; the record says ``end: fault`` and what the fault was."""
+        assert self.frame_source is not None
+        frames = self.frame_source.stop(env)
+        done = [r for r in self.removals if r.success]
+        record = {"success": False, "end": "fault", "fault": fault, "attempts": len(self.removals),
+                  "removals": len(done), "disturbance_m": sum(r.disturbance_m for r in self.removals)}
+        meta = {"scenario": scenario, "scenario_seed": int(scenario_seed), "target": str(getattr(env, "target", "")),
+                "policy": policy, "mode": env.mode, "observation": env.source, "source": self.source,
+                "fps": float(self.fps), "record": record, **self.meta}
+        return Episode(meta, frames, list(self.removals), self.sidecar)
