@@ -100,3 +100,18 @@ def test_cuboids_only_give_the_box_tests_answers() -> None:
     assert np.isclose(space.landing(moved, ["b"])[0], max(want, 0.0))
     assert space.loaded("a") and space.loaded("b") and not space.loaded("top")
     assert space.supports("top") == {"a", "b"}
+
+
+def test_an_object_only_an_end_rests_on_may_be_lifted_one_carried_may_not():
+    """`resting_on(bearing=True)`: a plank whose end lies on a box while its centre of mass lies
+    over another support does not make the box covered; the same plank centred on it does."""
+    from twin.skill.mesh_support import resting_on
+
+    z0 = 0.0
+    base = Box("base", np.array([0.0, 0.0, z0 + 0.025]), np.array([0.10, 0.10, 0.05]))
+    other = Box("other", np.array([0.24, 0.0, z0 + 0.025]), np.array([0.10, 0.10, 0.05]))
+    bridging = Box("plank", np.array([0.15, 0.0, z0 + 0.06]), np.array([0.26, 0.04, 0.02]))  # COM between them
+    assert resting_on(base, [other, bridging]) == ["plank"]  # it touches the box from above
+    assert resting_on(base, [other, bridging], bearing=True) == []  # but the other box carries its centre
+    centred = Box("plank", np.array([0.02, 0.0, z0 + 0.06]), np.array([0.26, 0.04, 0.02]))
+    assert resting_on(base, [other, centred], bearing=True) == ["plank"]

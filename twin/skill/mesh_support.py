@@ -39,8 +39,10 @@ def as_cuboid(box: Box) -> Box:
     return replace(box, points=None, normals=None, com=None) if box.points is not None and box_like(box) else box
 
 
-def surface(box: Box, spacing: float = 0.01) -> np.ndarray:
-    """Surface points (P, 3) of ``box`` in the base frame: its mesh samples, or its faces."""
+def surface(box: Box, spacing: float = 0.0075) -> np.ndarray:
+    """Surface points (P, 3) of ``box`` in the base frame: its mesh samples, or its faces on a grid
+    of ``spacing`` (finer than `resting_on`'s 1 cm cells, so that every cell under a face holds a
+    sample; at the cell size itself rounding leaves whole rows of cells empty)."""
     R = quat_to_matrix(box.quat)
     c = np.asarray(box.pos, float)
     if box.points is not None:
@@ -60,8 +62,11 @@ def surface(box: Box, spacing: float = 0.01) -> np.ndarray:
 
 
 def resting_on(box: Box, others: list[Box], cell: float = 0.01, gap: float = 0.012, below: float = 0.004,
-               min_points: int = 3) -> list[str]:
-    """Names of the objects in ``others`` that rest on ``box`` (module docstring)."""
+               min_points: int = 3, bearing: bool = False) -> list[str]:
+    """Names of the objects in ``others`` that rest on ``box`` (module docstring). With
+    ``bearing``, only those whose centre of mass lies over the footprint (its cells, grown by one
+    cell): ``box`` carries them. One that touches it with an end while its centre of mass lies
+    beyond is held by its other supports, and lifting ``box`` only lets that end down."""
     P = surface(box)
     keys = np.floor(P[:, :2] / cell).astype(np.int64)
     flat = keys[:, 0] * 1_000_003 + keys[:, 1]
@@ -87,6 +92,24 @@ def resting_on(box: Box, others: list[Box], cell: float = 0.01, gap: float = 0.0
         at = np.clip(at, 0, len(cells) - 1)
         over = cells[at] == qf
         dz = Q[over, 2] - top[at[over]]
-        if int(np.count_nonzero((dz >= -below) & (dz <= gap))) >= min_points:
-            out.append(o.name)
+        if int(np.count_nonzero((dz >= -below) & (dz <= gap))) < min_points:
+            continue
+        if bearing and not _over(cells, com_of(o)[:2], cell):
+            continue
+        out.append(o.name)
     return out
+
+
+def com_of(box: Box) -> np.ndarray:
+    """The centre of mass of ``box`` (base frame, m): its mesh's, else its centre."""
+    if box.com is None:
+        return np.asarray(box.pos, float)
+    return np.asarray(box.pos, float) + quat_to_matrix(box.quat) @ np.asarray(box.com, float)
+
+
+def _over(cells: np.ndarray, xy: np.ndarray, cell: float) -> bool:
+    """Whether the point ``xy`` lies in one of the footprint ``cells`` or next to one."""
+    k = np.floor(np.asarray(xy) / cell).astype(np.int64)
+    near = [(k[0] + i) * 1_000_003 + k[1] + j for i in (-1, 0, 1) for j in (-1, 0, 1)]
+    at = np.clip(np.searchsorted(cells, near), 0, len(cells) - 1)
+    return bool(np.any(cells[at] == near))
