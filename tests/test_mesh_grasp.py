@@ -110,6 +110,28 @@ def test_mesh_pinches_close_on_material_with_opposed_normals():
 
 
 @needs_shared
+def test_candidates_of_an_unmoved_object_are_reused_and_the_ranking_cannot_change_them():
+    from twin.skill import mesh_grasp
+
+    m = ycb.load(SHARED, "hammer")
+    pts, normals, com = shape_of(m.hulls)
+    box = Box("h", np.array([0.5, 0.0, T + 0.5 * m.size[2]]), np.array(m.size), np.array([1.0, 0, 0, 0]),
+              pts, normals, com)
+    p = GraspParams()
+    first = mesh_candidates(box, p)
+    planned = mesh_grasp._plan(box, p)  # what planning it afresh gives
+    wall = Box("w", box.pos + np.array([0.0, 0.07, 0.0]), np.array([0.3, 0.02, 0.1]))
+    rank_grasps(box, [wall], p)  # the ranking writes its verdicts and retreats into its candidates
+    again = mesh_candidates(box, p)
+    assert len(first) == len(again) == len(planned) > 0
+    for a, b in zip(again, planned, strict=True):
+        assert a is not b and np.array_equal(a.T_base_tcp, b.T_base_tcp)
+        assert (a.feasible, a.retreat, a.depth, a.width) == (b.feasible, b.retreat, b.depth, b.width)
+    moved = replace(box, pos=box.pos + np.array([0.001, 0.0, 0.0]))  # another pose: planned again
+    assert not np.array_equal(mesh_candidates(moved, p)[0].T_base_tcp, first[0].T_base_tcp)
+
+
+@needs_shared
 def test_neighbours_are_met_on_their_surface_not_their_box():
     # a hammer lying beside a cuboid: its box overlaps the cuboid's finger room, its shape does not
     sc = make_scenario("ycb", 6100, 12, with_robot=False, ycb_dir=str(SHARED))

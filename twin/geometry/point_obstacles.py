@@ -21,6 +21,13 @@ from scipy.spatial import cKDTree
 
 from twin.geometry.obb import OBB
 
+Spheres = tuple[np.ndarray, np.ndarray]  # centres (B, 3) and radii (B,) of boxes' circumscribed spheres
+
+
+def spheres_of(boxes: list[OBB]) -> Spheres:
+    """The circumscribed spheres of ``boxes``: centres (B, 3) and radii |h| (B,), m."""
+    return np.array([b.centre for b in boxes]), np.linalg.norm(np.array([b.half for b in boxes]), axis=1)
+
 
 class PointObstacles:
     """Points (base frame, m) with a KD-tree; see the module docstring."""
@@ -33,13 +40,14 @@ class PointObstacles:
     def __len__(self) -> int:
         return len(self.points)
 
-    def near(self, boxes: list[OBB], grow: float = 0.0) -> list[list[int]]:
-        """Per box: the indices of the points within its circumscribed sphere (grown by ``grow``)."""
+    def near(self, boxes: list[OBB], grow: float = 0.0, spheres: Spheres | None = None) -> list[list[int]]:
+        """Per box: the indices of the points within its circumscribed sphere (grown by ``grow``);
+        ``spheres``: those spheres already computed (`spheres_of`), when many obstacles meet the
+        same boxes."""
         if self.tree is None or not boxes:
             return [[] for _ in boxes]
-        centres = np.array([b.centre for b in boxes])
-        radii = np.array([float(np.linalg.norm(b.half)) + grow for b in boxes])
-        return list(self.tree.query_ball_point(centres, radii))
+        centres, radii = spheres if spheres is not None else spheres_of(boxes)
+        return list(self.tree.query_ball_point(centres, radii + grow))
 
     def local(self, b: OBB, idx: list[int]) -> np.ndarray:
         """The points ``idx`` in the frame of box ``b``."""
@@ -57,19 +65,19 @@ class PointObstacles:
                 out[i] = np.sort(b.half[2] - local[inside, 2])[-self.keep]
         return out
 
-    def hits(self, boxes: list[OBB]) -> np.ndarray:
+    def hits(self, boxes: list[OBB], spheres: Spheres | None = None) -> np.ndarray:
         """Per box: at least ``keep`` points inside it (bool)."""
         out = np.zeros(len(boxes), bool)
-        for i, (b, idx) in enumerate(zip(boxes, self.near(boxes), strict=True)):
+        for i, (b, idx) in enumerate(zip(boxes, self.near(boxes, spheres=spheres), strict=True)):
             if len(idx) >= self.keep:
                 inner = np.all(np.abs(self.local(b, idx)) < b.half - self.depth, axis=1)
                 out[i] = int(inner.sum()) >= self.keep
         return out
 
-    def gap(self, boxes: list[OBB], cap: float) -> np.ndarray:
+    def gap(self, boxes: list[OBB], cap: float, spheres: Spheres | None = None) -> np.ndarray:
         """Per box: distance (m) to the nearest point outside it, at most ``cap``."""
         out = np.full(len(boxes), cap)
-        for i, (b, idx) in enumerate(zip(boxes, self.near(boxes, cap), strict=True)):
+        for i, (b, idx) in enumerate(zip(boxes, self.near(boxes, cap, spheres), strict=True)):
             if idx:
                 d = np.linalg.norm(np.maximum(np.abs(self.local(b, idx)) - b.half, 0.0), axis=1)
                 outside = d[d > 0]

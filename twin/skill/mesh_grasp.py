@@ -40,6 +40,9 @@ with the same finger volumes, clearance scoring, guarded descent and prediction 
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from dataclasses import replace
+
 import numpy as np
 
 from twin.geometry.box import Box
@@ -257,8 +260,28 @@ def _spread(found: list[Grasp], y: np.ndarray, c: np.ndarray, p: GraspParams) ->
     return kept
 
 
+CACHED = 512  # objects whose candidates `mesh_candidates` keeps (most of a pile does not move between removals)
+_cache: OrderedDict[tuple, list[Grasp]] = OrderedDict()
+
+
 def mesh_candidates(box: Box, params: GraspParams) -> list[Grasp]:
-    """Pinch candidates on the points of ``box`` (module docstring), unranked."""
+    """Pinch candidates on the points of ``box`` (module docstring), unranked: fresh copies (the
+    ranking writes into them) of those planned for the same box, pose and parameters before.
+    The candidates depend on nothing else, so an object that did not move between two offers is
+    not planned again, whatever moved around it."""
+    assert box.points is not None
+    arrays = (box.pos, box.quat, box.size, box.points, () if box.normals is None else box.normals,
+              () if box.com is None else box.com)
+    key: tuple = (*(np.ascontiguousarray(v, float).tobytes() for v in arrays), params)
+    if key not in _cache:
+        _cache[key] = _plan(box, params)
+        if len(_cache) > CACHED:
+            _cache.popitem(last=False)
+    _cache.move_to_end(key)
+    return [replace(g, T_base_tcp=g.T_base_tcp.copy(), pushes=dict(g.pushes)) for g in _cache[key]]
+
+
+def _plan(box: Box, params: GraspParams) -> list[Grasp]:
     assert box.points is not None
     p = params
     R = quat_to_matrix(box.quat)

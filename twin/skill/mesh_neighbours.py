@@ -23,7 +23,7 @@ import numpy as np
 
 from twin.geometry.box import Box
 from twin.geometry.obb import OBB
-from twin.geometry.point_obstacles import PointObstacles
+from twin.geometry.point_obstacles import PointObstacles, Spheres, spheres_of
 from twin.geometry.transforms import quat_to_matrix
 from twin.skill.mesh_support import resting_on, surface
 
@@ -56,10 +56,10 @@ def neighbours(box: Box, meshy: list[Box], near: list[Box], radius: float = 0.2)
     return out
 
 
-def _inside(n: MeshNeighbour, parts: list[OBB]) -> list[np.ndarray]:
-    """Per part: the indices of the neighbour's samples inside it."""
+def _inside(n: MeshNeighbour, parts: list[OBB], spheres: Spheres) -> list[np.ndarray]:
+    """Per part: the indices of the neighbour's samples inside it (``spheres``: the parts')."""
     out = []
-    for b, idx in zip(parts, n.points.near(parts), strict=True):
+    for b, idx in zip(parts, n.points.near(parts, spheres=spheres), strict=True):
         if not idx:
             out.append(np.zeros(0, int))
             continue
@@ -75,8 +75,11 @@ def meet(ns: list[MeshNeighbour], parts: list[OBB], yield_tilt: float, max_push:
     back = np.zeros(len(parts))
     shoves: list[dict[str, float]] = [{} for _ in parts]
     steep = np.cos(yield_tilt)
+    spheres = spheres_of(parts) if parts else None
     for n in ns:
-        for i, (b, idx) in enumerate(zip(parts, _inside(n, parts), strict=True)):
+        if spheres is None:
+            break
+        for i, (b, idx) in enumerate(zip(parts, _inside(n, parts, spheres), strict=True)):
             if not len(idx):
                 continue
             local = (n.points.points[idx] - b.centre) @ b.R
@@ -91,14 +94,16 @@ def meet(ns: list[MeshNeighbour], parts: list[OBB], yield_tilt: float, max_push:
 def hits(ns: list[MeshNeighbour], boxes: list[OBB]) -> np.ndarray:
     """Per box: some neighbour's sample lies inside it (bool)."""
     out = np.zeros(len(boxes), bool)
+    spheres = spheres_of(boxes) if boxes else None
     for n in ns:
-        out |= n.points.hits(boxes)
+        out |= n.points.hits(boxes, spheres)
     return out
 
 
 def gap(ns: list[MeshNeighbour], boxes: list[OBB], cap: float) -> np.ndarray:
     """Per box: the distance (m, at most ``cap``) to the nearest sample of any neighbour."""
     out = np.full(len(boxes), cap)
+    spheres = spheres_of(boxes) if boxes else None
     for n in ns:
-        out = np.minimum(out, n.points.gap(boxes, cap))
+        out = np.minimum(out, n.points.gap(boxes, cap, spheres))
     return out
