@@ -40,6 +40,7 @@ with the same finger volumes, clearance scoring, guarded descent and prediction 
 
 from __future__ import annotations
 
+import hashlib
 from collections import OrderedDict
 from dataclasses import replace
 
@@ -260,7 +261,7 @@ def _spread(found: list[Grasp], y: np.ndarray, c: np.ndarray, p: GraspParams) ->
     return kept
 
 
-CACHED = 512  # objects whose candidates `mesh_candidates` keeps (most of a pile does not move between removals)
+CACHED = 256  # objects whose candidates `mesh_candidates` keeps (most of a pile does not move between removals)
 _cache: OrderedDict[tuple, list[Grasp]] = OrderedDict()
 
 
@@ -270,9 +271,11 @@ def mesh_candidates(box: Box, params: GraspParams) -> list[Grasp]:
     The candidates depend on nothing else, so an object that did not move between two offers is
     not planned again, whatever moved around it."""
     assert box.points is not None
-    arrays = (box.pos, box.quat, box.size, box.points, () if box.normals is None else box.normals,
-              () if box.com is None else box.com)
-    key: tuple = (*(np.ascontiguousarray(v, float).tobytes() for v in arrays), params)
+    digest = hashlib.blake2b(digest_size=16)  # of the exact pose, size and shape (a few kB, not the samples)
+    for v in (box.pos, box.quat, box.size, box.points, () if box.normals is None else box.normals,
+              () if box.com is None else box.com):
+        digest.update(np.ascontiguousarray(v, float).tobytes())
+    key = (digest.digest(), params)
     if key not in _cache:
         _cache[key] = _plan(box, params)
         if len(_cache) > CACHED:
