@@ -271,7 +271,7 @@ def mesh_candidates(box: Box, params: GraspParams) -> list[Grasp]:
     The candidates depend on nothing else, so an object that did not move between two offers is
     not planned again, whatever moved around it."""
     assert box.points is not None
-    digest = hashlib.blake2b(digest_size=16)  # of the exact pose, size and shape (a few kB, not the samples)
+    digest = hashlib.blake2b(digest_size=16)  # of the exact pose, size and shape: 16 bytes, not the samples
     for v in (box.pos, box.quat, box.size, box.points, () if box.normals is None else box.normals,
               () if box.com is None else box.com):
         digest.update(np.ascontiguousarray(v, float).tobytes())
