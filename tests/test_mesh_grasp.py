@@ -78,12 +78,19 @@ def test_a_tilted_mustard_bottle_is_picked_along_its_own_axis():
     assert np.degrees(np.arccos(min(1.0, float(g.approach @ own)))) < 5.0, "approach not along the bottle's axis"
 
 
+def _upright(name: str) -> Box:
+    """The YCB object ``name`` alone on the table in its box frame, with its surface samples."""
+    m = ycb.load(SHARED, name)
+    pts, normals, com = shape_of(m.hulls)
+    return Box(name, np.array([0.5, 0.0, T + 0.5 * m.size[2]]), np.array(m.size), np.array([1.0, 0, 0, 0]),
+               pts, normals, com)
+
+
 @needs_shared
 def test_mesh_pinches_close_on_material_with_opposed_normals():
-    m = ycb.load(SHARED, "mustard_bottle")
-    pts, normals, com = shape_of(m.hulls)
-    box = Box("b", np.array([0.5, 0.0, T + 0.5 * m.size[2]]), np.array(m.size), np.array([1.0, 0, 0, 0]),
-              pts, normals, com)
+    box = _upright("mustard_bottle")
+    pts, normals = box.points, box.normals
+    assert pts is not None and normals is not None
     cands = mesh_candidates(box, GraspParams())
     assert cands
     p = GraspParams()
@@ -113,10 +120,7 @@ def test_mesh_pinches_close_on_material_with_opposed_normals():
 def test_candidates_of_an_unmoved_object_are_reused_and_the_ranking_cannot_change_them():
     from twin.skill import mesh_grasp
 
-    m = ycb.load(SHARED, "hammer")
-    pts, normals, com = shape_of(m.hulls)
-    box = Box("h", np.array([0.5, 0.0, T + 0.5 * m.size[2]]), np.array(m.size), np.array([1.0, 0, 0, 0]),
-              pts, normals, com)
+    box = _upright("hammer")
     p = GraspParams()
     first = mesh_candidates(box, p)
     planned = mesh_grasp._plan(box, p)  # what planning it afresh gives
