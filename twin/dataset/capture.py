@@ -235,22 +235,23 @@ class EpisodeCapture:
 
     def finish(self, env: Any, result: Any) -> Episode:
         """The captured episode (the frame source stopped: a twin's sampler taken off its scene)."""
-        assert self.frame_source is not None
-        frames = self.frame_source.stop(env)
-        meta = {"scenario": result.scenario, "scenario_seed": int(result.scenario_seed), "target": result.target,
-                "policy": result.policy, "mode": result.mode, "observation": result.source, "source": self.source,
-                "fps": float(self.fps), "record": result.to_json(), **self.meta}
-        return Episode(meta, frames, list(self.removals), self.sidecar)
+        return self._episode(env, result.scenario, result.scenario_seed, result.target, result.policy, result.mode,
+                             result.source, result.to_json())
 
     def finish_faulted(self, env: Any, fault: str, scenario: str, scenario_seed: int, policy: str) -> Episode:
         """The episode up to a fault that stopped it (a protective stop, a gripper fault): its
         frames and removals so far; the record says ``end: fault`` and what the fault was."""
+        record = {"success": False, "end": "fault", "fault": fault, "attempts": len(self.removals),
+                  "removals": sum(r.success for r in self.removals),
+                  "disturbance_m": sum(r.disturbance_m for r in self.removals)}
+        return self._episode(env, scenario, scenario_seed, str(getattr(env, "target", "")), policy, env.mode,
+                             env.source, record)
+
+    def _episode(self, env: Any, scenario: str, seed: int, target: str, policy: str, mode: str, observation: str,
+                 record: dict[str, Any]) -> Episode:
         assert self.frame_source is not None
         frames = self.frame_source.stop(env)
-        done = [r for r in self.removals if r.success]
-        record = {"success": False, "end": "fault", "fault": fault, "attempts": len(self.removals),
-                  "removals": len(done), "disturbance_m": sum(r.disturbance_m for r in self.removals)}
-        meta = {"scenario": scenario, "scenario_seed": int(scenario_seed), "target": str(getattr(env, "target", "")),
-                "policy": policy, "mode": env.mode, "observation": env.source, "source": self.source,
-                "fps": float(self.fps), "record": record, **self.meta}
+        meta = {"scenario": scenario, "scenario_seed": int(seed), "target": target, "policy": policy, "mode": mode,
+                "observation": observation, "source": self.source, "fps": float(self.fps), "record": record,
+                **self.meta}
         return Episode(meta, frames, list(self.removals), self.sidecar)

@@ -50,7 +50,6 @@ from twin.skill.mesh_neighbours import hits as mesh_hits
 from twin.skill.mesh_neighbours import meet, neighbours
 from twin.skill.mesh_support import as_cuboid, resting_on
 
-LIFT_UNDER_ENDS = True  # in mesh piles: an object that only an end of another rests on may be lifted
 NEAR = 0.22  # m, neighbours farther than this from the object are not considered
 CLEAR_CAP = 0.01  # m
 POINT_MARGIN = 0.003  # m finger parts grow by against mesh samples (half their 6 mm spacing)
@@ -121,7 +120,7 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
     solid = [o for o in near if o.points is None]  # cuboids: tested as boxes
     meshy = [o for o in near if o.points is not None]  # meshes: tested as surface points
     if box.points is not None:  # mesh candidates cost more than the test whether anything rests on it
-        if near and resting_on(box, near, bearing=LIFT_UNDER_ENDS):
+        if near and resting_on(box, near, bearing=True):  # covered only by what it carries, not by an end
             return [_covered(box)]
         cands = mesh_candidates(box, p)
     else:
@@ -130,7 +129,7 @@ def rank_grasps(box: Box, others: list[Box], params: GraspParams | None = None, 
         return []
     # something rests on it: lifting it would tip that over (with meshes: judged on their surfaces)
     if near and box.points is None and (resting([box, *near])[0].any() if not meshy
-                                        else resting_on(box, near, bearing=LIFT_UNDER_ENDS)):
+                                        else resting_on(box, near, bearing=True)):
         for g in cands:
             g.feasible, g.reason = False, "covered"
         return cands

@@ -74,11 +74,10 @@ def meet(ns: list[MeshNeighbour], parts: list[OBB], yield_tilt: float, max_push:
     the neighbours it yields (name → lateral shove, m)."""
     back = np.zeros(len(parts))
     shoves: list[dict[str, float]] = [{} for _ in parts]
-    steep = np.cos(yield_tilt)
-    spheres = spheres_of(parts) if parts else None
+    if not parts:
+        return back, shoves
+    steep, spheres = np.cos(yield_tilt), spheres_of(parts)
     for n in ns:
-        if spheres is None:
-            break
         for i, (b, idx) in enumerate(zip(parts, _inside(n, parts, spheres), strict=True)):
             if not len(idx):
                 continue
