@@ -35,6 +35,7 @@ from twin.rl.offer import FailureMemory, Feasibility, offer, why_stuck
 from twin.rl.world import World
 from twin.skill.grasp import GraspParams
 from twin.skill.push import PushParams
+from twin.skill.skill import SkillParams
 from twin.skill.tip import TipParams
 
 
@@ -171,7 +172,8 @@ def _loop(env: RemovalEnv, world: World, policy: Policy, policy_name: str, seed:
     skill = env.skill
     physical = env.mode == "physical"
     judge = Feasibility(skill.grasp if skill else None, (skill.push if skill else PushParams()) if physical else None,
-                        tip=(skill.tip if skill else TipParams()) if physical else None)
+                        tip=(skill.tip if skill else TipParams()) if physical else None,
+                        wide=(skill.wide if skill else SkillParams().wide) if physical else None)
     memory = FailureMemory()
     try:
         done = False

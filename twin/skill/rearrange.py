@@ -46,8 +46,10 @@ def apply_tip(tip: Tip, box: Box, others: list[Box]) -> tuple[Box, list[Box]]:
 
 
 def make_room(arm: Arm, gripper: Gripper, box: Box, others: list[Box], p: Any,
-              phase: Callable[[str], None], reobserve: Reobserve | None) -> Room:
-    """Push or tip for ``box`` with `twin.skill.skill.SkillParams` ``p`` (module docstring)."""
+              phase: Callable[[str], None], reobserve: Reobserve | None, explore_last: bool = True) -> Room:
+    """Push or tip for ``box`` with `twin.skill.skill.SkillParams` ``p`` (module docstring);
+    ``explore_last=False`` leaves out the exploring push (the skill tries its wider grasp search
+    first, then `explore`)."""
     push = plan_push(box, others, p.push, p.grasp) if p.push is not None else None
     tip = plan_tip(box, others, p.tip, p.grasp) if getattr(p, "tip", None) is not None else None
     if push is not None and (tip is None or push.cost_after <= tip.push.cost_after):
@@ -60,17 +62,7 @@ def make_room(arm: Arm, gripper: Gripper, box: Box, others: list[Box], p: Any,
         box, others = reobserve() if reobserve is not None else apply_push(push, box, others, shoved)
         return Room(box, others, record)
     if tip is None:
-        explore = plan_push(box, others, p.push, p.grasp, explore=True) if p.push is not None else None
-        if explore is None:
-            return Room(box, others)
-        phase("push")
-        res, shoved = execute_push(arm, gripper, explore, p)
-        record = {"kind": "explore", **explore.to_json(), "ok": res.ok, "message": res.message,
-                  "shoved_m": round(shoved, 4)}
-        if not res.ok and shoved <= 0.0:
-            return Room(box, others, record, res.message)
-        box, others = reobserve() if reobserve is not None else apply_push(explore, box, others, shoved)
-        return Room(box, others, record)
+        return explore(arm, gripper, box, others, p, phase, reobserve) if explore_last else Room(box, others)
     phase("tip")
     res, shoved = execute_tip(arm, gripper, tip, p, p.tip)
     record = {**tip.to_json(), "ok": res.ok, "message": res.message, "shoved_m": round(shoved, 4)}
@@ -78,4 +70,21 @@ def make_room(arm: Arm, gripper: Gripper, box: Box, others: list[Box], p: Any,
         return Room(box, others, record, res.message)
     # a tip that stalled after turning the box still changed the pile: observe it again
     box, others = reobserve() if reobserve is not None else apply_tip(tip, box, others)
+    return Room(box, others, record)
+
+
+def explore(arm: Arm, gripper: Gripper, box: Box, others: list[Box], p: Any,
+            phase: Callable[[str], None], reobserve: Reobserve | None) -> Room:
+    """The exploring push of ``box`` (module docstring), or nothing (``record`` None) when no
+    push is admissible or ``p.push`` is None."""
+    move = plan_push(box, others, p.push, p.grasp, explore=True) if p.push is not None else None
+    if move is None:
+        return Room(box, others)
+    phase("push")
+    res, shoved = execute_push(arm, gripper, move, p)
+    record = {"kind": "explore", **move.to_json(), "ok": res.ok, "message": res.message,
+              "shoved_m": round(shoved, 4)}
+    if not res.ok and shoved <= 0.0:
+        return Room(box, others, record, res.message)
+    box, others = reobserve() if reobserve is not None else apply_push(move, box, others, shoved)
     return Room(box, others, record)

@@ -9,7 +9,11 @@
    the object's best grasp is cheapest (`twin.skill.push`); when no push helps, a leaning or
    edge-standing box (the object or a neighbour) is tipped onto a stable face by a push above its
    centre of mass (`twin.skill.tip`). Then the boxes are observed again (``reobserve``; else
-   dead-reckoned) and the candidates re-ranked. Nothing feasible after that: ``infeasible``.
+   dead-reckoned) and the candidates re-ranked. Still nothing: the **wider search**
+   (``wide_search``; `twin.skill.wide_search`: longer levers, steeper approaches, longer
+   shoves); nothing there either: an *exploring* push of the object, ranked again after it.
+   Nothing feasible after that: ``infeasible``. ``SkillResult.search`` says which search
+   gave the candidates.
 3. **Predict** (``predictor`` given): the best few candidates are tried on a copy of the world
    and ordered by the predicted outcome (success first, then least disturbance); the skill
    then executes in that order (`twin.skill.predict`).
@@ -43,9 +47,10 @@ from twin.skill.grasp import Grasp, GraspParams, top_z
 from twin.skill.grasp_rank import RankWeights, rank_grasps
 from twin.skill.pick import BLOCKED, PICKED, SKIPPED, SLIPPED, carry_to_bin, try_pick
 from twin.skill.push import PushParams
-from twin.skill.rearrange import make_room
+from twin.skill.rearrange import explore, make_room
 from twin.skill.slip import SlipParams
 from twin.skill.tip import TipParams
+from twin.skill.wide_search import wide_search
 
 MAX_SKIPPED = 8  # unreachable candidates passed over before the removal gives up
 PILE_RADIUS = 0.5  # m; objects this close (horizontally) count for the transit height
@@ -72,12 +77,18 @@ class SkillParams:
     push: PushParams | None = field(default_factory=PushParams)  # None: never push
     tip: TipParams | None = field(default_factory=TipParams)  # None: never tip a leaning box
     slip: SlipParams | None = field(default_factory=SlipParams)  # None: lift without watching for a slip
+    wide_search: bool = True  # a wider grasp search when the default one finds nothing (twin.skill.wide_search)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.contact_force) and self.contact_force > 0):
             raise UsageError(f"contact force must be > 0 N, got {self.contact_force!r}")
         if self.max_attempts < 1:
             raise UsageError(f"max_attempts must be at least 1, got {self.max_attempts}")
+
+    @property
+    def wide(self) -> GraspParams | None:
+        """The wider search's parameters (from ``grasp``), or None when ``wide_search`` is off."""
+        return wide_search(self.grasp) if self.wide_search else None
 
 
 @dataclass
@@ -91,6 +102,7 @@ class SkillResult:
     candidates: int = 0  # feasible candidates after ranking
     push: dict[str, Any] | None = None  # the push or tip executed, if any (``kind``)
     prediction: dict[str, Any] | None = None  # what the predictor said (twin.skill.predict)
+    search: str = "default"  # which grasp search gave the candidates: default or wide (twin.skill.wide_search)
 
 
 Predictor = Callable[[list[Grasp], Box, list[Box]], tuple[list[Grasp], dict[str, Any]]]
@@ -114,23 +126,41 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         if on_phase is not None:
             on_phase(name)
 
-    if candidates is not None:
-        ranked = list(candidates)
-    else:
-        ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
-    feasible = [g for g in ranked if g.feasible]
-    result = SkillResult(False, candidates=len(feasible))
-    if not feasible and (p.push is not None or p.tip is not None):
-        _ready(gripper)
-        room = make_room(arm, gripper, box, others, p, phase, reobserve)
+    def plan(b: Box, o: list[Box], params: GraspParams) -> list[Grasp]:
+        return rank_grasps(b, o, params, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
+
+    def wider(b: Box, o: list[Box], ranked: list[Grasp]) -> tuple[list[Grasp], GraspParams, str]:
+        """``ranked`` (the default search's) when it has a feasible candidate or there is no wider
+        search; else the wider search's ranking when that has one."""
+        if not any(g.feasible for g in ranked) and p.wide is not None:
+            wide = plan(b, o, p.wide)
+            if any(g.feasible for g in wide):
+                return wide, p.wide, "wide"
+        return ranked, p.grasp, "default"
+
+    # gp: the search in use (the default; the wider one where the default found nothing)
+    ranked, gp = (list(candidates) if candidates is not None else plan(box, others, p.grasp)), p.grasp
+    result = SkillResult(False)
+    if not any(g.feasible for g in ranked) and (p.push is not None or p.tip is not None):
+        _ready(gripper)  # a push or tip that opens a default grasp comes first
+        room = make_room(arm, gripper, box, others, p, phase, reobserve, explore_last=p.wide is None)
         result.push = room.record
         if room.failed:
             return _failed(result, "push_failed", room.failed)
         if room.record is not None:
             box, others = room.box, room.others
-            ranked = rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
-            feasible = [g for g in ranked if g.feasible]
-            result.candidates = len(feasible)
+            ranked = plan(box, others, p.grasp)
+    ranked, gp, result.search = wider(box, others, ranked)
+    if not any(g.feasible for g in ranked) and result.push is None and p.wide is not None and p.push is not None:
+        room = explore(arm, gripper, box, others, p, phase, reobserve)  # the last move: an exploring push
+        result.push = room.record
+        if room.failed:
+            return _failed(result, "push_failed", room.failed)
+        if room.record is not None:
+            box, others = room.box, room.others
+            ranked, gp, result.search = wider(box, others, plan(box, others, p.grasp))
+    feasible = [g for g in ranked if g.feasible]
+    result.candidates = len(feasible)
     if not feasible:
         why = ranked[0].reason if ranked else "too_wide"
         pushed = f" after a {result.push.get('kind', 'push')}" if result.push else ""
@@ -155,8 +185,7 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
             if room.record is None:
                 break
             box, others = room.box, room.others
-            queue = [c for c in rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
-                     if c.feasible]
+            queue = [c for c in plan(box, others, gp) if c.feasible]
             skipped = 0
             continue
         g = queue.pop(0)
@@ -165,7 +194,8 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         status, reason, message = attempt.status, attempt.reason, attempt.message
         result.attempts.append({"rank": rank, "status": status, "reason": reason, "message": message,
                                 "pose": g.pose(), "depth_m": g.depth,
-                                "tilt_deg": float(np.degrees(g.tilt)), "pushes": dict(g.pushes)})
+                                "tilt_deg": float(np.degrees(g.tilt)), "pushes": dict(g.pushes),
+                                "search": result.search})
         if status == SKIPPED:
             skipped += 1
             continue
@@ -175,8 +205,7 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
         if status == SLIPPED:  # set down where it was: look again and re-plan without that grasp
             slipped.append(g)
             box, others = reobserve() if reobserve is not None else (box, others)
-            queue = [c for c in rank_grasps(box, others, p.grasp, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
-                     if c.feasible and not any(_alike(c, o) for o in slipped)]
+            queue = [c for c in plan(box, others, gp) if c.feasible and not any(_alike(c, o) for o in slipped)]
             continue
         if status != PICKED:
             return _failed(result, reason, message)

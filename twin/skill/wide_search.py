@@ -1,0 +1,47 @@
+"""The wider grasp search: the candidates tried when the default search finds no pinch.
+
+`wide_search` derives it from the default `twin.skill.grasp.GraspParams`; the ranking,
+finger volumes, guarded descent and slip watch are the same, only the space searched grows:
+
+* **Longer levers**: slices up to ``LEVER`` (8 cm, default 6 cm) from the centre of mass
+  along the pinch's y axis. Gravity then has a longer arm about the closing axis, so the
+  object may turn in the fingers; the slip watch (`twin.skill.slip`) sets such a grasp down.
+* **Steeper approaches**: up to ``TILT`` (60° from vertical, default 45°; a box leaning that
+  far is approached along its own axes), mesh pinches also turned by ±40° about the closing
+  axis. The UR5e reaches fewer of these poses; an unreachable one is skipped like any other.
+* **Longer shoves**: a finger may push an unloaded neighbour's steep side by ``SHOVE``
+  (25 mm, default 12 mm) instead of landing on it. What counts as a side that yields (leaning
+  beyond the friction angle, carrying nothing) is unchanged.
+
+Why a second tier and not new defaults: each relaxation costs something (a grasp farther from
+the centre of mass holds less torque, a longer shove moves more of the pile), so it is paid only
+where the default search leaves the object, or the whole pile, without a grasp. On the stuck
+ends of validation episodes (YCB piles, seeds 6000–6007) it offers a pinch for 1–4 of the
+13–20 objects the default search refuses; on the top object of 12-object YCB piles
+(seeds 6000–6029) for 2 of the 7 the default refuses (`docs/ycb.md`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from twin.skill.grasp import GraspParams
+
+LEVER = 0.08  # m, arm of gravity about the closing axis
+TILT = float(np.radians(60.0))  # rad, approach from vertical
+MESH_TILTS = tuple(float(np.radians(a)) for a in (20.0, -20.0, 40.0, -40.0))  # rad, about the closing axis
+SHOVE = 0.025  # m a finger may push a yielding neighbour
+
+
+def wide_search(p: GraspParams) -> GraspParams:
+    """``p`` with the wider search's limits (module docstring); a limit ``p`` already sets
+    wider is kept.
+
+    :param p: the default search's parameters (a user's own settings carry over).
+    :returns: the parameters of the wider search.
+    """
+    return replace(p, max_lever=max(p.max_lever, LEVER), max_tilt=max(p.max_tilt, TILT),
+                   mesh_tilts=tuple(dict.fromkeys((*p.mesh_tilts, *MESH_TILTS))),
+                   max_push=max(p.max_push, SHOVE), mesh_push=max(p.mesh_push, SHOVE))
