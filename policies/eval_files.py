@@ -41,7 +41,7 @@ CONFIG_SCHEMA = Schema("eval config", {
     "predict": integer(0, 1000), "predict_mode": text(("snapshot", "shadow")), "push": boolean,
     "push_length": number(0.0, 1.0), "contact_force": number(0.0, 1000.0),
     "lookahead_budget": integer(1, 100000), "weights_sha256": text(), "fault_kill_once": text(),
-    "episodes_dir": text(), "wide_search": boolean,
+    "episodes_dir": text(), "extended_search": boolean,
 }, required=frozenset({"scenarios", "policies", "trials"}))
 
 MEASURED_REQUIRED = ("success", "removals", "attempts", "failures", "disturbance_m", "sim_time_s", "wall_time_s")

@@ -165,8 +165,9 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
         push = f"pushes of {cfg.push_length * 100:g} cm when nothing is graspable" if cfg.push else "no pushes"
         pred = (f"predict-before-act on the {cfg.predict} best candidates ({cfg.predict_mode})" if cfg.predict
                 else "no prediction")
-        wide = "a wider grasp search where the default finds none" if cfg.wide_search else "no wider grasp search"
-        w(f"Removal skill: guarded descent stopping at {cfg.contact_force:g} N, {push}, {wide}, {pred}. "
+        ext = ("an extended grasp search where the default finds none" if cfg.extended_search
+               else "no extended grasp search")
+        w(f"Removal skill: guarded descent stopping at {cfg.contact_force:g} N, {push}, {ext}, {pred}. "
           "Episodes end when the target is out, the pile is empty, nothing can be tried (stuck), or at the cap.\n\n")
     w(_weights_line(cfg))
     w(_reuse_line(records or []))

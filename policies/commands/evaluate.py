@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     cfg = EvalConfig(scenarios, policies, args.trials, args.mode, args.source, args.seed, args.max_steps, weights,
                      ycb_dir=ycb_dir, feasibility=not args.any_object, predict=args.predict,
                      predict_mode=args.predict_mode, push=not args.no_push, push_length=args.push_length,
-                     wide_search=args.mode == "physical" and not args.no_wide_search,  # deletion grasps nothing
+                     extended_search=args.mode == "physical" and not args.no_extended_search,  # deletion grasps nothing
                      contact_force=args.contact_force, weights_sha256=weights_sha,
                      lookahead_budget=args.lookahead_budget,
                      episodes_dir=str(Path(args.out) / "episodes") if args.dataset else "")

@@ -1,7 +1,7 @@
 """Command-line options of the physical removal skill, shared by every command that removes.
 
 ``--contact-force N`` (guarded descent threshold, > 0), ``--no-push`` / ``--push-length M``
-(0.008 < M ≤ 0.15), ``--no-wide-search`` (no second, wider grasp search: `twin.skill.wide_search`),
+(0.008 < M ≤ 0.15), ``--no-extended-search`` (no second grasp search: `twin.skill.extended_search`),
 ``--predict K`` (grasp candidates tried on a twin before acting; 0 off, else
 ≥ 1) and ``--predict-mode snapshot|shadow``. `skill_from_args` validates them all before any
 work starts (a `UsageError` names the option and the accepted range).
@@ -26,8 +26,8 @@ def add_skill_args(p: argparse.ArgumentParser) -> None:
                    help=f"N of resisting force that stops the guarded descent (0 < F <= {MAX_CONTACT_FORCE:g}; default "
                         f"{DEFAULT_CONTACT_FORCE:g})")
     g.add_argument("--no-push", action="store_true", help="never push or tip when nothing is graspable")
-    g.add_argument("--no-wide-search", action="store_true",
-                   help="no second, wider grasp search (longer levers, steeper approaches, longer shoves) when the "
+    g.add_argument("--no-extended-search", action="store_true",
+                   help="no second grasp search (longer levers, steeper approaches, longer shoves) when the "
                         "default one finds no pinch")
     g.add_argument("--push-length", type=float, default=PushParams().length,
                    help=f"m the push travels (0.008 < L <= {MAX_LENGTH}; default {PushParams().length})")
@@ -50,7 +50,7 @@ def skill_from_args(args: argparse.Namespace) -> tuple[SkillParams, PredictParam
     try:
         push = None if args.no_push else PushParams(length=args.push_length)
         skill = SkillParams(contact_force=args.contact_force, push=push,  # --no-push: no tip either
-                            tip=None if push is None else TipParams(), wide_search=not args.no_wide_search)
+                            tip=None if push is None else TipParams(), extended_search=not args.no_extended_search)
     except UsageError as exc:
         raise UsageError(f"--contact-force / --push-length: {exc}") from None
     if args.predict < 0:

@@ -173,7 +173,7 @@ def _loop(env: RemovalEnv, world: World, policy: Policy, policy_name: str, seed:
     physical = env.mode == "physical"
     judge = Feasibility(skill.grasp if skill else None, (skill.push if skill else PushParams()) if physical else None,
                         tip=(skill.tip if skill else TipParams()) if physical else None,
-                        wide=(skill.wide if skill else SkillParams().wide) if physical else None)
+                        extended=(skill.extended if skill else SkillParams().extended) if physical else None)
     memory = FailureMemory()
     try:
         done = False

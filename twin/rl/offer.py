@@ -7,16 +7,16 @@
 * **Pushable** (`Feasibility.pushable`): when nothing is graspable, slots for which a push
   would open a grasp (`twin.skill.push.plan_push`) or a leaning box (the object or a neighbour)
   can be tipped onto a stable face (`twin.skill.tip.plan_tip`), cached the same way.
-* **Graspable in the wider search** (`Feasibility.wide_graspable`, ``wide`` set): when nothing
-  is graspable or pushable, slots with a feasible candidate in `twin.skill.wide_search`'s
-  wider search (the skill tries it after a push or tip, before an exploring push).
+* **Graspable in the extended search** (`Feasibility.extended_graspable`, ``extended`` set): when nothing
+  is graspable or pushable, slots with a feasible candidate in `twin.skill.extended_search`'s
+  extended search (the skill tries it after a push or tip, before an exploring push).
 * **Failed, nothing changed** (`FailureMemory`): an object whose removal failed is not offered
   again until its neighbourhood changed: a neighbour within ``NEAR`` moved by more than
   ``moved`` or appeared or vanished. Objects carry no identity in perception, so a failed
   object is recognised by its centre (within ``same``).
 
 `offer` combines them: graspable and not failed; else (physical mode) pushable and not failed;
-else graspable in the wider search and not failed; else movable by an exploring push
+else graspable in the extended search and not failed; else movable by an exploring push
 (`Feasibility.explorable`: the object itself pushed where it has most room, no grasp predicted
 after it) and not failed; else stuck, with the reason. In delete mode (no grasp at all) a step
 with nothing graspable offers every object not failed, as the paper's deletion can take anything.
@@ -59,12 +59,12 @@ class Feasibility:
     push: object | None = None  # twin.skill.push.PushParams; None: never push
     ref_yaw: float = 0.0  # rad, the TCP yaw the ranking prefers (orders candidates, never changes a verdict)
     tip: object | None = None  # twin.skill.tip.TipParams; None: never tip
-    wide: GraspParams | None = None  # the wider search's parameters (twin.skill.wide_search); None: none
+    extended: GraspParams | None = None  # the extended search's parameters (twin.skill.extended_search); None: none
     _grasp: dict[tuple, bool] = field(default_factory=dict)
     _push: dict[tuple, bool] = field(default_factory=dict)
     _ranked: dict[tuple, list] = field(default_factory=dict)
     _explore: dict[tuple, bool] = field(default_factory=dict)
-    _wide: dict[tuple, bool] = field(default_factory=dict)
+    _extended: dict[tuple, bool] = field(default_factory=dict)
 
     def graspable(self, obs: Observation) -> np.ndarray:
         return self._judge(obs, self._grasp, self._can_grasp)
@@ -90,19 +90,19 @@ class Feasibility:
             self._grasp[key] = self._can_grasp(me, near)
         return self._grasp[key]
 
-    def wide_graspable(self, obs: Observation) -> np.ndarray:
-        """Slots whose object has a feasible candidate in the wider search (none when ``wide`` is None)."""
+    def extended_graspable(self, obs: Observation) -> np.ndarray:
+        """Slots whose object has a feasible candidate in the extended search (none when ``extended`` is None)."""
         from twin.skill.grasp_rank import rank_grasps
 
-        if self.wide is None:
+        if self.extended is None:
             return np.zeros(len(obs.valid), bool)
-        wide = self.wide
+        ext = self.extended
 
         def verdict(me: Box, near: list[Box]) -> bool:
-            ranked = rank_grasps(me, near, wide, self.ref_yaw)
+            ranked = rank_grasps(me, near, ext, self.ref_yaw)
             return bool(ranked) and bool(ranked[0].feasible)
 
-        return self._judge(obs, self._wide, verdict)
+        return self._judge(obs, self._extended, verdict)
 
     def pushable(self, obs: Observation) -> np.ndarray:
         from twin.skill.push import PushParams, plan_push
@@ -210,7 +210,7 @@ def why_stuck(obs: Observation, feas: Feasibility, memory: FailureMemory) -> dic
             out[name] = "failed before, nothing around it changed"
             continue
         _, why = plan_grasp(me, neighbours(obs.boxes, int(i)), feas.params)
-        wider = " (nor in the wider search)" if feas.wide is not None else ""
+        wider = " (nor in the extended search)" if feas.extended is not None else ""
         out[name] = f"no pinch ({why or 'feasible, refused by the policy'}){wider}; no push or tip can move it"
     return out
 
@@ -231,9 +231,9 @@ def offer(obs: Observation, feas: Feasibility, memory: FailureMemory, mode: str,
     pushable = feas.pushable(obs) & untried
     if pushable.any():
         return pushable, ""
-    wide = feas.wide_graspable(obs) & untried
-    if wide.any():
-        return wide, ""
+    extended = feas.extended_graspable(obs) & untried
+    if extended.any():
+        return extended, ""
     explorable = feas.explorable(obs) & untried
     if explorable.any():
         return explorable, ""

@@ -48,7 +48,7 @@ def apply_tip(tip: Tip, box: Box, others: list[Box]) -> tuple[Box, list[Box]]:
 def make_room(arm: Arm, gripper: Gripper, box: Box, others: list[Box], p: Any,
               phase: Callable[[str], None], reobserve: Reobserve | None, explore_last: bool = True) -> Room:
     """Push or tip for ``box`` with `twin.skill.skill.SkillParams` ``p`` (module docstring);
-    ``explore_last=False`` leaves out the exploring push (the skill tries its wider grasp search
+    ``explore_last=False`` leaves out the exploring push (the skill tries its extended grasp search
     first, then `explore`)."""
     push = plan_push(box, others, p.push, p.grasp) if p.push is not None else None
     tip = plan_tip(box, others, p.tip, p.grasp) if getattr(p, "tip", None) is not None else None

@@ -9,8 +9,8 @@
    the object's best grasp is cheapest (`twin.skill.push`); when no push helps, a leaning or
    edge-standing box (the object or a neighbour) is tipped onto a stable face by a push above its
    centre of mass (`twin.skill.tip`). Then the boxes are observed again (``reobserve``; else
-   dead-reckoned) and the candidates re-ranked. Still nothing: the **wider search**
-   (``wide_search``; `twin.skill.wide_search`: longer levers, steeper approaches, longer
+   dead-reckoned) and the candidates re-ranked. Still nothing: the **extended search**
+   (``extended_search``; `twin.skill.extended_search`: longer levers, steeper approaches, longer
    shoves); nothing there either: an *exploring* push of the object, ranked again after it.
    Nothing feasible after that: ``infeasible``. ``SkillResult.search`` says which search
    gave the candidates.
@@ -43,6 +43,7 @@ from twin.geometry.box import Box
 from twin.geometry.transforms import T_to_pose, rotvec_to_matrix
 from twin.robot.interface import DEFAULT_CONTACT_FORCE, Arm, Gripper, GripperMode
 from twin.robot.sim_gripper import pinch_gap_to_position
+from twin.skill.extended_search import extended_search
 from twin.skill.grasp import Grasp, GraspParams, top_z
 from twin.skill.grasp_rank import RankWeights, rank_grasps
 from twin.skill.pick import BLOCKED, PICKED, SKIPPED, SLIPPED, carry_to_bin, try_pick
@@ -50,7 +51,6 @@ from twin.skill.push import PushParams
 from twin.skill.rearrange import explore, make_room
 from twin.skill.slip import SlipParams
 from twin.skill.tip import TipParams
-from twin.skill.wide_search import wide_search
 
 MAX_SKIPPED = 8  # unreachable candidates passed over before the removal gives up
 PILE_RADIUS = 0.5  # m; objects this close (horizontally) count for the transit height
@@ -77,7 +77,7 @@ class SkillParams:
     push: PushParams | None = field(default_factory=PushParams)  # None: never push
     tip: TipParams | None = field(default_factory=TipParams)  # None: never tip a leaning box
     slip: SlipParams | None = field(default_factory=SlipParams)  # None: lift without watching for a slip
-    wide_search: bool = True  # a wider grasp search when the default one finds nothing (twin.skill.wide_search)
+    extended_search: bool = True  # a second grasp search when the default finds nothing (twin.skill.extended_search)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.contact_force) and self.contact_force > 0):
@@ -86,9 +86,9 @@ class SkillParams:
             raise UsageError(f"max_attempts must be at least 1, got {self.max_attempts}")
 
     @property
-    def wide(self) -> GraspParams | None:
-        """The wider search's parameters (from ``grasp``), or None when ``wide_search`` is off."""
-        return wide_search(self.grasp) if self.wide_search else None
+    def extended(self) -> GraspParams | None:
+        """The extended search's parameters (from ``grasp``), or None when ``extended_search`` is off."""
+        return extended_search(self.grasp) if self.extended_search else None
 
 
 @dataclass
@@ -102,7 +102,7 @@ class SkillResult:
     candidates: int = 0  # feasible candidates after ranking
     push: dict[str, Any] | None = None  # the push or tip executed, if any (``kind``)
     prediction: dict[str, Any] | None = None  # what the predictor said (twin.skill.predict)
-    search: str = "default"  # which grasp search gave the candidates: default or wide (twin.skill.wide_search)
+    search: str = "default"  # which grasp search gave the candidates: default or extended (twin.skill.extended_search)
 
 
 Predictor = Callable[[list[Grasp], Box, list[Box]], tuple[list[Grasp], dict[str, Any]]]
@@ -129,36 +129,36 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
     def plan(b: Box, o: list[Box], params: GraspParams) -> list[Grasp]:
         return rank_grasps(b, o, params, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
 
-    def wider(b: Box, o: list[Box], ranked: list[Grasp]) -> tuple[list[Grasp], GraspParams, str]:
-        """``ranked`` (the default search's) when it has a feasible candidate or there is no wider
-        search; else the wider search's ranking when that has one."""
-        if not any(g.feasible for g in ranked) and p.wide is not None:
-            wide = plan(b, o, p.wide)
-            if any(g.feasible for g in wide):
-                return wide, p.wide, "wide"
+    def extend(b: Box, o: list[Box], ranked: list[Grasp]) -> tuple[list[Grasp], GraspParams, str]:
+        """``ranked`` (the default search's) when it has a feasible candidate or there is no extended
+        search; else the extended search's ranking when that has one."""
+        if not any(g.feasible for g in ranked) and p.extended is not None:
+            ext = plan(b, o, p.extended)
+            if any(g.feasible for g in ext):
+                return ext, p.extended, "extended"
         return ranked, p.grasp, "default"
 
-    # gp: the search in use (the default; the wider one where the default found nothing)
+    # gp: the search in use (the default; the extended one where the default found nothing)
     ranked, gp = (list(candidates) if candidates is not None else plan(box, others, p.grasp)), p.grasp
     result = SkillResult(False)
     if not any(g.feasible for g in ranked) and (p.push is not None or p.tip is not None):
         _ready(gripper)  # a push or tip that opens a default grasp comes first
-        room = make_room(arm, gripper, box, others, p, phase, reobserve, explore_last=p.wide is None)
+        room = make_room(arm, gripper, box, others, p, phase, reobserve, explore_last=p.extended is None)
         result.push = room.record
         if room.failed:
             return _failed(result, "push_failed", room.failed)
         if room.record is not None:
             box, others = room.box, room.others
             ranked = plan(box, others, p.grasp)
-    ranked, gp, result.search = wider(box, others, ranked)
-    if not any(g.feasible for g in ranked) and result.push is None and p.wide is not None and p.push is not None:
+    ranked, gp, result.search = extend(box, others, ranked)
+    if not any(g.feasible for g in ranked) and result.push is None and p.extended is not None and p.push is not None:
         room = explore(arm, gripper, box, others, p, phase, reobserve)  # the last move: an exploring push
         result.push = room.record
         if room.failed:
             return _failed(result, "push_failed", room.failed)
         if room.record is not None:
             box, others = room.box, room.others
-            ranked, gp, result.search = wider(box, others, plan(box, others, p.grasp))
+            ranked, gp, result.search = extend(box, others, plan(box, others, p.grasp))
     feasible = [g for g in ranked if g.feasible]
     result.candidates = len(feasible)
     if not feasible:

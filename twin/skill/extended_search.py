@@ -1,6 +1,6 @@
-"""The wider grasp search: the candidates tried when the default search finds no pinch.
+"""The extended grasp search: the candidates tried when the default search finds no pinch.
 
-`wide_search` derives it from the default `twin.skill.grasp.GraspParams`; the ranking,
+`extended_search` derives it from the default `twin.skill.grasp.GraspParams`; the ranking,
 finger volumes, guarded descent and slip watch are the same, only the space searched grows:
 
 * **Longer levers**: slices up to ``LEVER`` (8 cm, default 6 cm) from the centre of mass
@@ -35,12 +35,12 @@ MESH_TILTS = tuple(float(np.radians(a)) for a in (20.0, -20.0, 40.0, -40.0))  # 
 SHOVE = 0.025  # m a finger may push a yielding neighbour
 
 
-def wide_search(p: GraspParams) -> GraspParams:
-    """``p`` with the wider search's limits (module docstring); a limit ``p`` already sets
+def extended_search(p: GraspParams) -> GraspParams:
+    """``p`` with the extended search's limits (module docstring); a limit ``p`` already sets
     wider is kept.
 
     :param p: the default search's parameters (a user's own settings carry over).
-    :returns: the parameters of the wider search.
+    :returns: the parameters of the extended search.
     """
     return replace(p, max_lever=max(p.max_lever, LEVER), max_tilt=max(p.max_tilt, TILT),
                    mesh_tilts=tuple(dict.fromkeys((*p.mesh_tilts, *MESH_TILTS))),
