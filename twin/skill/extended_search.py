@@ -15,10 +15,10 @@ finger volumes, guarded descent and slip watch are the same, only the space sear
 
 Why a second tier and not new defaults: each relaxation costs something (a grasp farther from
 the centre of mass holds less torque, a longer shove moves more of the pile), so it is paid only
-where the default search leaves the object, or the whole pile, without a grasp. On the stuck
-ends of validation episodes (YCB piles, seeds 6000–6007) it offers a pinch for 1–4 of the
-13–20 objects the default search refuses; on the top object of 12-object YCB piles
-(seeds 6000–6029) for 2 of the 7 the default refuses (`docs/ycb.md`).
+where the default search leaves the object, or the whole pile, without a grasp. The limits were
+chosen on validation seeds (YCB piles, 6000–6007 and 6000–6029) that no reported table uses:
+validation episodes reached the target 13 of 16 times against 9 of 16 without the search
+(`results/validation/README.md`, run ycb_v2).
 """
 
 from __future__ import annotations

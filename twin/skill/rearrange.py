@@ -49,7 +49,7 @@ def make_room(arm: Arm, gripper: Gripper, box: Box, others: list[Box], p: Any,
               phase: Callable[[str], None], reobserve: Reobserve | None, explore_last: bool = True) -> Room:
     """Push or tip for ``box`` with `twin.skill.skill.SkillParams` ``p`` (module docstring);
     ``explore_last=False`` leaves out the exploring push (the skill tries its extended grasp search
-    first, then `explore`)."""
+    in between, then `explore`)."""
     push = plan_push(box, others, p.push, p.grasp) if p.push is not None else None
     tip = plan_tip(box, others, p.tip, p.grasp) if getattr(p, "tip", None) is not None else None
     if push is not None and (tip is None or push.cost_after <= tip.push.cost_after):

@@ -129,29 +129,31 @@ def remove_object(arm: Arm, gripper: Gripper, box: Box, others: list[Box], param
     def plan(b: Box, o: list[Box], params: GraspParams) -> list[Grasp]:
         return rank_grasps(b, o, params, tcp_yaw(arm.actual_tcp_pose()), cloud, p.weights)
 
+    wide = p.extended  # the extended search's parameters (None: off)
+
     def extend(b: Box, o: list[Box], ranked: list[Grasp]) -> tuple[list[Grasp], GraspParams, str]:
         """``ranked`` (the default search's) when it has a feasible candidate or there is no extended
         search; else the extended search's ranking when that has one."""
-        if not any(g.feasible for g in ranked) and p.extended is not None:
-            ext = plan(b, o, p.extended)
+        if not any(g.feasible for g in ranked) and wide is not None:
+            ext = plan(b, o, wide)
             if any(g.feasible for g in ext):
-                return ext, p.extended, "extended"
+                return ext, wide, "extended"
         return ranked, p.grasp, "default"
 
-    # gp: the search in use (the default; the extended one where the default found nothing)
-    ranked, gp = (list(candidates) if candidates is not None else plan(box, others, p.grasp)), p.grasp
+    ranked = list(candidates) if candidates is not None else plan(box, others, p.grasp)
     result = SkillResult(False)
     if not any(g.feasible for g in ranked) and (p.push is not None or p.tip is not None):
         _ready(gripper)  # a push or tip that opens a default grasp comes first
-        room = make_room(arm, gripper, box, others, p, phase, reobserve, explore_last=p.extended is None)
+        room = make_room(arm, gripper, box, others, p, phase, reobserve, explore_last=False)
         result.push = room.record
         if room.failed:
             return _failed(result, "push_failed", room.failed)
         if room.record is not None:
             box, others = room.box, room.others
             ranked = plan(box, others, p.grasp)
+    # gp: the search in use (the default; the extended one where the default found nothing)
     ranked, gp, result.search = extend(box, others, ranked)
-    if not any(g.feasible for g in ranked) and result.push is None and p.extended is not None and p.push is not None:
+    if not any(g.feasible for g in ranked) and result.push is None and p.push is not None:
         room = explore(arm, gripper, box, others, p, phase, reobserve)  # the last move: an exploring push
         result.push = room.record
         if room.failed:
