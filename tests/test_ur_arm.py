@@ -48,16 +48,31 @@ def test_urarm_is_an_arm_and_reports_state(arm: URArm):
     np.testing.assert_allclose(arm.actual_q(), HOME_Q, atol=1e-9)
 
 
+def _settled(read, goal: np.ndarray, tol: float = 1e-4, within_s: float = 1.0) -> np.ndarray:
+    """The reading once it lies within ``tol`` of ``goal`` (polled for ``within_s``), else the last one.
+
+    The motion ends on the control session; the receive session's 500 Hz stream can deliver the
+    arm's final cycles a few packets later on a loaded machine (the driver's own arrival check
+    allows 1e-3). The emulated arm lands exactly, so the reading must settle to 1e-4.
+    """
+    t_end = time.perf_counter() + within_s
+    while True:
+        now = np.asarray(read())
+        if np.max(np.abs(now - goal)) <= tol or time.perf_counter() > t_end:
+            return now
+        time.sleep(0.01)
+
+
 def test_move_j_and_move_l_land_on_targets(arm):
     q = HOME_Q + np.array([0.3, -0.2, 0.3, 0.0, 0.0, 0.4])
     result = arm.move_j(q, 1.5, 3.0)
     assert result.ok and result.duration_s > 0.1
-    np.testing.assert_allclose(arm.actual_q(), q, atol=1e-4)
+    np.testing.assert_allclose(_settled(arm.actual_q, q), q, atol=1e-4)
     pose = arm.actual_tcp_pose()
     goal = pose + np.array([0.03, 0.02, -0.05, 0.0, 0.0, 0.0])
     result = arm.move_l(goal, 0.25, 1.2)
     assert result.ok
-    np.testing.assert_allclose(arm.actual_tcp_pose()[:3], goal[:3], atol=1e-4)
+    np.testing.assert_allclose(_settled(lambda: arm.actual_tcp_pose()[:3], goal[:3]), goal[:3], atol=1e-4)
 
 
 @pytest.mark.parametrize(
