@@ -51,6 +51,11 @@ def _key(me: Box, near: list[Box]) -> tuple:
     return (pose(me), tuple(sorted(pose(b) for b in near)))
 
 
+def _best_is_feasible(ranked: list) -> bool:
+    """Whether a ranking (best first, `twin.skill.grasp_rank.rank_grasps`) has a feasible pinch."""
+    return bool(ranked) and bool(ranked[0].feasible)
+
+
 @dataclass
 class Feasibility:
     """Cached graspability and pushability verdicts (see the module docstring)."""
@@ -80,8 +85,7 @@ class Feasibility:
         return self._ranked[key]
 
     def _can_grasp(self, me: Box, near: list[Box]) -> bool:
-        ranked = self.ranked(me, near)
-        return bool(ranked) and bool(ranked[0].feasible)
+        return _best_is_feasible(self.ranked(me, near))
 
     def grasp_verdict(self, me: Box, near: list[Box]) -> bool:
         """Whether ``me`` can be grasped among its neighbours ``near`` (cached as `graspable`)."""
@@ -99,8 +103,7 @@ class Feasibility:
         ext = self.extended
 
         def verdict(me: Box, near: list[Box]) -> bool:
-            ranked = rank_grasps(me, near, ext, self.ref_yaw)
-            return bool(ranked) and bool(ranked[0].feasible)
+            return _best_is_feasible(rank_grasps(me, near, ext, self.ref_yaw))
 
         return self._judge(obs, self._extended, verdict)
 
