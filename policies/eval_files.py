@@ -52,7 +52,7 @@ RECORD_SCHEMA = Schema("trial record", {
     "success": boolean, "removals": _count, "attempts": _count, "failures": dict_of(_count),
     "disturbance_m": number(0.0), "moved": _count, "sim_time_s": number(0.0), "wall_time_s": number(0.0),
     "end": text((*ENDS, "")), "stuck_reason": text(), "stuck_objects": dict_of(text()), "moved_far": _count,
-    "pushes": _count, "predictions": _count, "prediction_matches": _count,
+    "pushes": _count, "predictions": _count, "prediction_matches": _count, "by_kind": dict_of(dict_of(_count)),
 }, required=frozenset({"scenario", "policy", "trial", "error"}))
 
 

@@ -261,6 +261,18 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     return float(a.mean()), float(a.std())
 
 
+def _by_kind(records: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    """Attempts and removals per object kind, summed over the records that have them (records
+    made before ``by_kind`` was recorded have none)."""
+    out: dict[str, dict[str, int]] = {}
+    for r in records:
+        for kind, t in r.get("by_kind", {}).items():
+            acc = out.setdefault(kind, {"attempts": 0, "removed": 0})
+            acc["attempts"] += int(t["attempts"])
+            acc["removed"] += int(t["removed"])
+    return dict(sorted(out.items()))
+
+
 def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, Any]]:
     rows = []
     for s in cfg.scenarios:
@@ -298,6 +310,8 @@ def aggregate(records: list[dict[str, Any]], cfg: EvalConfig) -> list[dict[str, 
                     "prediction_match_rate": (sum(r.get("prediction_matches", 0) for r in ok)
                                               / max(sum(r.get("predictions", 0) for r in ok), 1)
                                               if any(r.get("predictions") for r in ok) else math.nan),
+                    "by_kind": _by_kind(ok),
+                    "by_kind_trials": sum("by_kind" in r for r in ok),
                     "seeds": sorted({r["scenario_seed"] for r in rs}),
                     "retried": sum(int(r.get("starts", 1)) > 1 for r in rs),
                     "removals_ci95": bootstrap_ci([r["removals"] for r in reached]),

@@ -218,12 +218,32 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
             f"{r.get('stuck', 0)} / {r.get('capped', 0)} | {r['grasp_success_rate']:.0%} | {fails} | "
             f"{r.get('pushes', 0)} | {pred} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n"
         )
+    w(_by_kind_table(rows))
     w(
         "\nPaper numbers: Tables I–II (cuboids, 100 trials) and III–IV (YCB, 50 trials; Blue Moon bottle ~ "
         "mustard_bottle, soap ~ foam_brick) of the ClutterNav paper: PyBullet, deletion removals of any object, "
         "ground-truth boxes. Ours: MuJoCo twin, this run.\n"
     )
     return out.getvalue()
+
+
+def _by_kind_table(rows: list[dict[str, Any]]) -> str:
+    """Grasp success per object kind (the share of attempts on objects of that kind that removed
+    the object, and the attempts), when the records have it; empty otherwise."""
+    kinds = sorted({k for r in rows for k in r.get("by_kind", {})})
+    if not kinds:
+        return ""
+    out = ["\n## Grasp success per object kind\n\n",
+           "Attempts on objects of each kind (the target and every other object) and the share that removed "
+           "the object, over the trials that record it.\n\n",
+           "| scenario | policy | " + " | ".join(kinds) + " | trials |\n", "|---" * (len(kinds) + 3) + "|\n"]
+    for r in rows:
+        tally = r.get("by_kind", {})
+        cells = [f"{t['removed'] / t['attempts']:.0%} of {t['attempts']}" if (t := tally.get(k)) and t["attempts"]
+                 else "–" for k in kinds]
+        out.append(f"| {r['scenario']} | {LABELS.get(r['policy'], r['policy'])} | " + " | ".join(cells)
+                   + f" | {r.get('by_kind_trials', 0)} |\n")
+    return "".join(out)
 
 
 def _error_bars(rows: list[dict[str, Any]], key: str, ci: bool) -> Any:

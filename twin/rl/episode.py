@@ -16,11 +16,14 @@ ends as ``stuck`` with the reason. ``on_step`` (optional) sees every step for lo
 
 Counts: ``removals`` is the number of objects taken out until the target is (the target
 included: the paper's "removals to reach the target"); failed attempts are counted apart.
-``disturbance_m`` sums D_total over all steps of the episode.
+``disturbance_m`` sums D_total over all steps of the episode. ``by_kind`` splits the attempts by
+object kind (`object_kind`: ``box``, ``mustard_bottle``, ...), with how many of them removed the
+object: the grasp success per kind of object, in mixed piles too.
 """
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -48,6 +51,12 @@ class Policy(Protocol):
 
 
 ENDS = ("target", "empty", "stuck", "cap")
+
+
+def object_kind(name: str) -> str:
+    """The kind of an object named ``<kind>_<index>`` by its scenario (``box_07`` -> ``box``,
+    ``mustard_bottle_03`` -> ``mustard_bottle``); a name without an index is its own kind."""
+    return re.sub(r"_\d+$", "", name) or name
 
 
 def feasible_slots(obs: Observation, params: GraspParams | None = None,
@@ -91,6 +100,8 @@ class EpisodeResult:
     pushes: int = 0  # removals that began with a push
     predictions: int = 0  # removals that predicted before acting
     prediction_matches: int = 0  # ... whose predicted success matched what happened
+    by_kind: dict[str, dict[str, int]] = field(default_factory=dict)  # object kind -> attempts, removed
+
 
     def to_json(self, with_steps: bool = False) -> dict[str, Any]:
         out = asdict(self)
@@ -104,6 +115,9 @@ class EpisodeResult:
         out = rec.outcome
         self.steps.append(rec)
         self.attempts += 1
+        tally = self.by_kind.setdefault(object_kind(rec.object), {"attempts": 0, "removed": 0})
+        tally["attempts"] += 1
+        tally["removed"] += int(bool(out["success"]))
         if out["success"]:
             self.removals += 1
         else:
