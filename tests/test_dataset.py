@@ -103,6 +103,28 @@ def test_inspect_with_episode_summarises_that_episode_only(capsys):
     assert one["per_episode"] == [every["per_episode"][3]]
 
 
+def test_inspect_splits_the_disturbance_by_outcome_and_object_kind(capsys):
+    from twin import cli
+    from twin.dataset.reader import open_dataset, read_episodes
+
+    assert cli.main(["dataset", "inspect", str(DATA), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    removals = [r for e in read_episodes(open_dataset(DATA)) for r in e.removals]
+    for table in ("by_outcome", "by_kind"):
+        rows = out[table]
+        assert sum(a["removals"] for a in rows.values()) == len(removals) == sum(
+            r["removals"] for r in out["per_episode"])
+        assert sum(a["successes"] for a in rows.values()) == sum(r.success for r in removals)
+        assert sum(a["D_total_m"] for a in rows.values()) == pytest.approx(
+            sum(r["D_total_m"] for r in out["per_episode"]), abs=1e-3)
+        shares = [a["D_total_m"] for a in rows.values()]
+        assert shares == sorted(shares, reverse=True)  # the biggest contributor first
+    assert set(out["by_kind"]) == {"box"}  # the offset cell's cuboids
+    assert out["by_outcome"].get("success", {}).get("successes") == sum(r.success for r in removals)
+    assert cli.main(["dataset", "inspect", str(DATA)]) == 0
+    assert "D_total by outcome: " in capsys.readouterr().out
+
+
 def test_fine_tuning_on_a_small_committed_dataset_lowers_the_held_out_loss():
     import torch
 

@@ -108,6 +108,27 @@ def summary(episodes: list[Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def breakdown(episodes: list[Any]) -> dict[str, dict[str, dict[str, float]]]:
+    """Where the removals and their disturbance went, over ``episodes``: per removal outcome
+    (``success``, ``slipped``, ``dropped``, ...) and per object kind (`twin.rl.episode.object_kind`),
+    the removals, the successes, D_total summed (m) and the objects moved beyond 5 cm."""
+    from twin.rl.episode import object_kind
+
+    out: dict[str, dict[str, dict[str, float]]] = {"by_outcome": {}, "by_kind": {}}
+    for e in episodes:
+        for r in e.removals:
+            for table, key in (("by_outcome", r.reason), ("by_kind", object_kind(r.object))):
+                acc = out[table].setdefault(key, {"removals": 0, "successes": 0, "D_total_m": 0.0, "moved_far": 0})
+                acc["removals"] += 1
+                acc["successes"] += int(r.success)
+                acc["D_total_m"] += float(r.disturbance_m)
+                acc["moved_far"] += int(r.moved_far)
+    for table in out.values():
+        for acc in table.values():
+            acc["D_total_m"] = round(acc["D_total_m"], 4)
+    return {k: dict(sorted(v.items(), key=lambda kv: -kv[1]["D_total_m"])) for k, v in out.items()}
+
+
 def _chosen(args: argparse.Namespace, episodes: list[Any]) -> int:
     """The ``--episode`` index (0 when not given), checked against the dataset."""
     from twin.errors import UsageError
@@ -126,7 +147,7 @@ def _inspect(args: argparse.Namespace, ds: Any, episodes: list[Any]) -> dict[str
         rows, episodes = rows[k:k + 1], episodes[k:k + 1]
     out = {"dataset": str(ds.root), "codebase_version": ds.info["codebase_version"], "fps": ds.info["fps"],
            "episodes": n, "frames": ds.info["total_frames"], "bytes": size,
-           "bytes_per_episode": round(size / max(n, 1)), "per_episode": rows}
+           "bytes_per_episode": round(size / max(n, 1)), "per_episode": rows, **breakdown(episodes)}
     if args.rrd:
         from twin.dataset.rerun_view import write_rrd
 
@@ -140,6 +161,11 @@ def _inspect(args: argparse.Namespace, ds: Any, episodes: list[Any]) -> dict[str
                   f"frames over {r['robot_time_s']} s, {r['successes']}/{r['removals']} removals{fails}, D_total "
                   f"{r['D_total_m'] * 100:.1f} cm, target {'reached' if r['target_reached'] else 'not reached'}"
                   f"{', replay sidecar' if r['sidecar'] else ''}")
+        for table, what in (("by_outcome", "outcome"), ("by_kind", "object kind")):
+            total = sum(a["D_total_m"] for a in out[table].values()) or 1.0
+            print(f"  D_total by {what}: " + "; ".join(
+                f"{k} {a['D_total_m'] * 100:.1f} cm ({a['D_total_m'] / total:.0%}) over {a['removals']} removals, "
+                f"{a['successes']} out, {a['moved_far']} moved > 5 cm" for k, a in out[table].items()))
         if args.rrd:
             print(f"recording: {args.rrd}  (view: rerun {args.rrd})")
     return out
