@@ -21,6 +21,7 @@ def test_object_kind_is_the_name_without_its_index():
     assert object_kind("foam_brick_112") == "foam_brick"
     assert object_kind("hammer") == "hammer"  # no index: its own kind
     assert object_kind("box_07_b") == "box_07_b"  # only a trailing index is dropped
+    assert object_kind("") == object_kind(None) == "unknown"  # no object linked to the removal
 
 
 def _check_tallies(records: list[dict]) -> None:

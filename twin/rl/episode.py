@@ -53,10 +53,11 @@ class Policy(Protocol):
 ENDS = ("target", "empty", "stuck", "cap")
 
 
-def object_kind(name: str) -> str:
+def object_kind(name: str | None) -> str:
     """The kind of an object named ``<kind>_<index>`` by its scenario (``box_07`` -> ``box``,
-    ``mustard_bottle_03`` -> ``mustard_bottle``); a name without an index is its own kind."""
-    return re.sub(r"_\d+$", "", name) or name
+    ``mustard_bottle_03`` -> ``mustard_bottle``); a name without an index is its own kind, no
+    name (a removal scored by what landed, with no object linked) is ``unknown``."""
+    return (re.sub(r"_\d+$", "", name) or name) if name else "unknown"
 
 
 def feasible_slots(obs: Observation, params: GraspParams | None = None,
