@@ -123,8 +123,8 @@ def breakdown(episodes: list[Any]) -> dict[str, dict[str, dict[str, float]]]:
                 acc["successes"] += int(r.success)
                 acc["D_total_m"] += float(r.disturbance_m)
                 acc["moved_far"] += int(r.moved_far)
-    for table in out.values():
-        for acc in table.values():
+    for rows in out.values():
+        for acc in rows.values():
             acc["D_total_m"] = round(acc["D_total_m"], 4)
     return {k: dict(sorted(v.items(), key=lambda kv: -kv[1]["D_total_m"])) for k, v in out.items()}
 
