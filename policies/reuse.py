@@ -26,8 +26,10 @@ from policies.registry import READS_CRITIC
 from policies.trial_log import CONFIG, EXECUTION_KEYS, Key, config_dict, read_trials
 from twin.errors import UsageError
 
-# Keys that may differ between the two runs: what is run, and the critic the reused policies ignore.
-FREE_KEYS = frozenset({"weights", "weights_sha256", "policies", "scenarios", "trials", "lookahead_budget"})
+# Keys that may differ between the two runs: what is run, the critic the reused policies ignore,
+# and where `eval --dataset` kept its episodes (recording them changes no measurement).
+FREE_KEYS = frozenset({"weights", "weights_sha256", "policies", "scenarios", "trials", "lookahead_budget",
+                       "episodes_dir"})
 # What an episode measured; the spot check compares these (timings and the trial's bookkeeping differ).
 MEASURED = ("target", "success", "removals", "attempts", "failures", "disturbance_m", "moved", "end",
             "stuck_reason", "moved_far", "pushes", "predictions", "prediction_matches")

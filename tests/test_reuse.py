@@ -75,6 +75,18 @@ def test_other_settings_are_refused(earlier, tmp_path, capsys, change, message):
     assert message in capsys.readouterr().err
 
 
+def test_a_run_that_recorded_a_dataset_can_be_reused_without_one(earlier, tmp_path, capsys):
+    """Where the earlier run kept its episodes (`eval --dataset`) is no setting of what it measured."""
+    with_ds = tmp_path / "with_ds"
+    shutil.copytree(earlier, with_ds)
+    cfg = json.loads((with_ds / "config.json").read_text())
+    cfg["episodes_dir"] = str(with_ds / "episodes")
+    (with_ds / "config.json").write_text(json.dumps(cfg))
+    capsys.readouterr()
+    assert main([*BASE, "--reuse", str(with_ds), "--out", str(tmp_path / "now")]) == 0
+    assert json.loads(capsys.readouterr().out)["reused"] == 4
+
+
 def test_reuse_of_the_out_folder_itself_is_refused(earlier, capsys):
     capsys.readouterr()
     assert main([*BASE, "--reuse", str(earlier), "--out", str(earlier)]) == 2
