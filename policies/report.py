@@ -218,7 +218,7 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
             f"{r.get('stuck', 0)} / {r.get('capped', 0)} | {r['grasp_success_rate']:.0%} | {fails} | "
             f"{r.get('pushes', 0)} | {pred} | {r['episode_time_mean_s']:.2f} | {r['sim_time_mean_s']:.1f} |\n"
         )
-    w(_by_kind_table(rows))
+    w(by_kind_table(rows))
     w(
         "\nPaper numbers: Tables I–II (cuboids, 100 trials) and III–IV (YCB, 50 trials; Blue Moon bottle ~ "
         "mustard_bottle, soap ~ foam_brick) of the ClutterNav paper: PyBullet, deletion removals of any object, "
@@ -227,7 +227,7 @@ def markdown(rows: list[dict[str, Any]], cfg: EvalConfig, command: str, failed: 
     return out.getvalue()
 
 
-def _by_kind_table(rows: list[dict[str, Any]]) -> str:
+def by_kind_table(rows: list[dict[str, Any]]) -> str:
     """Grasp success per object kind (the share of attempts on objects of that kind that removed
     the object, and the attempts), when the records have it; empty otherwise."""
     kinds = sorted({k for r in rows for k in r.get("by_kind", {})})

@@ -94,9 +94,12 @@ def _charts(names: tuple[str, ...]) -> list[str]:
 
 def folder_page(name: str, root: Path = ROOT) -> str:
     """The page of one evaluation folder: provenance, tables, intervals and its chart."""
+    from policies.report import by_kind_table
+
     cfg, rows = evaluation(root / "results" / name)
+    kinds = by_kind_table(rows).strip()  # only for records that split their attempts by object kind
     return "\n".join([*_head(name, provenance(root / "results" / name)), *_tables((name,), rows, [cfg]),
-                      *_charts((name,))])
+                      *([kinds, ""] if kinds else []), *_charts((name,))])
 
 
 def validation_page(name: str, root: Path = ROOT) -> str:
