@@ -29,6 +29,13 @@ from twin.stdout import print_record
 FAR_M = 0.05  # an attempt that moved the pile by more than this (D_total) "disturbed" it
 
 
+def _options(scenario: str, ycb_dir: str) -> dict[str, str]:
+    """The scenario's options: the YCB folder for the scenarios that read one."""
+    from twin.sim.scenarios import DATA_SCENARIOS
+
+    return {"ycb_dir": ycb_dir} if scenario in DATA_SCENARIOS else {}
+
+
 def parse_cases(text: str) -> list[tuple[str, int]]:
     """``scenario[:target]:seed,...`` -> [(scenario, seed)], checked."""
     out = []
@@ -67,12 +74,13 @@ def run_case(scenario: str, seed: int, seed0: int, ycb_dir: str) -> dict[str, An
     from twin.rl.env import RemovalEnv
     from twin.rl.episode import run_episode
 
-    cfg = EvalConfig((scenario,), ("clutternav_exposure",), 1, mode="physical", ycb_dir=ycb_dir,
-                     extended_search=True)  # as `clutternav eval --mode physical` sets it
-    env = RemovalEnv(mode="physical", source="truth", max_steps=cfg.max_steps,
-                     scenario_options={"ycb_dir": ycb_dir}, skill=cfg.skill())
-    policy = make_policy("clutternav_exposure", load_critic(shipped_weights("physical"))[0], env)
     name, target = split_scenario(scenario)
+    opts = _options(name, ycb_dir)
+    cfg = EvalConfig((scenario,), ("clutternav_exposure",), 1, mode="physical", ycb_dir=opts.get("ycb_dir"),
+                     extended_search=True)  # as `clutternav eval --mode physical` sets it
+    env = RemovalEnv(mode="physical", source="truth", max_steps=cfg.max_steps, scenario_options=opts,
+                     skill=cfg.skill())
+    policy = make_policy("clutternav_exposure", load_critic(shipped_weights("physical"))[0], env)
     res = run_episode(env, policy, "clutternav_exposure", name, seed, max_steps=cfg.max_steps, seed=seed - seed0,
                       target=target)
     row: dict[str, Any] = {"case": f"{scenario}:{seed}", "end": res.end, "removals": res.removals, "objects": []}
@@ -100,11 +108,12 @@ def main() -> None:
         cases = parse_cases(args.cases)
         if any(seed < args.seed0 for _, seed in cases):
             raise UsageError(f"--cases: every seed must be >= --seed0 {args.seed0}")
+        from policies.evaluation import split_scenario
         from twin.sim.scenarios import layout
+
         for scenario, seed in cases:  # a bad scenario, target or folder: stop before any episode
-            from policies.evaluation import split_scenario
             name, target = split_scenario(scenario)
-            layout(name, seed, None, target, ycb_dir=args.ycb_dir)
+            layout(name, seed, None, target, **_options(name, args.ycb_dir))
     except UsageError as exc:
         ap.exit(2, f"bench_blocked_forced: error: {exc}\n")
     torch.set_num_threads(1)

@@ -44,6 +44,8 @@ CONFIG_SCHEMA = Schema("eval config", {
     "episodes_dir": text(), "extended_search": boolean,
 }, required=frozenset({"scenarios", "policies", "trials"}))
 
+KIND_TALLY = Schema("object kind tally", {"attempts": _count, "removed": _count},
+                    required=frozenset({"attempts", "removed"}))
 MEASURED_REQUIRED = ("success", "removals", "attempts", "failures", "disturbance_m", "sim_time_s", "wall_time_s")
 RECORD_SCHEMA = Schema("trial record", {
     "scenario": _name, "policy": _name, "trial": integer(0, 10000), "scenario_seed": integer(0, SEED_MAX),
@@ -52,7 +54,7 @@ RECORD_SCHEMA = Schema("trial record", {
     "success": boolean, "removals": _count, "attempts": _count, "failures": dict_of(_count),
     "disturbance_m": number(0.0), "moved": _count, "sim_time_s": number(0.0), "wall_time_s": number(0.0),
     "end": text((*ENDS, "")), "stuck_reason": text(), "stuck_objects": dict_of(text()), "moved_far": _count,
-    "pushes": _count, "predictions": _count, "prediction_matches": _count, "by_kind": dict_of(dict_of(_count)),
+    "pushes": _count, "predictions": _count, "prediction_matches": _count, "by_kind": dict_of(KIND_TALLY.check),
 }, required=frozenset({"scenario", "policy", "trial", "error"}))
 
 
@@ -103,6 +105,14 @@ def check_record(rec: dict[str, Any], where: str) -> dict[str, Any]:
                             f"error is empty)")
         if rec["removals"] > rec["attempts"]:
             raise DataError(f"{where}: field 'removals' ({rec['removals']}) exceeds 'attempts' ({rec['attempts']})")
+        if "by_kind" in rec:  # the split of the attempts by object kind adds up to the record's counts
+            over = [k for k, t in rec["by_kind"].items() if t["removed"] > t["attempts"]]
+            if over:
+                raise DataError(f"{where}: field 'by_kind' key {over[0]!r}: more removed than attempts")
+            for key, total in (("attempts", "attempts"), ("removed", "removals")):
+                got = sum(t[key] for t in rec["by_kind"].values())
+                if got != rec[total]:
+                    raise DataError(f"{where}: field 'by_kind' counts {got} {key}, the record {rec[total]} {total}")
     return rec
 
 

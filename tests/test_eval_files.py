@@ -124,3 +124,31 @@ def test_results_table_refuses_a_doctored_results_json_in_one_line(tmp_path: Pat
     assert table.main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+@pytest.mark.parametrize(("tally", "message"), [
+    ({"box": {"attempts": 3}}, "key 'box': field 'removed' of the object kind tally is missing"),
+    ({"box": {"attempts": -1, "removed": 0}}, "key 'box': field 'attempts' must be in 0..inf, got -1"),
+    ({"box": [1, 2]}, "expected a JSON object (object kind tally), got a list"),
+    ({"box": {"attempts": 1, "removed": 2}}, "field 'by_kind' key 'box': more removed than attempts"),
+    ({"box": {"attempts": 99, "removed": 0}}, "field 'by_kind' counts 99 attempts, the record"),
+])
+def test_a_doctored_per_kind_tally_is_refused_in_one_line(tmp_path: Path, capsys, tally, message):
+    """`by_kind` is read through its schema and must add up to the record's own counts."""
+    import shutil
+
+    from twin.cli import main
+
+    folder = tmp_path / "run"
+    shutil.copytree(RESULTS / "ycb_physical_settings10", folder)
+    lines = (folder / "trials.jsonl").read_text().splitlines()
+    first = json.loads(lines[0])
+    assert "by_kind" in first  # the committed run splits its attempts by kind
+    lines[0] = json.dumps({**first, "by_kind": tally})
+    (folder / "trials.jsonl").write_text("\n".join(lines) + "\n")
+    before = (folder / "results.md").read_bytes()
+    capsys.readouterr()
+    assert main(["eval", "--report", str(folder)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert (folder / "results.md").read_bytes() == before  # nothing rewritten

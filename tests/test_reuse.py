@@ -56,6 +56,9 @@ def test_a_record_this_code_does_not_reproduce_refuses_the_reuse(earlier, tmp_pa
         if (r["policy"], r["trial"]) == ("random", 0):
             r["removals"] += 1  # a consistent record (removals <= attempts), just not this code's
             r["attempts"] += 1
+            tally = next(iter(r["by_kind"].values()))  # ... whose split by object kind adds up too
+            tally["attempts"] += 1
+            tally["removed"] += 1
     (doctored / "trials.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
     out = tmp_path / "now"
     capsys.readouterr()

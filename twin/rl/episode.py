@@ -103,7 +103,6 @@ class EpisodeResult:
     prediction_matches: int = 0  # ... whose predicted success matched what happened
     by_kind: dict[str, dict[str, int]] = field(default_factory=dict)  # object kind -> attempts, removed
 
-
     def to_json(self, with_steps: bool = False) -> dict[str, Any]:
         out = asdict(self)
         if not with_steps:
