@@ -358,3 +358,15 @@ def test_dataset_export_onto_a_full_disk_leaves_no_partial_folder(tiny_fs):
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and "no space left" in lines[0], r.stderr[-2000:]
     assert sorted(p.name for p in tiny_fs.iterdir()) == ["filler"]  # no ds, no staging folder
+
+
+def test_a_command_started_with_stdout_closed_is_one_line_and_exit_2():
+    """File descriptor 1 closed before the process starts (``cmd >&-``): Python has no
+    ``sys.stdout``; the result cannot be written, which is said in one line (was an AttributeError)."""
+    data = Path(__file__).parent / "data" / "dataset_offset"
+    for extra in ([], ["--json"]):
+        proc = subprocess.run([sys.executable, "-m", "twin.cli", "dataset", "inspect", str(data), *extra],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120,
+                              preexec_fn=lambda: os.close(1))
+        err = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(err) == 1 and "stdout is not open" in err[0], proc.stderr

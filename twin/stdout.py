@@ -115,11 +115,18 @@ class _Guarded:
     def __init__(self, inner: Any) -> None:
         self._inner = inner
 
+    def _open(self) -> Any:
+        """The real stdout; none (the process started with file descriptor 1 closed) is a failed write."""
+        if self._inner is None:
+            raise failure(OSError(errno.EBADF, "stdout is not open"))
+        return self._inner
+
     def write(self, text: str) -> int:
-        return int(_checked(lambda: self._inner.write(text)))
+        out = self._open()
+        return int(_checked(lambda: out.write(text)))
 
     def flush(self) -> None:
-        _checked(self._inner.flush)
+        _checked(self._open().flush)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._inner, name)
