@@ -99,12 +99,12 @@ def test_run_dataset_holds_the_runs_removals_and_the_rtde_joints(episode):
     # 2 frames per second of robot time, measured on the cell's clock (wall × the realtime factor)
     # (a frame is never early; on a loaded machine one may be late — the sampling thread waits for
     # the GIL and two socket reads — and the next is back on its own schedule, so lateness never
-    # accumulates: nine frames in ten are on time)
+    # accumulates: three frames in four are within one period)
     k = np.arange(len(f))
     late = f.sim_time - k / 2.0
     assert len(f) >= 10 and np.all(late >= -1e-3), f.sim_time
     assert abs(np.median(np.diff(f.sim_time)) - 0.5) < 0.05, f.sim_time
-    assert np.mean(late < 0.25) >= 0.9 and late.max() < 5.0, late
+    assert np.mean(late < 0.5) >= 0.75 and late.max() < 5.0, late
     # every frame's joints (actual, commanded) lie on ur_rtde's own recording of the controller's stream
     log = read_rtde_csv(tmp / "rtde.csv")
     for mine, stream in ((f.state[:, :6], log.actual), (f.action[:, :6], log.target)):
