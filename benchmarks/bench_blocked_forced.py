@@ -76,8 +76,7 @@ def run_case(scenario: str, seed: int, seed0: int, ycb_dir: str) -> dict[str, An
 
     name, target = split_scenario(scenario)
     opts = _options(name, ycb_dir)
-    cfg = EvalConfig((scenario,), ("clutternav_exposure",), 1, mode="physical", ycb_dir=opts.get("ycb_dir"),
-                     extended_search=True)  # as `clutternav eval --mode physical` sets it
+    cfg = EvalConfig((scenario,), ("clutternav_exposure",), 1, mode="physical", ycb_dir=opts.get("ycb_dir"))
     env = RemovalEnv(mode="physical", source="truth", max_steps=cfg.max_steps, scenario_options=opts,
                      skill=cfg.skill())
     policy = make_policy("clutternav_exposure", load_critic(shipped_weights("physical"))[0], env)

@@ -76,7 +76,8 @@ def checked_config(raw: Any, where: str) -> dict[str, Any]:
     """
     data = CONFIG_SCHEMA.read(raw, where)
     data.pop("format", None)
-    merged = {**_defaults(), **data}
+    # a run recorded before the extended grasp search existed ran without it (not the mode's default)
+    merged = {**_defaults(), "extended_search": False, **data}
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in merged.items()}
 
 

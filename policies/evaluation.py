@@ -109,9 +109,14 @@ class EvalConfig:
     weights_sha256: str = ""  # of ``weights``, recorded when the run starts; workers refuse another file
     fault_kill_once: str = ""  # test hook "scenario|policy|trial": that trial's first start kills its process
     episodes_dir: str = ""  # eval --dataset: each trial's episode written here as a one-episode dataset
-    # physical: the skill's extended grasp search (twin.skill.extended_search); False for runs recorded before
-    # it existed (their config.json has no such key), True from the command line unless --no-extended-search
-    extended_search: bool = False
+    # physical: the skill's extended grasp search (twin.skill.extended_search). None: the mode's default (on for
+    # physical runs, off for deletion, which grasps nothing), resolved when the config is made; False for runs
+    # recorded before it existed (their config.json has no such key: `policies.eval_files.checked_config`)
+    extended_search: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.extended_search is None:
+            object.__setattr__(self, "extended_search", self.mode == "physical")
 
     def skill(self) -> Any:
         """The removal skill's parameters for physical episodes (`twin.skill.skill.SkillParams`)."""
@@ -121,7 +126,7 @@ class EvalConfig:
 
         return SkillParams(contact_force=self.contact_force,  # --no-push: no tip either
                            push=PushParams(length=self.push_length) if self.push else None,
-                           tip=TipParams() if self.push else None, extended_search=self.extended_search)
+                           tip=TipParams() if self.push else None, extended_search=bool(self.extended_search))
 
     def predictor(self) -> Any:
         from twin.skill.predict import PredictParams

@@ -46,6 +46,20 @@ def test_a_config_from_before_the_format_field_takes_the_defaults(tmp_path: Path
     assert read_config(tmp_path / "config.json")["lookahead_budget"] == 24
 
 
+def test_the_extended_search_defaults_to_the_modes_and_an_old_physical_run_reads_without_it(tmp_path: Path):
+    """A config built in Python gets what ``clutternav eval`` gives (on for physical runs, off for
+    deletion), an explicit choice stays, and a physical run recorded before the search existed
+    (no key) reads back as run without it: resuming it must not change its skill."""
+    assert EvalConfig(("stack",), ("random",), 1, mode="physical").extended_search is True
+    assert EvalConfig(("stack",), ("random",), 1, mode="delete").extended_search is False
+    assert EvalConfig(("stack",), ("random",), 1, mode="physical", extended_search=False).skill().extended is None
+    assert EvalConfig(("stack",), ("random",), 1, mode="physical").skill().extended is not None
+    old = {k: v for k, v in config_dict(EvalConfig(("stack",), ("random",), 1, mode="physical")).items()
+           if k != "extended_search"}
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    assert load_config(tmp_path / "config.json").extended_search is False
+
+
 def test_a_torn_last_line_is_skipped_and_cut_before_the_next_append(tmp_path: Path):
     log = tmp_path / "trials.jsonl"
     log.write_text(json.dumps(RECORD) + "\n" + json.dumps({**RECORD, "trial": 1})[:40])  # killed mid-line
