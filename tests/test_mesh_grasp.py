@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from test_ycb import SHARED, needs_shared
 
+from twin.errors import UsageError
 from twin.geometry.box import Box
 from twin.geometry.transforms import matrix_to_quat, quat_to_matrix, rotvec_to_matrix
 from twin.robot.pinch_model import pad_spans
@@ -182,6 +183,30 @@ def test_a_slipping_lift_is_noticed_and_set_down_not_dropped():
         else:
             assert out.outcome == "dropped", out
     assert out_of_place[True] < 0.01 < out_of_place[False]
+
+
+def test_a_pinch_beyond_the_default_lever_closes_harder_and_holds():
+    """A 1.9 kg bar pinched 10 cm off its centre (beyond the default search's 6 cm lever limit):
+    closed with the skill's usual force it turns in the pinch and is set down; closed with the
+    lever force (`twin.skill.pick.grip_force`, the 3F's full 60 N: about twice the friction
+    torque) it rises with the fingers."""
+    from twin.skill.pick import grip_force
+
+    outcomes = {}
+    for lever_force in (SkillParams().close_force, 255):
+        rig, box = _bar_rig(2500.0)
+        g = next(c for c in rank_grasps(box, []) if c.feasible and abs(c.width - 0.05) < 1e-6 and c.tilt < 1e-3
+                 and abs(c.shift) < 1e-6)
+        T_off = g.T_base_tcp.copy()
+        T_off[:3, 3] += 0.10 * quat_to_matrix(box.quat)[:, 0]
+        p = replace(SkillParams(max_attempts=1, lever_force=lever_force), push=None, tip=None)
+        far = replace(g, T_base_tcp=T_off, lever=0.10)
+        assert grip_force(far, p) == lever_force and grip_force(g, p) == p.close_force  # g: lever 0 (a cuboid)
+        out, _ = remove_physical(rig.scene, rig.arm, rig.gripper, "bar", box, [], p, candidates=[far])
+        outcomes[lever_force] = out.outcome
+    assert outcomes == {SkillParams().close_force: "slipped", 255: "success"}, outcomes
+    with pytest.raises(UsageError, match="lever_force"):
+        SkillParams(lever_force=300)
 
 
 def test_a_held_grasp_passes_the_probe():

@@ -17,7 +17,8 @@ carry to the bin. Written against the action interface (`Arm`, `Gripper`) only.
    path lost) and ``BACKOFF_FAILED`` (the tool may still press on what it met) — never close
    there: back out to the pre-grasp (``held_up`` / ``descent_blocked``, the next candidate is
    tried), and when even that fails the removal ends as a ``collision``;
-3. close with ``close_force``; the gripper's own object detection must report contact (else
+3. close with ``close_force`` (`grip_force`: a pinch beyond the default search's lever limit
+   closes with ``lever_force``); the gripper's own object detection must report contact (else
    ``grasp_missed``);
 4. lift: the first ``slip.probe`` m slowly, watched for a slip (`twin.skill.slip`: fingers that close on,
    an object that moves against them — then it is set down where it was: ``slipped``), then
@@ -134,7 +135,7 @@ def try_pick(arm: Arm, gripper: Gripper, g: Grasp, p: Any, track: Callable[[], n
                 return Attempt(FAILED, fail_reason(back), back.message)
             return Attempt(BLOCKED, "descent_blocked", f"{res.message}; pads {reached * 1000:.0f} mm deep")
     phase("close")
-    st = gripper.move(255, p.close_speed, p.close_force, wait=True)
+    st = gripper.move(255, p.close_speed, grip_force(g, p), wait=True)
     if not st.object_held:
         gripper.move(p.open_position, 255, p.close_force, wait=True)
         arm.move_l(T_to_pose(pre), p.approach_speed, p.accel)
@@ -194,3 +195,25 @@ def carry_to_bin(arm: Arm, gripper: Gripper, p: Any, phase: Callable[[str], None
     phase("retreat")
     arm.move_l(above_drop, p.speed, p.accel)
     return "", ""
+
+
+def grip_force(g: Grasp, p: Any) -> int:
+    """The force request (0–255) that closes on candidate ``g`` under skill parameters ``p``.
+
+    A pinch holds gravity's torque about its closing axis x only by friction: fingers B and C
+    press at y = ±d (d ≈ 34 mm, `twin.robot.pinch_model.pad_spans`) with about half the grip
+    force F each, so the torque it resists grows with F,
+
+        τ_max ≈ 2 · μ · (F/2) · d = μ · F · d,   needed: m · g · lever.
+
+    The skill does not know the mass (perception has none), so a grasp whose ``lever`` lies
+    within the default search's limit (``p.grasp.max_lever``, 6 cm) closes with
+    ``p.close_force`` (~33 N) and one beyond it — only the extended search plans those — with
+    ``p.lever_force`` (255: the 3F's 60 N, about twice the torque).
+
+    :param g: the candidate about to close (its ``lever``, m: 0 for cuboids).
+    :param p: the skill's parameters (`twin.skill.skill.SkillParams`).
+    :returns: the force request for the close.
+    """
+    return int(p.lever_force) if g.lever > p.grasp.max_lever + 1e-9 else int(p.close_force)
+

@@ -68,6 +68,7 @@ class SkillParams:
     max_attempts: int = 3  # candidates that may reach the object in one removal
     close_speed: int = 128  # 0..255
     close_force: int = 100  # 0..255 (~33 N)
+    lever_force: int = 255  # 0..255 (~60 N), for a pinch beyond the default lever limit (twin.skill.pick.grip_force)
     open_position: int = 0  # fully open, for the release
     gap_to_position: Callable[[float], int] = pinch_gap_to_position  # pad gap (m) -> request 0..255
     rise_tol: float = 0.02  # m; the object must follow the TCP's lift within this
@@ -82,6 +83,9 @@ class SkillParams:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.contact_force) and self.contact_force > 0):
             raise UsageError(f"contact force must be > 0 N, got {self.contact_force!r}")
+        for name in ("close_force", "lever_force"):
+            if not 0 <= getattr(self, name) <= 255:
+                raise UsageError(f"{name} is a gripper force request in 0..255, got {getattr(self, name)!r}")
         if self.max_attempts < 1:
             raise UsageError(f"max_attempts must be at least 1, got {self.max_attempts}")
 
