@@ -2,7 +2,11 @@
 
 Planning (`plan_push`, pure): the candidates are the object itself and its neighbours within
 ``reach`` that carry nothing and stand on a face (tilted less than ``max_tilt``: a leaning box
-would turn, not slide — `twin.skill.tip` handles those). For each near-vertical face of such a box B (outward normal n,
+would turn, not slide — `twin.skill.tip` handles those). In a mesh pile, with ``carry_ends``, a
+pusher may carry the end of another object whose centre of mass lies beyond its footprint
+(`twin.skill.push_space.PushSpace.bears`): that object is held by its other supports and its end
+rides along or slides off, as a grasp may lift such an object (`twin.skill.grasp_rank`). For
+each near-vertical face of such a box B (outward normal n,
 horizontal part normalised), the closed pinch (fingers at request 255, `twin.robot.pinch_model`)
 stands ``standoff`` off that face with its TCP z down and its closing axis along the push
 direction u = −n, fingertips at the first of ``heights`` (shares of B's height; mid-height
@@ -11,7 +15,8 @@ along u, shoving B by ``length − standoff``; heights that would put the tips b
 not tried. A push is admissible when the gripper's fingers are free of every box
 at the start (it is lowered there from above), the fingers' swept volume meets no box but B, B's
 displaced box meets no other box but those it rests on (it slides over them) and, by at most
-``nudge`` (a loaded box by no more than the grasp clearance), boxes that carry nothing, and the
+``nudge`` (a loaded box — with ``carry_ends``, one that carries more than an end — by no more than the grasp
+clearance), boxes that carry nothing, and the
 end stays in the ``workspace``. Its value is the best
 grasp the object then has (`twin.skill.grasp_rank.rank_grasps` on the displaced boxes): the push with
 the cheapest feasible grasp is chosen; None when no push makes the object graspable.
@@ -55,6 +60,10 @@ class PushParams:
     lift: float = 0.10  # m above the start for the approach
     workspace: tuple[float, float, float, float] = (0.25, 0.80, -0.40, 0.40)  # x_min, x_max, y_min, y_max (m)
     max_tilt: float = np.radians(25.0)  # rad: a box leaning more is tipped, not shoved
+    # mesh piles: a pusher, or a neighbour it nudges, may carry the end of another object (whose centre of
+    # mass lies beyond its footprint, held by its other supports: it rides along or slides off); False: nothing
+    # may rest on either
+    carry_ends: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.length) and self.standoff < self.length <= MAX_LENGTH):
@@ -112,8 +121,12 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     pool = [box] + [o for o in others if np.linalg.norm(np.asarray(o.pos)[:2] - c0[:2]) < p.reach]
     everyone = [box, *others]
     space = PushSpace(everyone)  # boxes for cuboids, surface samples for mesh objects
-    # nothing rests on it, and it stands on a face: a leaning box turns instead of sliding (`twin.skill.tip`)
-    carries = [space.loaded(b.name) for b in pool]
+    # it carries nothing (with ``carry_ends``, in a mesh pile: nothing whose centre of mass lies over it), and it
+    # stands on a face: a leaning box turns instead of sliding (`twin.skill.tip`)
+    def carrying(name: str) -> bool:
+        return space.bears(name) if p.carry_ends else space.loaded(name)
+
+    carries = [carrying(b.name) for b in pool]
     free = [b for b, c in zip(pool, carries, strict=True) if not c and _tilt(b) < p.max_tilt]
     if refusals is not None:
         refusals["loaded"] += sum(carries)
@@ -160,7 +173,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 supports = space.supports(b.name)
                 rest = [o.name for o in everyone if o.name != b.name and o.name not in supports]
                 hit = space.landing(moved, rest)
-                loaded = np.array([space.loaded(n) for n in rest], bool)
+                loaded = np.array([carrying(n) for n in rest], bool)
                 if np.any(hit > p.nudge) or np.any((hit > gp.clearance) & loaded):
                     refuse("lands_on_neighbour")
                     continue

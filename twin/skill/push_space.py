@@ -2,7 +2,8 @@
 
 `twin.skill.push.plan_push` asks three questions of the pile (base frame, m):
 
-* what rests on an object and what it rests on (`PushSpace.loaded`, `PushSpace.supports`): the
+* what rests on an object, what it carries (`PushSpace.bears`: the centre of mass of what rests
+  on it lies over its footprint) and what it rests on (`PushSpace.loaded`, `PushSpace.supports`): the
   box test of `twin.skill.grasp_rank.resting` among cuboids; with a mesh object on either side,
   its surface (`twin.skill.mesh_support.resting_on`), since a mesh object's box is a loose
   bound of its shape (a hammer's box is mostly air) and calls a neighbour beside its handle
@@ -98,6 +99,19 @@ class PushSpace:
         if self.meshy:
             return bool(self._resting_on(name))
         return bool(self._rests[self.index[name]].any())
+
+    def bears(self, name: str) -> bool:
+        """Something rests on ``name`` with its centre of mass over ``name``'s footprint
+        (`twin.skill.mesh_support.resting_on`, ``bearing``): it carries that object, where one
+        that only touches it with an end is held by its other supports. A pile of cuboids: the
+        box test, as `loaded`."""
+        if not self.meshy:
+            return self.loaded(name)
+        if not self._resting_on(name):
+            return False
+        b = self.boxes[self.index[name]]
+        on = [o for o in self.boxes if o.name in self._resting_on(name)]
+        return bool(resting_on(b, on, bearing=True))
 
     def supports(self, name: str) -> set[str]:
         """The objects ``name`` rests on."""
