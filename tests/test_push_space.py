@@ -115,3 +115,30 @@ def test_an_object_only_an_end_rests_on_may_be_lifted_one_carried_may_not():
     assert resting_on(base, [other, bridging], bearing=True) == []  # but the other box carries its centre
     centred = Box("plank", np.array([0.02, 0.0, z0 + 0.06]), np.array([0.26, 0.04, 0.02]))
     assert resting_on(base, [other, centred], bearing=True) == ["plank"]
+
+
+def test_a_pusher_may_carry_an_end_of_another_object_but_not_its_centre() -> None:
+    """`PushSpace.bears` and `twin.skill.push.PushParams.carry_ends`: in a mesh pile a box that a
+    plank only rests on with one end (its centre of mass over another box) may be pushed — the
+    plank is held by that other box — while one the plank is centred on may not; with
+    ``carry_ends`` off anything resting on it refuses it, and a pile of cuboids keeps the box test."""
+    from collections import Counter
+
+    from twin.skill.push import PushParams, plan_push
+
+    far = l_shape("ell", (0.2, 0.35, 0.02))  # a mesh object out of reach: the pile is judged on surfaces
+    base = Box("base", np.array([0.5, 0.0, 0.025]), np.array([0.10, 0.10, 0.05]))
+    other = Box("other", np.array([0.74, 0.0, 0.025]), np.array([0.10, 0.10, 0.05]))
+    end_on = Box("plank", np.array([0.65, 0.0, 0.06]), np.array([0.26, 0.04, 0.02]))  # COM between the boxes
+    centred = Box("plank", np.array([0.52, 0.0, 0.06]), np.array([0.26, 0.04, 0.02]))
+    ends = PushSpace([base, other, end_on, far])
+    assert ends.loaded("base") and not ends.bears("base")
+    assert PushSpace([base, other, centred, far]).bears("base")
+    assert PushSpace([base, other, end_on]).bears("base") == PushSpace([base, other, end_on]).loaded("base")
+
+    def refused_loaded(carry_ends: bool) -> int:
+        why: Counter[str] = Counter()
+        plan_push(base, [other, end_on, far], PushParams(carry_ends=carry_ends), refusals=why)
+        return why["loaded"]
+
+    assert refused_loaded(False) == refused_loaded(True) + 1  # the base itself, refused only without it

@@ -5,7 +5,8 @@ Planning (`plan_push`, pure): the candidates are the object itself and its neigh
 would turn, not slide — `twin.skill.tip` handles those). In a mesh pile, with ``carry_ends``, a
 pusher may carry the end of another object whose centre of mass lies beyond its footprint
 (`twin.skill.push_space.PushSpace.bears`): that object is held by its other supports and its end
-rides along or slides off, as a grasp may lift such an object (`twin.skill.grasp_rank`). For
+rides along or slides off, as a grasp may lift such an object (`twin.skill.grasp_rank`; chosen on
+validation episodes, `results/validation/README.md` run ycb_v4: 21 of 24 reached against 18). For
 each near-vertical face of such a box B (outward normal n,
 horizontal part normalised), the closed pinch (fingers at request 255, `twin.robot.pinch_model`)
 stands ``standoff`` off that face with its TCP z down and its closing axis along the push
