@@ -216,4 +216,3 @@ def grip_force(g: Grasp, p: Any) -> int:
     :returns: the force request for the close.
     """
     return int(p.lever_force) if g.lever > p.grasp.max_lever + 1e-9 else int(p.close_force)
-
