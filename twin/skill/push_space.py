@@ -70,6 +70,7 @@ class PushSpace:
         self._surface: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
         self._points: dict[str, PointObstacles] = {}
         self._on: dict[str, list[str]] = {}
+        self._bears: dict[str, bool] = {}
 
     def is_mesh(self, name: str) -> bool:
         return self.boxes[self.index[name]].points is not None
@@ -107,11 +108,10 @@ class PushSpace:
         box test, as `loaded`."""
         if not self.meshy:
             return self.loaded(name)
-        if not self._resting_on(name):
-            return False
-        b = self.boxes[self.index[name]]
-        on = [o for o in self.boxes if o.name in self._resting_on(name)]
-        return bool(resting_on(b, on, bearing=True))
+        if name not in self._bears:  # asked once per pusher and per push's landing: cached like `_resting_on`
+            on = [o for o in self.boxes if o.name in self._resting_on(name)]
+            self._bears[name] = bool(on) and bool(resting_on(self.boxes[self.index[name]], on, bearing=True))
+        return self._bears[name]
 
     def supports(self, name: str) -> set[str]:
         """The objects ``name`` rests on."""
