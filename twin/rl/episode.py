@@ -109,9 +109,12 @@ class EpisodeResult:
             out.pop("steps")
         return out
 
-    def record(self, rec: StepRecord, obs: Observation, memory: FailureMemory) -> None:
+    def record(self, rec: StepRecord, obs: Observation, memory: FailureMemory,
+               after: Observation | None = None) -> None:
         """Count one step (the one place a step's outcome enters the episode's totals); a failed
-        object is remembered so that it is not offered again in an unchanged neighbourhood."""
+        object is remembered so that it is not offered again in an unchanged neighbourhood
+        (``obs``, before the step; after a push also ``after``, the pile the step left:
+        `twin.rl.offer.FailureMemory.add_after`)."""
         out = rec.outcome
         self.steps.append(rec)
         self.attempts += 1
@@ -123,6 +126,8 @@ class EpisodeResult:
         else:
             self.failures[out["outcome"]] = self.failures.get(out["outcome"], 0) + 1
             memory.add(obs, rec.slot)
+            if after is not None and out.get("pushed"):
+                memory.add_after(obs, rec.slot, after)
         self.disturbance_m += float(out["disturbance_m"])
         self.moved += int(out["moved"])
         self.moved_far += int(out.get("moved_far", 0))
@@ -210,7 +215,7 @@ def _loop(env: RemovalEnv, world: World, policy: Policy, policy_name: str, seed:
             scores[slot] = 1.0
             _, _, term, trunc, info = env.step(scores)
             rec = StepRecord(slot, info["object"], obs.target_slot, info["outcome"], int(feas.sum()), decision)
-            res.record(rec, obs, memory)
+            res.record(rec, obs, memory, env.last)
             if on_step is not None:
                 on_step(env, rec)
             done = term or trunc

@@ -13,7 +13,10 @@
 * **Failed, nothing changed** (`FailureMemory`): an object whose removal failed is not offered
   again until its neighbourhood changed: a neighbour within ``NEAR`` moved by more than
   ``moved`` or appeared or vanished. Objects carry no identity in perception, so a failed
-  object is recognised by its centre (within ``same``).
+  object is recognised by its centre (within ``same``). A removal that pushed first and then
+  failed changed the neighbourhood itself, after planning on the pile the push left: the object
+  is also remembered as it lies after the failure (`FailureMemory.add_after`), so a push is not
+  followed by the same push-and-fail on that pile again.
 
 `offer` combines them: graspable and not failed; else (physical mode) pushable and not failed;
 else graspable in the extended search and not failed; else movable by an exploring push
@@ -160,6 +163,27 @@ class FailureMemory:
         if me is not None:
             near = np.array([b.pos for b in neighbours(obs.boxes, slot)]).reshape(-1, 3)
             self.entries.append((np.asarray(me.pos, float).copy(), near))
+
+    def add_after(self, before: Observation, slot: int, after: Observation, reach: float = 0.08,
+                  size_tol: float = 0.015) -> None:
+        """Remember slot ``slot``'s object of ``before`` also as ``after`` (the pile once the failed
+        removal is over) shows it: a removal that pushed and then failed already planned on that
+        pile, so the object is offered again only once its neighbourhood changes from there. The
+        object is the detection nearest its old centre within ``reach`` m (a push moves it) whose
+        extents match to ``size_tol`` m; none: nothing is added."""
+        me = before.boxes[slot]
+        if me is None:
+            return
+        size = np.sort(np.asarray(me.size, float))
+        best, found = reach, None
+        for i in np.flatnonzero(after.valid):
+            b = after.boxes[i]
+            if b is None or np.any(np.abs(np.sort(np.asarray(b.size, float)) - size) > size_tol):
+                continue
+            if (d := float(np.linalg.norm(np.asarray(b.pos) - np.asarray(me.pos)))) <= best:
+                best, found = d, int(i)
+        if found is not None:
+            self.add(after, found)
 
     def blocked(self, obs: Observation) -> np.ndarray:
         """Slots that failed before in an unchanged neighbourhood; entries whose neighbourhood
