@@ -164,13 +164,13 @@ class FailureMemory:
             near = np.array([b.pos for b in neighbours(obs.boxes, slot)]).reshape(-1, 3)
             self.entries.append((np.asarray(me.pos, float).copy(), near))
 
-    def add_after(self, before: Observation, slot: int, after: Observation, reach: float = 0.08,
+    def add_after(self, before: Observation, slot: int, after: Observation, reach: float = 0.05,
                   size_tol: float = 0.015) -> None:
         """Remember slot ``slot``'s object of ``before`` also as ``after`` (the pile once the failed
         removal is over) shows it: a removal that pushed and then failed already planned on that
         pile, so the object is offered again only once its neighbourhood changes from there. The
-        object is the detection nearest its old centre within ``reach`` m (a push moves it) whose
-        extents match to ``size_tol`` m; none: nothing is added."""
+        object is the detection nearest its old centre within ``reach`` m (a push shoves by 32 mm:
+        `twin.skill.push.PushParams`) whose extents match to ``size_tol`` m; none: nothing is added."""
         me = before.boxes[slot]
         if me is None:
             return
