@@ -1,6 +1,6 @@
 """`twin.rl.offer.FailureMemory`: a failed object is not offered again in an unchanged
-neighbourhood — the one before the step and, after a removal that pushed first, the one the
-push left (`FailureMemory.add_after`)."""
+neighbourhood, and after a removal that pushed first and failed no further push is offered for
+it in the pile that push left (`FailureMemory.add_after`, `FailureMemory.push_spent`)."""
 
 from __future__ import annotations
 
@@ -34,21 +34,20 @@ def test_a_failed_object_stays_refused_until_a_neighbour_moves() -> None:
     assert not memory.blocked(moved)[0] and not memory.entries
 
 
-def test_after_a_push_and_a_failure_the_pile_it_left_is_remembered_too() -> None:
-    """The removal pushed ``me`` 4 cm and a neighbour with it, then found no pinch: without
-    `add_after` the changed neighbourhood would offer ``me`` again at once (the loop of push and
-    fail); with it ``me`` waits until something around it changes from there."""
+def test_after_a_push_and_a_failure_no_push_is_offered_in_the_pile_it_left() -> None:
+    """The removal pushed ``me`` 4 cm and a neighbour with it, then found no pinch. The changed
+    neighbourhood forgets the failure (a grasp may be offered if the settled pile has one), but
+    the pile the push left is remembered: no second push there until something moves again."""
     before = pile(**BEFORE)
     after = pile(me=(0.54, 0.0), left=(0.54, 0.07), right=(0.5, -0.07))
-    plain = FailureMemory()
-    plain.add(before, 0)
-    assert not plain.blocked(after)[0]  # the loop
     memory = FailureMemory()
     memory.add(before, 0)
     memory.add_after(before, 0, after)
-    assert memory.blocked(after)[0] and not memory.blocked(after)[1:].any()
+    assert not memory.blocked(after)[0]  # the failure's own neighbourhood changed
+    spent = memory.push_spent(after)
+    assert spent[0] and not spent[1:].any()
     later = pile(me=(0.54, 0.0), left=(0.54, 0.07), right=(0.5, -0.10))  # a neighbour moved 3 cm since
-    assert not memory.blocked(later)[0]
+    assert not memory.push_spent(later)[0] and not memory.spent
 
 
 def test_add_after_takes_only_an_object_of_the_same_size_within_reach() -> None:
@@ -56,7 +55,40 @@ def test_add_after_takes_only_an_object_of_the_same_size_within_reach() -> None:
     swapped = pile(big=(0.52, 0.0), left=(0.5, 0.07), right=(0.5, -0.07))  # 8 cm where `me` was: another object
     memory = FailureMemory()
     memory.add_after(before, 0, swapped)
-    assert not memory.entries
+    assert not memory.spent
     gone = pile(me=(0.5, 0.06), left=(0.5, 0.12), right=(0.5, -0.07))  # 6 cm away: beyond a push
     memory.add_after(before, 0, gone)
-    assert not memory.entries
+    assert not memory.spent
+
+
+def test_the_offer_gives_no_second_push_for_an_object_a_push_failed_and_says_why() -> None:
+    """The pile of `test_push_space`'s carried-end case: its target has no pinch but a push opens
+    one, so with everything else failed it is offered (pushable) — until a push was spent on it in
+    this very pile; then the episode is stuck and `why_stuck` names the spent push."""
+    from test_push_space import cube as mesh_pile_cube
+    from test_push_space import l_shape
+
+    from twin.rl.offer import Feasibility, offer, why_stuck
+    from twin.skill.grasp import GraspParams
+    from twin.skill.push import PushParams
+
+    boxes = {b.name: b for b in [
+        mesh_pile_cube("T", (0.5, 0.0, 0.02)),
+        Box("B", np.array([0.655, 0.0, 0.025]), np.array([0.26, 0.10, 0.05])),
+        Box("other", np.array([0.53, 0.2, 0.025]), np.array([0.10, 0.10, 0.05])),
+        Box("plank", np.array([0.545, 0.165, 0.06]), np.array([0.04, 0.27, 0.02])),
+        mesh_pile_cube("w1", (0.5, -0.045, 0.02)), mesh_pile_cube("w2", (0.5, 0.045, 0.02)),
+        l_shape("ell", (0.32, -0.15, 0.02))]}  # within the offer's 25 cm: a mesh pile
+    names = list(boxes)
+    obs = truth_observation(names, boxes, (), "T")
+    feas = Feasibility(GraspParams(), PushParams(length=0.08))
+    memory = FailureMemory()
+    for i, n in enumerate(names):
+        if n != "T":
+            memory.add(obs, i)
+    offered, why = offer(obs, feas, memory, "physical")
+    assert why == "" and list(np.flatnonzero(offered)) == [0]
+    memory.add_after(obs, 0, obs)  # a push and a failure that left the pile as it was
+    offered, why = offer(obs, feas, memory, "physical")
+    assert not offered.any() and why.startswith("no remaining object")
+    assert why_stuck(obs, feas, memory)["T"].endswith("a push for it failed, nothing around it changed since")

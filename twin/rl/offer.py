@@ -14,14 +14,16 @@
   again until its neighbourhood changed: a neighbour within ``NEAR`` moved by more than
   ``moved`` or appeared or vanished. Objects carry no identity in perception, so a failed
   object is recognised by its centre (within ``same``). A removal that pushed first and then
-  failed changed the neighbourhood itself, after planning on the pile the push left: the object
-  is also remembered as it lies after the failure (`FailureMemory.add_after`), so a push is not
-  followed by the same push-and-fail on that pile again.
+  failed changed the neighbourhood itself: the object is also remembered as it lies after the
+  failure (`FailureMemory.add_after`), and no push or exploring move is offered for it again
+  until that neighbourhood changes (a grasp still is, should the settled pile offer one): no
+  loop of push and fail.
 
-`offer` combines them: graspable and not failed; else (physical mode) pushable and not failed;
+`offer` combines them: graspable and not failed; else (physical mode) pushable and not failed
+(nor pushed in vain);
 else graspable in the extended search and not failed; else movable by an exploring push
 (`Feasibility.explorable`: the object itself pushed where it has most room, no grasp predicted
-after it) and not failed; else stuck, with the reason. In delete mode (no grasp at all) a step
+after it) and not failed (nor pushed in vain); else stuck, with the reason. In delete mode (no grasp at all) a step
 with nothing graspable offers every object not failed, as the paper's deletion can take anything.
 """
 
@@ -152,24 +154,24 @@ class Feasibility:
 
 @dataclass
 class FailureMemory:
-    """Failed objects and the neighbourhood they failed in (see the module docstring)."""
+    """Failed objects and the neighbourhood they failed in (see the module docstring);
+    ``spent``: objects a push was spent on before the removal failed, in the pile it left."""
 
     same: float = 0.02  # m: a detection this close to a failed centre is that object
     moved: float = 0.01  # m: a neighbour that moved more than this changed the neighbourhood
     entries: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    spent: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
     def add(self, obs: Observation, slot: int) -> None:
-        me = obs.boxes[slot]
-        if me is not None:
-            near = np.array([b.pos for b in neighbours(obs.boxes, slot)]).reshape(-1, 3)
-            self.entries.append((np.asarray(me.pos, float).copy(), near))
+        self.entries.extend(_entry(obs, slot))
 
     def add_after(self, before: Observation, slot: int, after: Observation, reach: float = 0.05,
                   size_tol: float = 0.015) -> None:
-        """Remember slot ``slot``'s object of ``before`` also as ``after`` (the pile once the failed
-        removal is over) shows it: a removal that pushed and then failed already planned on that
-        pile, so the object is offered again only once its neighbourhood changes from there. The
-        object is the detection nearest its old centre within ``reach`` m (a push shoves by 32 mm:
+        """A removal of slot ``slot``'s object of ``before`` pushed and then failed: remember the
+        object as ``after`` (the pile once that removal is over) shows it, so that no further
+        push or exploring move is offered for it until its neighbourhood changes from there
+        (`push_spent`) — a grasp still is, should the settled pile offer one. The object is the
+        detection nearest its old centre within ``reach`` m (a push shoves by 32 mm:
         `twin.skill.push.PushParams`) whose extents match to ``size_tol`` m; none: nothing is added."""
         me = before.boxes[slot]
         if me is None:
@@ -183,14 +185,24 @@ class FailureMemory:
             if (d := float(np.linalg.norm(np.asarray(b.pos) - np.asarray(me.pos)))) <= best:
                 best, found = d, int(i)
         if found is not None:
-            self.add(after, found)
+            self.spent.extend(_entry(after, found))
 
     def blocked(self, obs: Observation) -> np.ndarray:
         """Slots that failed before in an unchanged neighbourhood; entries whose neighbourhood
         changed are forgotten (the object may be tried again)."""
+        out, self.entries = self._unchanged(obs, self.entries)
+        return out
+
+    def push_spent(self, obs: Observation) -> np.ndarray:
+        """Slots whose last removal pushed and failed, in the pile as it left them (`add_after`)."""
+        out, self.spent = self._unchanged(obs, self.spent)
+        return out
+
+    def _unchanged(self, obs: Observation, entries: list[tuple[np.ndarray, np.ndarray]]
+                   ) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
         out = np.zeros(len(obs.valid), bool)
         keep = []
-        for centre, before in self.entries:
+        for centre, before in entries:
             slot = self._find(obs, centre)
             if slot is None:
                 continue  # gone (removed, or moved away: a new object as far as we know)
@@ -198,8 +210,7 @@ class FailureMemory:
             if _same_set(before, now, self.moved):
                 out[slot] = True
                 keep.append((centre, before))
-        self.entries = keep
-        return out
+        return out, keep
 
     def _find(self, obs: Observation, centre: np.ndarray) -> int | None:
         best, slot = self.same, None
@@ -208,6 +219,15 @@ class FailureMemory:
             if b is not None and (d := float(np.linalg.norm(np.asarray(b.pos) - centre))) <= best:
                 best, slot = d, int(i)
         return slot
+
+
+def _entry(obs: Observation, slot: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Slot ``slot``'s centre and its neighbours' centres (none when the slot is empty)."""
+    me = obs.boxes[slot]
+    if me is None:
+        return []
+    near = np.array([b.pos for b in neighbours(obs.boxes, slot)]).reshape(-1, 3)
+    return [(np.asarray(me.pos, float).copy(), near)]
 
 
 def _same_set(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
@@ -223,10 +243,10 @@ def why_stuck(obs: Observation, feas: Feasibility, memory: FailureMemory) -> dic
     """For an episode that is stuck: every remaining object (its true name, else ``slot_k``) and
     why it is not offered — failed before with nothing around it changed, or why no pinch is
     feasible (`twin.skill.grasp_rank.plan_grasp`: covered, blocked, palm, too_wide) and that no
-    push or tip opens one."""
+    push or tip opens one (or that one was spent on it: `FailureMemory.add_after`)."""
     from twin.skill.grasp_rank import plan_grasp
 
-    blocked = memory.blocked(obs)
+    blocked, spent = memory.blocked(obs), memory.push_spent(obs)
     out = {}
     for i in np.flatnonzero(obs.valid):
         me = obs.boxes[i]
@@ -238,7 +258,9 @@ def why_stuck(obs: Observation, feas: Feasibility, memory: FailureMemory) -> dic
             continue
         _, why = plan_grasp(me, neighbours(obs.boxes, int(i)), feas.params)
         wider = " (nor in the extended search)" if feas.extended is not None else ""
-        out[name] = f"no pinch ({why or 'feasible, refused by the policy'}){wider}; no push or tip can move it"
+        moves = ("a push for it failed, nothing around it changed since" if spent[i]
+                 else "no push or tip can move it")
+        out[name] = f"no pinch ({why or 'feasible, refused by the policy'}){wider}; {moves}"
     return out
 
 
@@ -255,13 +277,14 @@ def offer(obs: Observation, feas: Feasibility, memory: FailureMemory, mode: str,
         return graspable, ""
     if mode == "delete":
         return untried, ""
-    pushable = feas.pushable(obs) & untried
+    movable = untried & ~memory.push_spent(obs)  # no second push for what a push just failed
+    pushable = feas.pushable(obs) & movable
     if pushable.any():
         return pushable, ""
     extended = feas.extended_graspable(obs) & untried
     if extended.any():
         return extended, ""
-    explorable = feas.explorable(obs) & untried
+    explorable = feas.explorable(obs) & movable
     if explorable.any():
         return explorable, ""
     return explorable, "no remaining object can be grasped, pushed or tipped"
