@@ -143,28 +143,3 @@ def test_a_pusher_may_carry_an_end_of_another_object_but_not_its_centre() -> Non
 
     assert refused_loaded(False) == refused_loaded(True) + 1  # the base itself, refused only without it
 
-
-def test_a_push_that_would_drag_a_carried_end_over_the_target_is_refused() -> None:
-    """`PushSpace.riders` and ``riders_block``: the box B beside the target carries the end of a
-    plank (its centre of mass over another box). Shoving B along -y would free the target's pinch
-    if the plank stayed, but the plank's end, dragged along, would then lie over the finger's
-    column: that push is refused, and the one along +y (dragging the plank away) is chosen."""
-    from collections import Counter
-
-    from twin.skill.push import PushParams, plan_push
-
-    far = l_shape("ell", (0.2, 0.35, 0.02))  # a mesh object out of reach: the pile is judged on surfaces
-    target = cube("T", (0.5, 0.0, 0.02))
-    beside = Box("B", np.array([0.655, 0.0, 0.025]), np.array([0.26, 0.10, 0.05]))  # 5 mm from the target
-    other = Box("other", np.array([0.53, 0.2, 0.025]), np.array([0.10, 0.10, 0.05]))
-    plank = Box("plank", np.array([0.545, 0.165, 0.06]), np.array([0.04, 0.27, 0.02]))  # end on B, y >= 0.03
-    walls = [cube("w1", (0.5, -0.045, 0.02)), cube("w2", (0.5, 0.045, 0.02))]  # no pinch along y
-    others = [beside, other, plank, *walls, far]
-    space = PushSpace([target, *others])
-    assert space.riders("B") == ["plank"] and not space.bears("B")
-    assert PushSpace([target, beside, other, plank, *walls]).riders("B") == []  # cuboids: the box test only
-    why: Counter[str] = Counter()
-    push = plan_push(target, others, PushParams(length=0.08), refusals=why)
-    assert push is not None and push.pushed == "B"
-    assert push.direction[1] > 0.9  # away from the plank's side
-    assert why["riders_block"] == 1 and why["admissible"] == 1

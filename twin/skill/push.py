@@ -20,10 +20,7 @@ displaced box meets no other box but those it rests on (it slides over them) and
 clearance), boxes that carry nothing, and the
 end stays in the ``workspace``. Its value is the best
 grasp the object then has (`twin.skill.grasp_rank.rank_grasps` on the displaced boxes): the push with
-the cheapest feasible grasp is chosen; None when no push makes the object graspable. Where B carries
-the end of another object (`twin.skill.push_space.PushSpace.riders`), that end may stay or be dragged
-along, so the grasp must also be feasible with the riders shifted as B is (``riders_block`` when not):
-where it truly goes lies between the two, turned (the two bounds are what the boxes can say).
+the cheapest feasible grasp is chosen; None when no push makes the object graspable.
 
 Execution (`execute_push`): close the pinch, go above the start, lower onto it with
 ``move_until_contact`` (contact there: the push is abandoned), shove along u with a guarded
@@ -44,7 +41,7 @@ from twin.geometry.obb import OBB
 from twin.geometry.transforms import T_to_pose, quat_to_matrix
 from twin.robot.interface import Arm, Gripper, MotionFailure, MotionResult
 from twin.robot.pinch_model import volumes_at
-from twin.skill.grasp import Grasp, GraspParams, up_axis
+from twin.skill.grasp import GraspParams, up_axis
 from twin.skill.grasp_rank import rank_grasps
 from twin.skill.push_space import PushSpace
 
@@ -116,7 +113,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     nothing else can, valued `EXPLORE_COST` (the pile is observed and planned again after it).
     ``refusals``, when given, counts why each candidate pusher or push was refused (``loaded``,
     ``leaning``, ``steep_face``, ``path_blocked``, ``workspace``, ``lands_on_neighbour``,
-    ``no_grasp_after``, ``riders_block``) and the admissible ones that make the object graspable (``admissible``)."""
+    ``no_grasp_after``) and the admissible ones that make the object graspable (``admissible``)."""
     p, gp = params or PushParams(), grasp or GraspParams()
     vol = volumes_at(255)
     lead = max(f.centre[0] + f.half[0] for f in vol.fingers)  # front of the closed pinch along +x
@@ -185,27 +182,13 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                     room = min((float(np.linalg.norm(moved.pos - o.pos)) for o in others), default=1.0)
                     if roomiest is None or room > roomiest[0]:
                         roomiest = (room, Push(b.name, u, T, p.length, EXPLORE_COST, p.length - p.standoff, True))
-                ranked = _grasp_after(box, others, b.name, {b.name}, (p.length - p.standoff) * u, gp)
-                riders = set(space.riders(b.name)) if p.carry_ends else set()
-                if riders and ranked and ranked[0].feasible:  # ... and with what it carries by an end along
-                    ridden = _grasp_after(box, others, b.name, {b.name} | riders, (p.length - p.standoff) * u, gp)
-                    if not (ridden and ridden[0].feasible):
-                        refuse("riders_block")
-                        continue
+                target = moved if b.name == box.name else box
+                nb = [moved if o.name == b.name else o for o in others]
+                ranked = rank_grasps(target, nb, gp)
                 refuse("admissible" if ranked and ranked[0].feasible else "no_grasp_after")
                 if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
                     best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
     return best if best is not None or roomiest is None else roomiest[1]
-
-
-def _grasp_after(box: Box, others: list[Box], pushed: str, shifted: set[str], shift: np.ndarray,
-                 gp: GraspParams) -> list[Grasp]:
-    """``box``'s ranked grasps after the push of ``pushed``, with every object in ``shifted``
-    translated by ``shift`` (m, base frame)."""
-    def moved(b: Box) -> Box:
-        return replace(b, pos=np.asarray(b.pos, float) + shift) if b.name in shifted else b
-
-    return rank_grasps(moved(box), [moved(o) for o in others], gp)
 
 
 def _tilt(b: Box) -> float:

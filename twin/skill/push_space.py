@@ -70,7 +70,7 @@ class PushSpace:
         self._surface: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
         self._points: dict[str, PointObstacles] = {}
         self._on: dict[str, list[str]] = {}
-        self._bears: dict[str, list[str]] = {}
+        self._bears: dict[str, bool] = {}
 
     def is_mesh(self, name: str) -> bool:
         return self.boxes[self.index[name]].points is not None
@@ -101,14 +101,6 @@ class PushSpace:
             return bool(self._resting_on(name))
         return bool(self._rests[self.index[name]].any())
 
-    def _bearing(self, name: str) -> list[str]:
-        """Names resting on ``name`` with their centre of mass over its footprint (meshy piles;
-        cached: asked once per pusher and per push's landing, like `_resting_on`)."""
-        if name not in self._bears:
-            on = [o for o in self.boxes if o.name in self._resting_on(name)]
-            self._bears[name] = resting_on(self.boxes[self.index[name]], on, bearing=True) if on else []
-        return self._bears[name]
-
     def bears(self, name: str) -> bool:
         """Something rests on ``name`` with its centre of mass over ``name``'s footprint
         (`twin.skill.mesh_support.resting_on`, ``bearing``): it carries that object, where one
@@ -116,15 +108,10 @@ class PushSpace:
         box test, as `loaded`."""
         if not self.meshy:
             return self.loaded(name)
-        return bool(self._bearing(name))
-
-    def riders(self, name: str) -> list[str]:
-        """What ``name`` carries by an end only: objects resting on it whose centre of mass lies
-        beyond its footprint (a push of ``name`` may drag that end along). Empty among cuboids."""
-        if not self.meshy:
-            return []
-        bearing = set(self._bearing(name))
-        return [n for n in self._resting_on(name) if n not in bearing]
+        if name not in self._bears:  # asked once per pusher and per push's landing: cached like `_resting_on`
+            on = [o for o in self.boxes if o.name in self._resting_on(name)]
+            self._bears[name] = bool(on) and bool(resting_on(self.boxes[self.index[name]], on, bearing=True))
+        return self._bears[name]
 
     def supports(self, name: str) -> set[str]:
         """The objects ``name`` rests on."""
