@@ -92,3 +92,19 @@ def test_the_offer_gives_no_second_push_for_an_object_a_push_failed_and_says_why
     offered, why = offer(obs, feas, memory, "physical")
     assert not offered.any() and why.startswith("no remaining object")
     assert why_stuck(obs, feas, memory)["T"].endswith("a push for it failed, nothing around it changed since")
+
+
+def test_an_episode_step_that_pushed_and_failed_spends_the_push_one_that_did_not_push_does_not() -> None:
+    """`twin.rl.episode.EpisodeResult.record` is where a step's outcome enters the memory."""
+    from twin.rl.episode import EpisodeResult, StepRecord
+
+    before = pile(**BEFORE)
+    after = pile(me=(0.54, 0.0), left=(0.54, 0.07), right=(0.5, -0.07))
+    res = EpisodeResult("clutter", 0, "p", "physical", "truth", "", success=False, removals=0, attempts=0,
+                        failures={}, disturbance_m=0.0, moved=0, sim_time_s=0.0, wall_time_s=0.0)
+    for pushed, spent in ((False, 0), (True, 1)):
+        memory = FailureMemory()
+        out = {"success": False, "outcome": "infeasible", "disturbance_m": 0.0, "moved": 0, "pushed": pushed}
+        res.record(StepRecord(0, "me", None, out, 3), before, memory, after)
+        assert len(memory.entries) == 1 and len(memory.spent) == spent
+    assert res.failures == {"infeasible": 2} and res.pushes == 1
