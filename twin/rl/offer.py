@@ -29,6 +29,7 @@ with nothing graspable offers every object not failed, as the paper's deletion c
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -171,19 +172,18 @@ class FailureMemory:
         object as ``after`` (the pile once that removal is over) shows it, so that no further
         push or exploring move is offered for it until its neighbourhood changes from there
         (`push_spent`) — a grasp still is, should the settled pile offer one. The object is the
-        detection nearest its old centre within ``reach`` m (a push shoves by 32 mm:
-        `twin.skill.push.PushParams`) whose extents match to ``size_tol`` m; none: nothing is added."""
+        detection nearest its old centre within ``reach`` m (the default push shoves by 32 mm:
+        `twin.skill.push.PushParams`; after a longer ``--push-length`` it may lie beyond) whose
+        extents match to ``size_tol`` m; none: nothing is added."""
         me = before.boxes[slot]
         if me is None:
             return
         size = np.sort(np.asarray(me.size, float))
-        best, found = reach, None
-        for i in np.flatnonzero(after.valid):
-            b = after.boxes[i]
-            if b is None or np.any(np.abs(np.sort(np.asarray(b.size, float)) - size) > size_tol):
-                continue
-            if (d := float(np.linalg.norm(np.asarray(b.pos) - np.asarray(me.pos)))) <= best:
-                best, found = d, int(i)
+
+        def alike(b: Box) -> bool:
+            return not np.any(np.abs(np.sort(np.asarray(b.size, float)) - size) > size_tol)
+
+        found = self._find(after, np.asarray(me.pos, float), reach, alike)
         if found is not None:
             self.spent.extend(_entry(after, found))
 
@@ -212,11 +212,16 @@ class FailureMemory:
                 keep.append((centre, before))
         return out, keep
 
-    def _find(self, obs: Observation, centre: np.ndarray) -> int | None:
-        best, slot = self.same, None
+    def _find(self, obs: Observation, centre: np.ndarray, within: float | None = None,
+              accept: Callable[[Box], bool] | None = None) -> int | None:
+        """The slot whose box is nearest ``centre`` within ``within`` m (default ``same``) among
+        those ``accept`` takes (default all), or None."""
+        best, slot = self.same if within is None else within, None
         for i in np.flatnonzero(obs.valid):
             b = obs.boxes[i]
-            if b is not None and (d := float(np.linalg.norm(np.asarray(b.pos) - centre))) <= best:
+            if b is None or (accept is not None and not accept(b)):
+                continue
+            if (d := float(np.linalg.norm(np.asarray(b.pos) - centre))) <= best:
                 best, slot = d, int(i)
         return slot
 
