@@ -108,6 +108,18 @@ def finger_parts(position: int = 255) -> tuple[OBB, ...]:
                                               for f in FINGERS))
 
 
+@lru_cache(maxsize=16)
+def finger_corners(position: int = 255) -> tuple[np.ndarray, ...]:
+    """The eight corners (8, 3) of every finger collision geom (the parts of `finger_parts`, in
+    the same order), TCP frame, at request ``position``: the slanted phalanges as they are, not
+    their axis-aligned hulls. Corner k has signs (−1)^(1 + bit) per axis, bits 4, 2, 1 = x, y, z
+    of the geom's own frame: corners that differ in one bit share an edge."""
+    m, d, R_t, p_t = _posed(position)
+    return tuple(_corners(m, d, g, R_t, p_t) for g in range(m.ngeom)
+                 if m.geom_contype[g] and any(m.geom(g).name.startswith(f"finger_{f}_") or m.geom(g).name == f"pad_{f}"
+                                              for f in FINGERS))
+
+
 @lru_cache(maxsize=1)
 def finger_spans(band: float = 0.045) -> tuple[tuple[float, float], ...]:
     """Per finger A, B, C: the y interval (m, TCP frame) covered by its parts within ``band`` of

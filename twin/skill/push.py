@@ -9,11 +9,17 @@ rides along or slides off, as a grasp may lift such an object (`twin.skill.grasp
 validation episodes, `results/validation/README.md` run ycb_v4: 21 of 24 reached against 18). For
 each near-vertical face of such a box B (outward normal n,
 horizontal part normalised), the closed pinch (fingers at request 255, `twin.robot.pinch_model`)
-stands ``standoff`` off that face with its TCP z down and its closing axis along the push
-direction u = −n, fingertips at the first of ``heights`` (shares of B's height; mid-height
-first, which slides a box rather than tipping it) where the fingers fit, and moves ``length``
-along u, shoving B by ``length − standoff``; heights that would put the tips below the table are
-not tried. A push is admissible when the gripper's fingers are free of every box
+pushes with its TCP z down and its closing axis along the push direction u = −n, on the line
+through B's centre of mass, fingertips at the first of ``heights`` (shares of B's height;
+mid-height first, which slides a box rather than tipping it) where the fingers fit. It starts
+``standoff`` before first contact (`Pusher.reach`): the fingers slant outwards towards the palm,
+so what touches is the front of the finger geoms up to B's height (`lead`), and a mesh object
+is touched where its surface samples lie in the finger's path, not at its box's face (a
+hammer's box is mostly air; a face with no material in the path is not pushed). It moves
+``length`` along u, shoving B by ``length − standoff``; heights that would put the tips below
+the table are not tried. (Planned with the whole finger's hull instead, the tips stopped short
+of a low box and nothing moved: `tests/test_push_contact.py`.) A push is admissible when the
+gripper's finger geoms are free of every box
 at the start (it is lowered there from above), the fingers' swept volume meets no box but B, B's
 displaced box meets no other box but those it rests on (it slides over them) and, by at most
 ``nudge`` (a loaded box — with ``carry_ends``, one that carries more than an end — by no more than the grasp
@@ -31,6 +37,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -40,9 +47,10 @@ from twin.geometry.box import Box
 from twin.geometry.obb import OBB
 from twin.geometry.transforms import T_to_pose, quat_to_matrix
 from twin.robot.interface import Arm, Gripper, MotionFailure, MotionResult
-from twin.robot.pinch_model import volumes_at
+from twin.robot.pinch_model import finger_corners, finger_parts, volumes_at
 from twin.skill.grasp import GraspParams, up_axis
 from twin.skill.grasp_rank import rank_grasps
+from twin.skill.mesh_support import surface
 from twin.skill.push_space import PushSpace
 
 MAX_LENGTH = 0.15  # m; longer pushes leave the pile region
@@ -115,9 +123,7 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     ``leaning``, ``steep_face``, ``path_blocked``, ``workspace``, ``lands_on_neighbour``,
     ``no_grasp_after``) and the admissible ones that make the object graspable (``admissible``)."""
     p, gp = params or PushParams(), grasp or GraspParams()
-    vol = volumes_at(255)
-    lead = max(f.centre[0] + f.half[0] for f in vol.fingers)  # front of the closed pinch along +x
-    tip = vol.tip_z
+    pusher = Pusher.closed()
     c0 = np.asarray(box.pos, float)
     pool = [box] + [o for o in others if np.linalg.norm(np.asarray(o.pos)[:2] - c0[:2]) < p.reach]
     everyone = [box, *others]
@@ -154,14 +160,18 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                     continue
                 n /= np.linalg.norm(n)
                 u = -n
-                extent = float(np.sum(half * np.abs(R.T @ n)))  # centre to face along n
-                contact = np.asarray(b.pos, float) + (extent + p.standoff + lead) * n
-                # TCP z points down: the finger tips are `tip` below the TCP
-                heights = [bottom + h * height for h in p.heights
-                           if bottom + h * height >= gp.table_z + gp.table_clearance]
-                T = next((_pose(np.array([*contact[:2], z + tip]), u) for z in heights
-                          if _path_free(vol.fingers, _pose(np.array([*contact[:2], z + tip]), u),
-                                        u, p.length, b.name, space, gp.clearance)), None)
+                # the push line runs through the centre of mass (a hammer pushed at its handle would turn)
+                mass = np.asarray(b.pos, float) + (R @ np.asarray(b.com, float) if b.com is not None else 0.0)
+                extent = float(np.sum(half * np.abs(R.T @ n)) - (mass - np.asarray(b.pos, float)) @ n)  # to the face
+                # TCP z points down: the finger tips are `tip` below the TCP; at first contact the TCP stands
+                # `reach` off the line's origin along n (`Pusher.reach`), the start `standoff` further out
+                starts = (_pose(np.array([*(mass[:2] + (reach + p.standoff) * n[:2]), z + pusher.tip_z]), u)
+                          for z in (bottom + h * height for h in p.heights)
+                          if z >= gp.table_z + gp.table_clearance
+                          for reach in (pusher.reach(b, mass, n, z, extent, bottom + height),)
+                          if reach is not None)
+                T = next((S for S in starts if _path_free(pusher.parts, S, u, p.length, b.name, space, gp.clearance)),
+                         None)
                 if T is None:
                     refuse("path_blocked")
                     continue
@@ -189,6 +199,76 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
                 if ranked and ranked[0].feasible and (best is None or ranked[0].cost < best.cost_after):
                     best = Push(b.name, u, T, p.length, ranked[0].cost, p.length - p.standoff)
     return best if best is not None or roomiest is None else roomiest[1]
+
+
+EDGES = tuple((i, i ^ b) for i in range(8) for b in (1, 2, 4) if i < i ^ b)  # the 12 edges of a box's corners
+STEP = 0.005  # m between the heights of `Pusher.front`
+
+
+def lead(corners: tuple[np.ndarray, ...], tip_z: float, above: float) -> float:
+    """How far the pinch reaches along the push (+x, TCP frame, m) up to ``above`` m over the
+    finger tips (``tip_z``: the tips' TCP-frame z, z down): the largest x of the finger geoms
+    (``corners``: `twin.robot.pinch_model.finger_corners`) clipped to z ≥ tip_z − above — a
+    vertex in that slab or an edge's crossing of its upper plane. The fingers slant outwards
+    towards the palm (the closed pinch's knuckle stands 3.5 cm ahead of its tip), so a low box
+    meets the distal phalanx and pad, a tall one a higher part further out."""
+    cut = tip_z - max(above, 0.0) - 1e-9
+    front = 0.0
+    for c in corners:
+        x = [float(v[0]) for v in c if v[2] >= cut]
+        for i, j in EDGES:
+            a, b = c[i], c[j]
+            if (a[2] - cut) * (b[2] - cut) < 0.0:  # the edge crosses z = cut
+                x.append(float(a[0] + (cut - a[2]) / (b[2] - a[2]) * (b[0] - a[0])))
+        front = max(front, *x) if x else front
+    return front
+
+
+@dataclass(frozen=True)
+class Pusher:
+    """The closed pinch as a pusher along its +x (TCP frame, m): ``parts`` (finger geoms' boxes,
+    for the path tests), ``tip_z`` (the tips' z, z down), ``front[k]`` = `lead` up to k·`STEP`
+    over the tips, and ``span`` (y_min, y_max), the lateral extent of the leading finger A."""
+
+    parts: tuple[OBB, ...]
+    tip_z: float
+    front: np.ndarray
+    span: tuple[float, float]
+
+    @classmethod
+    def closed(cls) -> Pusher:
+        return _closed()
+
+    def ahead(self, above: np.ndarray | float) -> np.ndarray:
+        """`lead` at heights ``above`` (m over the tips), rounded up to the next `STEP` (an upper
+        bound: the front only grows with height)."""
+        k = np.clip(np.ceil(np.asarray(above, float) / STEP - 1e-9).astype(int), 0, len(self.front) - 1)
+        return self.front[k]
+
+    def reach(self, b: Box, through: np.ndarray, n: np.ndarray, z: float, extent: float, top: float) -> float | None:
+        """Where the TCP stands at first contact when the pinch, tips at height ``z`` (m), pushes
+        ``b`` along −``n`` (horizontal unit) on the line through ``through``: its offset (m) from
+        ``through`` along n. A cuboid (``extent``: ``through`` to its face along n; ``top``: its
+        highest point) meets the front up to its top; a mesh object, the most outward of its
+        surface samples in the finger's path q (lateral offset within ``span``, 0 ≤ h ≤ the
+        finger's height above the tips), max (q − through)·n + `ahead`(h), or None when the
+        path holds none — a mesh object's box is a loose bound (a hammer's is mostly air)."""
+        if b.points is None:
+            return extent + float(self.ahead(top - z))
+        pts = surface(b) - np.asarray(through, float)
+        side = np.array([-n[1], n[0], 0.0])  # TCP y for a push along −n (z down, x = −n)
+        across, h = pts @ side, pts[:, 2] + float(through[2]) - z
+        hit = (across >= self.span[0]) & (across <= self.span[1]) & (h >= 0.0) & (h <= STEP * (len(self.front) - 1))
+        return float(np.max(pts[hit] @ n + self.ahead(h[hit]))) if hit.any() else None
+
+
+@lru_cache(maxsize=1)
+def _closed() -> Pusher:
+    corners, parts, tip = finger_corners(255), finger_parts(255), volumes_at(255).tip_z
+    height = tip - min(float(c[:, 2].min()) for c in corners)  # tips to the highest finger point
+    front = np.array([lead(corners, tip, k * STEP) for k in range(int(np.ceil(height / STEP)) + 1)])
+    a = [c for c in corners if float(c[:, 0].mean()) > 0.0]  # finger A's geoms lead along +x
+    return Pusher(parts, tip, front, (min(float(c[:, 1].min()) for c in a), max(float(c[:, 1].max()) for c in a)))
 
 
 def _tilt(b: Box) -> float:
