@@ -9,6 +9,8 @@ out that the tips stopped short of a low box and nothing moved (measured on vali
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from test_ycb import SHARED, needs_shared
@@ -33,7 +35,7 @@ def test_the_lead_is_the_front_of_the_fingers_up_to_the_box_height():
     assert high == pytest.approx(hull, abs=1e-6)  # everything up to the knuckle
     assert hull - low > 0.03  # the knuckle stands over 3 cm ahead of the tip
     fronts = [lead(corners, tip, h) for h in np.arange(0.0, 0.16, 0.01)]
-    assert all(b >= a - 1e-12 for a, b in zip(fronts, fronts[1:], strict=False))  # the fingers slant outwards
+    assert all(b >= a - 1e-12 for a, b in pairwise(fronts))  # the fingers slant outwards
     P = Pusher.closed()
     assert P.ahead(0.021) == pytest.approx(lead(corners, tip, 0.025), abs=1e-9)  # rounded up to the next STEP
     assert STEP == pytest.approx(0.005)
@@ -72,6 +74,7 @@ def _push_and_measure(rig: Rig, name: str) -> tuple[float, float]:
     _ready(rig.gripper)
     res, shoved = execute_push(rig.arm, rig.gripper, push, p)
     assert res.ok, res.message
+    assert shoved == pytest.approx(push.shove, abs=0.003)  # the fingers travelled the whole shove
     moved = rig.scene.true_boxes([name])[0].pos - box.pos
     return float(moved @ push.direction), push.shove
 
