@@ -153,22 +153,34 @@ def pad_span() -> tuple[float, float]:
     return float(c[:, 2].min()), float(c[:, 2].max())
 
 
+EDGES = tuple((i, i ^ b) for i in range(8) for b in (1, 2, 4) if i < i ^ b)  # the 12 edges of `finger_corners`' boxes
+
+
+def lead(corners: tuple[np.ndarray, ...], tip_z: float, above: float) -> float:
+    """How far the pinch reaches along +x (TCP frame, m) up to ``above`` m over the finger tips
+    (``tip_z``: the tips' TCP-frame z, `PinchVolumes.tip_z`): the largest x of the finger geoms
+    (``corners``: `finger_corners`) clipped to z ≥ tip_z − above — a vertex in that slab or an
+    edge's crossing of its upper plane. The fingers slant outwards towards the palm (the closed
+    pinch's knuckle stands 3.5 cm ahead of its tip), so a low box meets the distal phalanx and
+    pad, a tall one a higher part further out."""
+    cut = tip_z - max(above, 0.0) - 1e-9
+    front = 0.0
+    for c in corners:
+        x = [float(v[0]) for v in c if v[2] >= cut]
+        for i, j in EDGES:
+            a, b = c[i], c[j]
+            if (a[2] - cut) * (b[2] - cut) < 0.0:  # the edge crosses z = cut
+                x.append(float(a[0] + (cut - a[2]) / (b[2] - a[2]) * (b[0] - a[0])))
+        front = max(front, *x) if x else front
+    return front
+
+
 @lru_cache(maxsize=16)
 def tip_lead(position: int = 255, band: float = 0.03) -> float:
-    """How far finger A reaches along +x (TCP frame, m) within ``band`` m of the finger tips, at
-    request ``position``: the front of the distal phalanx and pad, what touches a face when
-    the closed pinch pushes with its tips (the boxes of `volumes_at` bound the whole finger,
-    whose knuckle stands 3 cm further out)."""
-    vol = volumes_at(position)
-    m, d, R_t, p_t = _posed(position)
-    front = 0.0
-    for g in range(m.ngeom):
-        name = m.geom(g).name
-        if m.geom_contype[g] and (name.startswith("finger_a_") or name == "pad_a"):
-            c = _corners(m, d, g, R_t, p_t)
-            if c[:, 2].max() >= vol.tip_z - band:
-                front = max(front, float(c[:, 0].max()))
-    return front
+    """`lead` at request ``position`` within ``band`` m of the finger tips: the front of the
+    distal phalanx and pad, what touches a face when the closed pinch pushes with its tips (the
+    boxes of `volumes_at` bound the whole finger, whose knuckle stands 3 cm further out)."""
+    return lead(finger_corners(position), volumes_at(position).tip_z, band)
 
 
 def volumes_for_gap(gap: float) -> PinchVolumes:

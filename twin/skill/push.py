@@ -13,7 +13,8 @@ pushes with its TCP z down and its closing axis along the push direction u = −
 through B's centre of mass, fingertips at the first of ``heights`` (shares of B's height;
 mid-height first, which slides a box rather than tipping it) where the fingers fit. It starts
 ``standoff`` before first contact (`Pusher.reach`): the fingers slant outwards towards the palm,
-so what touches is the front of the finger geoms up to B's height (`lead`), and a mesh object
+so what touches is the front of the finger geoms up to B's height
+(`twin.robot.pinch_model.lead`), and a mesh object
 is touched where its surface samples lie in the finger's path, not at its box's face (a
 hammer's box is mostly air; a face with no material in the path is not pushed). It moves
 ``length`` along u, shoving B by ``length − standoff``; heights that would put the tips below
@@ -47,7 +48,7 @@ from twin.geometry.box import Box
 from twin.geometry.obb import OBB
 from twin.geometry.transforms import T_to_pose, quat_to_matrix
 from twin.robot.interface import Arm, Gripper, MotionFailure, MotionResult
-from twin.robot.pinch_model import finger_corners, finger_parts, volumes_at
+from twin.robot.pinch_model import finger_corners, finger_parts, lead, volumes_at
 from twin.skill.grasp import GraspParams, up_axis
 from twin.skill.grasp_rank import rank_grasps
 from twin.skill.mesh_support import surface
@@ -201,34 +202,15 @@ def plan_push(box: Box, others: list[Box], params: PushParams | None = None,
     return best if best is not None or roomiest is None else roomiest[1]
 
 
-EDGES = tuple((i, i ^ b) for i in range(8) for b in (1, 2, 4) if i < i ^ b)  # the 12 edges of a box's corners
 STEP = 0.005  # m between the heights of `Pusher.front`
-
-
-def lead(corners: tuple[np.ndarray, ...], tip_z: float, above: float) -> float:
-    """How far the pinch reaches along the push (+x, TCP frame, m) up to ``above`` m over the
-    finger tips (``tip_z``: the tips' TCP-frame z, z down): the largest x of the finger geoms
-    (``corners``: `twin.robot.pinch_model.finger_corners`) clipped to z ≥ tip_z − above — a
-    vertex in that slab or an edge's crossing of its upper plane. The fingers slant outwards
-    towards the palm (the closed pinch's knuckle stands 3.5 cm ahead of its tip), so a low box
-    meets the distal phalanx and pad, a tall one a higher part further out."""
-    cut = tip_z - max(above, 0.0) - 1e-9
-    front = 0.0
-    for c in corners:
-        x = [float(v[0]) for v in c if v[2] >= cut]
-        for i, j in EDGES:
-            a, b = c[i], c[j]
-            if (a[2] - cut) * (b[2] - cut) < 0.0:  # the edge crosses z = cut
-                x.append(float(a[0] + (cut - a[2]) / (b[2] - a[2]) * (b[0] - a[0])))
-        front = max(front, *x) if x else front
-    return front
 
 
 @dataclass(frozen=True)
 class Pusher:
     """The closed pinch as a pusher along its +x (TCP frame, m): ``parts`` (finger geoms' boxes,
-    for the path tests), ``tip_z`` (the tips' z, z down), ``front[k]`` = `lead` up to k·`STEP`
-    over the tips, and ``span`` (y_min, y_max), the lateral extent of the leading finger A."""
+    for the path tests), ``tip_z`` (the tips' z, z down), ``front[k]`` =
+    `twin.robot.pinch_model.lead` up to k·`STEP` over the tips, and ``span`` (y_min, y_max), the
+    lateral extent of the leading finger A."""
 
     parts: tuple[OBB, ...]
     tip_z: float
